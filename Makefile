@@ -1,0 +1,40 @@
+# heli-sil: the two commands are `make run` and `make test`; both create the environment first.
+VENV      := ros_ws/.venv
+PY        := $(VENV)/bin/python
+STAMP     := $(VENV)/.installed
+PYTHON    ?= python3
+
+.PHONY: env run test lint typecheck unit lock clean
+
+env: $(STAMP)
+
+# Re-installs only when the pins or the project metadata change, so `make env` is quick when
+# the environment exists.
+$(STAMP): requirements.lock pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.lock
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@touch $@
+
+run: env
+	$(VENV)/bin/heli-sil paper
+
+test: env lint typecheck unit
+
+lint: env
+	$(VENV)/bin/ruff check .
+
+typecheck: env
+	$(VENV)/bin/mypy heli_core
+
+unit: env
+	$(VENV)/bin/pytest -q
+
+# Regenerate the pins from requirements.in in a scratch environment.
+lock:
+	rm -rf /tmp/heli-sil-lock && $(PYTHON) -m venv /tmp/heli-sil-lock
+	/tmp/heli-sil-lock/bin/pip install --quiet -U setuptools wheel -r requirements.in
+	/tmp/heli-sil-lock/bin/pip freeze --all --exclude-editable | $(PYTHON) tools/lock.py > requirements.lock
+
+clean:
+	rm -rf $(VENV)
