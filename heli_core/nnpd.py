@@ -1,0 +1,165 @@
+"""The NNPD controller: two-layer NN + PD + robust term (paper §3, Lewis 1999).
+
+Per sample, with q_bar = [theta, psi] and rates from the filtered derivative of the angles:
+    e = q_bar_r - q_bar                                    (4)
+    r = e' + Lambda e                                      (5)
+    x = [1, e, e', q_bar_r, q_bar_r', q_bar_r'']           (NN input with bias, §3.2)
+    f_hat = W^T sigma_aug(V^T x), sigma_aug = [1, sigma]   (15)-(19), sigmoid (16)
+    tau_bar = f_hat + Kd r - tau_r,
+    tau_r = -kz (||Z||_F + Z_M) r                          (9), (33)
+    V_s = T_bar(q)^+ tau_bar                               (10)
+    phi_r = Kd_psi r_psi                                   (14)
+    V_d = Kp_phi (-phi_r - phi) - Kd_phi phi'              (12)
+    W' = F (sigma - sigma' V^T x) r^T - k ||r|| F W        (34)
+    V' = G x (sigma'^T W r)^T - k ||r|| G V                (35)
+The weight laws are integrated with forward Euler over the sample, after the output is
+computed with the current weights. ||Z_tilde||_F in (33) is unknown; as in Lewis's
+implementations the estimate ||Z_hat||_F is used. With W(0) = 0 the NN is out of the loop
+and the output equals the PD part (the paper relies on this).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from heli_core.config import require
+from heli_core.filters import DerivativeFilter, DerivativeState, derivative_step
+
+Array = NDArray[np.float64]
+
+N_OUTPUTS = 2  # [theta, psi]
+N_INPUTS = 11  # 1 + e(2) + e'(2) + q_r(2) + q_r'(2) + q_r''(2)
+
+
+@dataclass(frozen=True)
+class NnpdGains:
+    """Gains of the NNPD; the PD part is read off the LQR (see heli_core.design)."""
+
+    lambda_per_s: Array  # (2,) Lambda = diag(Lambda_theta, Lambda_psi), eq. (5)
+    kd_n_m_s_per_rad: Array  # (2,) Kd = diag(Kd_theta, Kd_psi), eq. (9)
+    kp_roll_volts_per_rad: float  # Kp_phi, eq. (12)
+    kd_roll_volts_s_per_rad: float  # Kd_phi, eq. (12)
+    roll_ref_rad_per_rad_s: float  # Kd_psi of eq. (14): roll reference per unit r_psi
+    n_hidden: int  # N_h
+    f_gain: float  # F = f_gain I
+    g_gain: float  # G = g_gain I
+    e_modification: float  # k
+    robust_gain: float  # k_z
+    weight_bound: float  # Z_M
+    derivative: DerivativeFilter
+    saturation_volts: float
+    thrust_per_volt_n_per_v: float
+    arm_body_m: float
+
+    def __post_init__(self) -> None:
+        require(np.shape(self.lambda_per_s) == (2,) and bool(np.all(self.lambda_per_s > 0)),
+                f"Lambda must be 2 values > 0, got {self.lambda_per_s!r}")
+        require(np.shape(self.kd_n_m_s_per_rad) == (2,)
+                and bool(np.all(self.kd_n_m_s_per_rad > 0)),
+                f"Kd must be 2 values > 0, got {self.kd_n_m_s_per_rad!r}")
+        require(self.kp_roll_volts_per_rad > 0 and self.kd_roll_volts_s_per_rad > 0,
+                "Kp_phi and Kd_phi must be > 0 (eq. 13 is stable only then)")
+        require(self.n_hidden >= 1, f"n_hidden must be >= 1, got {self.n_hidden}")
+        for name in ("f_gain", "g_gain"):
+            require(getattr(self, name) > 0, f"{name} must be > 0 (F, G positive definite)")
+        for name in ("e_modification", "robust_gain", "weight_bound"):
+            require(getattr(self, name) >= 0, f"{name} must be >= 0")
+        require(self.saturation_volts > 0, "saturation_volts must be > 0")
+
+
+@dataclass(frozen=True)
+class NnpdState:
+    """Rate filter and NN weights; weights are controller state (they adapt on line)."""
+
+    rates: DerivativeState
+    w: Array  # (..., N_h + 1, 2): hidden (with bias unit) to outputs
+    v: Array  # (..., 11, N_h): inputs (with bias) to hidden
+
+    @classmethod
+    def initial(cls, g: NnpdGains, first_angles_rad: Array,
+                v_init: Array | None = None) -> NnpdState:
+        """W(0) = 0; V(0) = 0 unless given (paper §3.3: zero weights, PD alone at first)."""
+        angles = np.asarray(first_angles_rad, dtype=float)
+        batch = angles.shape[:-1]
+        v = np.zeros(batch + (N_INPUTS, g.n_hidden)) if v_init is None else np.array(v_init)
+        require(v.shape == batch + (N_INPUTS, g.n_hidden), f"V(0) must have shape "
+                f"{batch + (N_INPUTS, g.n_hidden)}, got {v.shape}")
+        return cls(DerivativeState.at_rest(angles), np.zeros(batch + (g.n_hidden + 1, 2)), v)
+
+
+@dataclass(frozen=True)
+class NnpdOutput:
+    """Command and the parts it is made of, for recording and figures."""
+
+    volts: Array  # (..., 2) [V_front, V_rear], saturated
+    nn_torque_n_m: Array  # (..., 2) f_hat
+    nn_volts: Array  # (...,) NN's contribution to V_s: T_bar^+ f_hat
+    filtered_error: Array  # (..., 2) r
+
+
+def sigmoid(z: Array) -> Array:
+    """Eq. (16)."""
+    return np.asarray(1.0 / (1.0 + np.exp(-z)))
+
+
+def nn_forward(w: Array, v: Array, x: Array) -> tuple[Array, Array, Array]:
+    """(f_hat, sigma_aug, z) for input x (..., 11): f_hat = W^T [1, sigma(V^T x)]."""
+    z = np.einsum("...nh,...n->...h", v, x)
+    sig = sigmoid(z)
+    sig_aug = np.concatenate([np.ones(sig.shape[:-1] + (1,)), sig], axis=-1)
+    return np.einsum("...hm,...h->...m", w, sig_aug), sig_aug, z
+
+
+def weight_rates(g: NnpdGains, w: Array, v: Array, x: Array, r: Array) -> tuple[Array, Array]:
+    """(W', V') of eqs. (34)-(35) with F = f_gain I, G = g_gain I."""
+    _, sig_aug, z = nn_forward(w, v, x)
+    sig = sig_aug[..., 1:]
+    dsig = sig * (1.0 - sig)  # diagonal of sigma' (eq. 23)
+    # sigma_hat - sigma_hat' V^T x; the bias unit has zero slope.
+    corrected = sig_aug - np.concatenate([np.zeros(z.shape[:-1] + (1,)), dsig * z], axis=-1)
+    r_norm = np.linalg.norm(r, axis=-1)[..., None, None]
+    dw = g.f_gain * (np.einsum("...h,...m->...hm", corrected, r)
+                     - g.e_modification * r_norm * w)
+    back = dsig * np.einsum("...hm,...m->...h", w, r)[..., 1:]  # sigma'^T W r
+    dv = g.g_gain * (np.einsum("...n,...h->...nh", x, back) - g.e_modification * r_norm * v)
+    return dw, dv
+
+
+def nn_input(e: Array, de: Array, ref_pos: Array, ref_vel: Array, ref_acc: Array) -> Array:
+    """X = [1, e, e', q_r, q_r', q_r''] (..., 11)."""
+    return np.concatenate([np.ones(e.shape[:-1] + (1,)), e, de, ref_pos, ref_vel, ref_acc],
+                          axis=-1)
+
+
+def nnpd_step(g: NnpdGains, s: NnpdState, angles_rad: Array, ref_pos: Array, ref_vel: Array,
+              ref_acc: Array, dt_s: float) -> tuple[NnpdState, NnpdOutput]:
+    """One sample: measured [theta, phi, psi], reference [theta, psi] with two derivatives."""
+    rates_state, rates = derivative_step(g.derivative, s.rates, angles_rad)
+    theta, phi = angles_rad[..., 0], angles_rad[..., 1]
+    q_bar = np.stack([angles_rad[..., 0], angles_rad[..., 2]], axis=-1)
+    dq_bar = np.stack([rates[..., 0], rates[..., 2]], axis=-1)
+    e = ref_pos - q_bar
+    de = ref_vel - dq_bar
+    r = de + g.lambda_per_s * e
+    x = nn_input(e, de, ref_pos, ref_vel, ref_acc)
+    f_hat, _, _ = nn_forward(s.w, s.v, x)
+    z_norm = np.sqrt(np.sum(s.w**2, axis=(-2, -1)) + np.sum(s.v**2, axis=(-2, -1)))
+    tau_robust = -g.robust_gain * (z_norm + g.weight_bound)[..., None] * r
+    tau_bar = f_hat + g.kd_n_m_s_per_rad * r - tau_robust
+    # T_bar(q): the theta and psi rows of T(q) Kf for the sum voltage (MODEL_NOTES §2).
+    kf_la = g.thrust_per_volt_n_per_v * g.arm_body_m
+    t_bar = np.stack([kf_la * np.cos(phi), -kf_la * np.sin(phi) * np.cos(theta)], axis=-1)
+    t_norm2 = np.sum(t_bar**2, axis=-1)
+    v_sum = np.sum(t_bar * tau_bar, axis=-1) / t_norm2  # pseudo-inverse of a column
+    nn_volts = np.sum(t_bar * f_hat, axis=-1) / t_norm2
+    roll_ref = g.roll_ref_rad_per_rad_s * r[..., 1]
+    v_diff = (g.kp_roll_volts_per_rad * (-roll_ref - phi)
+              - g.kd_roll_volts_s_per_rad * rates[..., 1])
+    volts = np.stack([(v_sum + v_diff) / 2.0, (v_sum - v_diff) / 2.0], axis=-1)
+    volts = np.clip(volts, -g.saturation_volts, g.saturation_volts)
+    dw, dv = weight_rates(g, s.w, s.v, x, r)
+    new_state = NnpdState(rates_state, s.w + dt_s * dw, s.v + dt_s * dv)
+    return new_state, NnpdOutput(volts, f_hat, nn_volts, r)
