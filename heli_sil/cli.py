@@ -1,0 +1,172 @@
+"""``heli-sil``: the project's command-line tool.
+
+Runners print ``mae_theta_deg=<x> mae_psi_deg=<y>`` as their last line (the project's
+contract with scripts and checks).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from heli_core.config import ConfigError
+from heli_core.design import design
+from heli_core.lqr import STATE_NAMES
+from heli_core.scenario import LoadedScenario, load_scenario
+from heli_core.simulate import ControllerKind, simulate
+
+
+def mae_line(theta_deg: float, psi_deg: float) -> str:
+    """The runners' closing line."""
+    return f"mae_theta_deg={theta_deg:.6f} mae_psi_deg={psi_deg:.6f}"
+
+
+def _nonnegative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not np.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def _add_scenario_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", type=Path, default=None,
+                   help="scenario YAML file (default: the paper's, "
+                   "heli_core/data/scenarios/paper.yaml)")
+
+
+def cmd_scenario_show(args: argparse.Namespace) -> int:
+    """Print a scenario's settings, the reasons for its open choices and derived numbers."""
+    loaded = load_scenario(args.scenario, check=False)
+    s, p = loaded.scenario, loaded.parameters.params
+    print(f"scenario: {s.name}  ({loaded.path})")
+    print(f"parameter set: {loaded.parameters.name}")
+    print("\nopen choices and their reasons:")
+    for key, reason in loaded.reasons.items():
+        print(f"  {key}: {reason}")
+    before, after = loaded.hover_volts()
+    print("\nderived:")
+    print(f"  imbalance m_h La - m_w Lw: {p.imbalance_kg_m:+.5f} kg m "
+          f"({'body' if p.imbalance_kg_m > 0 else 'counterweight'}-heavy)")
+    print(f"  mass step: {loaded.added_mass_kg() * 1000:.2f} g at point C at t = "
+          f"{s.mass_step.time_s} s ({s.mass_step.interpretation.value}, {s.mass_step.value})")
+    print(f"  hover voltage per motor: before {before:+.3f} V, after {after:+.3f} V "
+          f"(saturation +-{s.saturation_volts} V)")
+    print(f"  actuation authority at saturation: {p.authority_n_m(s.saturation_volts):.3f} N m")
+    whole = p.hover_volts(s.mass_step.value * p.body_mass_kg)
+    print(f"  {s.mass_step.value:.1%} of the body mass instead would need a hover of "
+          f"{whole:+.2f} V (a shift of {whole - before:+.2f} V)")
+    je, jp, jt = p.inertias_kg_m2
+    print(f"  inertias at level: elevation {je:.4f}, roll {jp:.4f}, travel {jt:.4f} kg m^2")
+    print(f"  disturbance std: {s.disturbance.std_n_m:.4f} N m per axis, clipped at "
+          f"{s.disturbance.bound_sigmas * s.disturbance.std_n_m:.4f}")
+    try:
+        loaded.check_feasible()
+        print("  feasibility: hover inside the saturation with margin: yes")
+    except ConfigError as err:
+        print(f"  feasibility: NO: {err}")
+        return 1
+    d = design(loaded)
+    with np.printoptions(precision=4, suppress=True, linewidth=120):
+        print(f"\nLQR gain K (rows V_front, V_rear; columns {', '.join(STATE_NAMES)}):")
+        print(d.lqr.k)
+        print("closed-loop poles:", d.lqr.closed_loop_poles)
+    g = d.nnpd
+    print("NNPD PD part from the LQR: "
+          f"Lambda = {g.lambda_per_s.round(4).tolist()} 1/s, "
+          f"Kd = {g.kd_n_m_s_per_rad.round(4).tolist()} N m s/rad, "
+          f"Kp_phi = {g.kp_roll_volts_per_rad:.4f} V/rad, "
+          f"Kd_phi = {g.kd_roll_volts_s_per_rad:.4f} V s/rad, "
+          f"Kd_psi = {g.roll_ref_rad_per_rad_s:.4f} rad/(rad/s)")
+    return 0
+
+
+def _load(args: argparse.Namespace) -> LoadedScenario:
+    return load_scenario(args.scenario)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Run one closed loop in-process and print its MAE."""
+    loaded = _load(args)
+    kind = ControllerKind(args.controller)
+    start = time.perf_counter()
+    traj = simulate(loaded, kind, seed=args.seed, duration_s=args.duration)
+    wall = time.perf_counter() - start
+    if args.out is not None:
+        traj.write_csv(args.out)
+        print(f"trajectory written to {args.out}")
+    print(f"controller={kind.value} samples={len(traj.time_s)} wall_s={wall:.2f}")
+    print(mae_line(*traj.mae_deg()))
+    return 0
+
+
+def cmd_paper(args: argparse.Namespace) -> int:
+    """The main job: the paper scenario for both controllers."""
+    loaded = _load(args)
+    gains = design(loaded)
+    rows = []
+    for kind in (ControllerKind.PID, ControllerKind.NNPD):
+        start = time.perf_counter()
+        traj = simulate(loaded, kind, seed=args.seed, gains=gains)
+        rows.append((kind, traj.mae_deg(), time.perf_counter() - start))
+    for kind, (th, ps), wall in rows:
+        print(f"{kind.value:<5} (in-process, {wall:.1f} s wall) {mae_line(th, ps)}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with all subcommands."""
+    parser = argparse.ArgumentParser(prog="heli-sil", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    scen = sub.add_parser("scenario", help="inspect scenarios")
+    scen_sub = scen.add_subparsers(dest="scenario_command", required=True, metavar="ACTION")
+    show = scen_sub.add_parser("show", help="settings, reasons, hover voltages, LQR design")
+    _add_scenario_arg(show)
+    show.set_defaults(func=cmd_scenario_show)
+
+    sim = sub.add_parser("simulate", help="run the closed loop in-process (no ROS)")
+    sim.add_argument("--controller", required=True, choices=[k.value for k in ControllerKind])
+    _add_scenario_arg(sim)
+    sim.add_argument("--seed", type=_nonnegative_int, default=None,
+                     help="seed of every random draw (default: the scenario's)")
+    sim.add_argument("--duration", type=_positive_float, default=None, metavar="S",
+                     help="simulated seconds (default: the scenario's)")
+    sim.add_argument("--out", type=Path, default=None, metavar="FILE",
+                     help="write the trajectory as CSV")
+    sim.set_defaults(func=cmd_simulate)
+
+    paper = sub.add_parser("paper", help="the main job: the paper scenario for both controllers")
+    _add_scenario_arg(paper)
+    paper.add_argument("--seed", type=_nonnegative_int, default=None)
+    paper.set_defaults(func=cmd_paper)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``heli-sil``."""
+    args = build_parser().parse_args(argv)
+    func: Callable[[argparse.Namespace], int] = args.func
+    try:
+        return func(args)
+    except ConfigError as err:
+        print(f"heli-sil: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("heli-sil: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

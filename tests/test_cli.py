@@ -1,0 +1,51 @@
+import re
+import subprocess
+import sys
+
+import pytest
+
+from heli_sil.cli import build_parser, main
+
+MAE_LINE = re.compile(r"^mae_theta_deg=\d+\.\d+ mae_psi_deg=\d+\.\d+$")
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "heli_sil.cli", *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_simulate_prints_the_mae_line_last_and_writes_the_trajectory(tmp_path):
+    out = tmp_path / "traj.csv"
+    res = run_cli("simulate", "--controller", "pid", "--duration", "1", "--seed", "2",
+                  "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    assert MAE_LINE.match(res.stdout.strip().splitlines()[-1])
+    lines = out.read_text().splitlines()
+    assert lines[0].startswith("time_s,theta_rad,phi_rad,psi_rad,theta_ref_rad")
+    assert len(lines) == 101
+
+
+def test_every_subcommand_has_help(capsys):
+    for argv in (["--help"], ["simulate", "--help"], ["scenario", "--help"],
+                 ["scenario", "show", "--help"], ["paper", "--help"]):
+        with pytest.raises(SystemExit) as exc:
+            build_parser().parse_args(argv)
+        assert exc.value.code == 0
+        assert "usage:" in capsys.readouterr().out
+
+
+def test_bad_input_gives_a_clear_error(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["simulate", "--controller", "lqg"])
+    assert "invalid choice: 'lqg'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["simulate", "--controller", "pid", "--duration", "-1"])
+    assert main(["simulate", "--controller", "pid", "--scenario", str(tmp_path / "x.yaml")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+
+
+def test_scenario_show_prints_hover_and_gain():
+    res = run_cli("scenario", "show")
+    assert res.returncode == 0, res.stderr
+    assert "hover voltage per motor: before -2.519 V, after -2.070 V" in res.stdout
+    assert "closed-loop poles" in res.stdout

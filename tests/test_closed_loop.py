@@ -1,0 +1,45 @@
+import numpy as np
+import pytest
+
+from heli_core.simulate import ControllerKind, simulate
+
+
+@pytest.fixture(scope="module")
+def runs(paper):
+    return {k: simulate(paper, k, seed=7, duration_s=25.0) for k in ControllerKind}
+
+
+@pytest.mark.parametrize("kind", list(ControllerKind))
+def test_tracks_the_circle_with_bounded_error_and_saturated_volts(runs, kind):
+    tr = runs[kind]
+    assert np.all(np.abs(tr.volts) <= 5.0)
+    after_lead_in = tr.time_s >= 5.0
+    err = np.rad2deg(np.abs(tr.reference_rad - tr.angles_rad[:, [0, 2]]))[after_lead_in]
+    assert np.all(np.isfinite(err))
+    assert err[:, 0].max() < 10.0 and err[:, 1].max() < 15.0, err.max(axis=0)
+    th, ps = tr.mae_deg()
+    assert th < 3.0 and ps < 6.0
+
+
+def test_nnpd_records_its_nn_contribution(runs):
+    assert np.any(runs[ControllerKind.NNPD].nn_volts != 0.0)
+    assert np.all(runs[ControllerKind.PID].nn_volts == 0.0)
+
+
+def test_same_seed_same_trajectory_other_seed_other_noise(paper):
+    a = simulate(paper, ControllerKind.NNPD, seed=3, duration_s=2.0)
+    b = simulate(paper, ControllerKind.NNPD, seed=3, duration_s=2.0)
+    c = simulate(paper, ControllerKind.NNPD, seed=4, duration_s=2.0)
+    np.testing.assert_array_equal(a.angles_rad, b.angles_rad)
+    np.testing.assert_array_equal(a.volts, b.volts)
+    assert np.max(np.abs(a.angles_rad - c.angles_rad)) > 1e-6
+
+
+def test_without_disturbance_seeds_do_not_matter(paper):
+    import dataclasses
+    s = paper.scenario
+    quiet = dataclasses.replace(paper, scenario=dataclasses.replace(
+        s, disturbance=dataclasses.replace(s.disturbance, value=0.0)))
+    a = simulate(quiet, ControllerKind.PID, seed=1, duration_s=1.0)
+    b = simulate(quiet, ControllerKind.PID, seed=2, duration_s=1.0)
+    np.testing.assert_array_equal(a.angles_rad, b.angles_rad)
