@@ -142,3 +142,32 @@ def require(condition: bool, message: str) -> None:
     """Raise ConfigError(message) unless condition holds (``assert`` vanishes under -O)."""
     if not condition:
         raise ConfigError(message)
+
+
+def flatten(obj: Any, prefix: str = "") -> dict[str, Any]:
+    """Dataclass tree -> {dotted name: value} (enums as their values, tuples as lists)."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        name = f"{prefix}{f.name}"
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(value):
+            out.update(flatten(value, name + "."))
+        elif isinstance(value, enum.Enum):
+            out[name] = value.value
+        elif isinstance(value, tuple):
+            out[name] = list(value)
+        else:
+            out[name] = value
+    return out
+
+
+def unflatten(values: dict[str, Any]) -> dict[str, Any]:
+    """{dotted name: value} -> nested mapping."""
+    nested: dict[str, Any] = {}
+    for name, value in values.items():
+        node = nested
+        *parents, leaf = name.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = value
+    return nested

@@ -10,10 +10,11 @@ import enum
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from heli_core.config import ConfigError, build, load_yaml, require
+from heli_core.config import ConfigError, build, flatten, load_yaml, require, unflatten
 from heli_core.model import Friction
 from heli_core.params import ParameterSet, load_parameter_set
 from heli_core.plant import PlantConfig
@@ -218,4 +219,20 @@ def load_scenario(path: str | Path | None = None, check: bool = True) -> LoadedS
     loaded = LoadedScenario(scenario, load_parameter_set(scenario.parameter_set), file, reasons)
     if check:
         loaded.check_feasible()
+    return loaded
+
+
+def with_overrides(base: LoadedScenario, values: dict[str, Any]) -> LoadedScenario:
+    """``base`` with dotted settings replaced (``{"mass_step.value": 0.0}``), fully revalidated."""
+    merged = flatten(base.scenario)
+    unknown = sorted(set(values) - set(merged))
+    if unknown:
+        raise ConfigError(f"unknown scenario setting(s): {', '.join(unknown)}")
+    merged.update(values)
+    scenario = build(Scenario, unflatten(merged), "", {})
+    parameters = base.parameters
+    if scenario.parameter_set != base.scenario.parameter_set:
+        parameters = load_parameter_set(scenario.parameter_set)
+    loaded = LoadedScenario(scenario, parameters, base.path, base.reasons)
+    loaded.check_feasible()
     return loaded

@@ -40,6 +40,13 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _domain_id(text: str) -> int:
+    value = int(text)
+    if not 0 <= value <= 232:
+        raise argparse.ArgumentTypeError(f"a ROS domain id is 0..232, got {value}")
+    return value
+
+
 def _add_scenario_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", type=Path, default=None,
                    help="scenario YAML file (default: the paper's, "
@@ -125,6 +132,35 @@ def cmd_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def default_bag_dir(controller: str, seed: int) -> Path:
+    """bags/<date-time>_<controller>_seed<N> (relative to the working directory)."""
+    return Path("bags") / f"{time.strftime('%Y%m%d-%H%M%S')}_{controller}_seed{seed}"
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Run the scenario through the ROS 2 graph and print the MAE computed from the bag."""
+    from heli_sil.analysis import read_trajectory
+    from heli_sil.orchestrator import RunRequest, run_graph, run_info
+
+    loaded = _load(args)  # reject a bad scenario before starting any process
+    seed = loaded.scenario.seed if args.seed is None else args.seed
+    bag = args.bag if args.bag is not None else default_bag_dir(args.controller, seed)
+    if bag.exists():
+        raise ConfigError(f"bag directory {bag} exists already, not overwriting")
+    req = RunRequest(controller=args.controller, mode=args.mode, seed=seed,
+                     scenario_file=loaded.path.resolve(), bag_dir=bag.resolve(),
+                     duration_s=args.duration, domain_id=args.domain_id,
+                     run_info=run_info(loaded, seed, controller=args.controller, mode=args.mode))
+    code = run_graph(req)
+    if not (bag / "metadata.yaml").exists():
+        print(f"heli-sil: no complete bag at {bag}", file=sys.stderr)
+        return code or 1
+    traj = read_trajectory(bag)
+    print(f"bag {bag}: {len(traj.stamp_ns)} samples")
+    print(mae_line(*traj.mae_deg()))
+    return code
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with all subcommands."""
     parser = argparse.ArgumentParser(prog="heli-sil", description=__doc__.splitlines()[0])
@@ -146,6 +182,20 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", type=Path, default=None, metavar="FILE",
                      help="write the trajectory as CSV")
     sim.set_defaults(func=cmd_simulate)
+
+    run = sub.add_parser("run", help="run the scenario through the ROS 2 graph, record a bag")
+    run.add_argument("--controller", required=True, choices=[k.value for k in ControllerKind])
+    run.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
+                     help="lockstep: deterministic, as fast as the graph allows (default); "
+                          "realtime: 100 Hz on the wall clock")
+    run.add_argument("--duration", type=_positive_float, default=None, metavar="S")
+    run.add_argument("--seed", type=_nonnegative_int, default=None)
+    _add_scenario_arg(run)
+    run.add_argument("--bag", type=Path, default=None, metavar="DIR",
+                     help="bag directory to create (default: bags/<time>_<controller>_seed<N>)")
+    run.add_argument("--domain-id", type=_domain_id, default=None, metavar="N",
+                     help="ROS_DOMAIN_ID (default: a free one, 1-100)")
+    run.set_defaults(func=cmd_run)
 
     paper = sub.add_parser("paper", help="the main job: the paper scenario for both controllers")
     _add_scenario_arg(paper)

@@ -1,0 +1,233 @@
+"""PlantNode: owns simulated time, publishes /clock and /joint_states, applies /voltages.
+
+Modes (parameter ``mode``):
+- ``lockstep``: sample k is integrated only after the command answering state k arrived (or
+  ``lockstep_wait_s`` of wall time passed: the sample is counted missing and the last command
+  is held). Deterministic, as fast as the graph allows.
+- ``realtime``: a 100 Hz wall-clock loop applies the latest command; commands that do not
+  answer the previous state in time are counted late, missing ones missing.
+Safety: with no valid command for ``command_timeout_s`` (simulated time in lockstep, wall time
+in real time) the plant applies 0 V and says so once; commands with wrong names, wrong length
+or non-finite values are rejected and counted, never applied; saturation always holds.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from heli_core.config import ConfigError
+from heli_core.plant import Plant
+from heli_core.simulate import rng_streams
+from heli_sil.graph import CLOCK, JOINT_NAMES, JOINT_STATES, VOLTAGES, SampleClock, parse_command
+from heli_sil.ros_common import graph_qos, joint_state, run_node, stamp_ns, to_time
+from heli_sil.ros_params import ScenarioParameters
+
+PLANT_PREFIXES = ("parameter_set", "sample_time_s", "substeps", "duration_s", "saturation_volts",
+                  "initial_posture_deg", "seed", "mass_step.", "disturbance.", "friction.")
+
+
+@dataclass
+class PlantCounters:
+    """What the plant counts during a run."""
+
+    states: int = 0
+    commands_applied: int = 0
+    missing: int = 0
+    late: int = 0
+    timeout_samples: int = 0
+    rejected: Counter[str] = field(default_factory=Counter)
+    periods_s: list[float] = field(default_factory=list)
+
+
+class PlantNode(Node):
+    """The helicopter as a node."""
+
+    def __init__(self) -> None:
+        super().__init__("heli_plant")
+        self._params = ScenarioParameters(self, PLANT_PREFIXES, read_only=PLANT_PREFIXES)
+        self.mode = self._declare("mode", "lockstep", "lockstep or realtime")
+        if self.mode not in ("lockstep", "realtime"):
+            raise ConfigError(f"mode must be 'lockstep' or 'realtime', got {self.mode!r}")
+        self.command_timeout_s = float(self._declare(
+            "command_timeout_s", 0.05, "no valid command for this long: apply 0 V "
+            "(simulated time in lockstep, wall time in realtime) [unit: s]"))
+        self.lockstep_wait_s = float(self._declare(
+            "lockstep_wait_s", 0.1, "lockstep: wall time to wait for the command answering a "
+            "state before the sample counts as missing [unit: s]"))
+        self.startup_timeout_s = float(self._declare(
+            "startup_timeout_s", 30.0, "bound on waiting for the graph [unit: s]"))
+        self.wait_for = list(self._declare(
+            "wait_for", ["pub:/voltages:1", "sub:/joint_states:1"],
+            "endpoints to wait for before starting, each 'pub|sub:<topic>:<count>'"))
+        self.settle_s = float(self._declare(
+            "settle_s", 0.3, "wait after the graph is complete, for pairwise discovery [unit: s]"))
+        for name, value in (("command_timeout_s", self.command_timeout_s),
+                            ("lockstep_wait_s", self.lockstep_wait_s),
+                            ("startup_timeout_s", self.startup_timeout_s)):
+            if not np.isfinite(value) or value <= 0:
+                raise ConfigError(f"{name} must be a finite number > 0, got {value}")
+        loaded = self._params.loaded
+        s = loaded.scenario
+        self.clock = SampleClock(s.sample_time_s)
+        self.n_samples = s.n_samples
+        plant_rng, _ = rng_streams(s.seed)
+        self.plant = Plant(loaded.plant_config(), np.deg2rad(s.initial_posture_deg), plant_rng)
+        self.counters = PlantCounters()
+        self._commands: dict[int, tuple[float, float]] = {}
+        self._latest: tuple[int, tuple[float, float], float] | None = None  # (k, volts, wall)
+        self._warned: set[str] = set()
+        self._deadline_passed = -1  # realtime: last sample whose command deadline has passed
+        self._clock_pub = self.create_publisher(Clock, CLOCK, graph_qos())
+        self._state_pub = self.create_publisher(JointState, JOINT_STATES, graph_qos())
+        self.create_subscription(JointState, VOLTAGES, self._on_command, graph_qos())
+
+    def _declare(self, name: str, default: object, text: str) -> object:
+        return self.declare_parameter(name, default, ParameterDescriptor(
+            description=text, read_only=True)).value
+
+    def _warn_once(self, key: str, text: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            self.get_logger().warn(text)
+
+    def _on_command(self, msg: JointState) -> None:
+        volts, reason = parse_command(list(msg.name), list(msg.effort))
+        if volts is None:
+            self.counters.rejected[reason] += 1
+            self._warn_once(f"reject-{reason}", f"rejected a command ({reason}): names "
+                            f"{list(msg.name)}, effort {list(msg.effort)}; not applied")
+            return
+        k = self.clock.index(stamp_ns(msg.header.stamp))
+        if k <= self._deadline_passed:
+            self.counters.late += 1  # realtime: arrived after the sample it answers was stepped
+        self._commands[k] = volts
+        if self._latest is None or k >= self._latest[0]:
+            self._latest = (k, volts, time.monotonic())
+
+    def _publish_state(self, k: int) -> None:
+        stamp = to_time(self.clock.stamp_ns(k))
+        self._clock_pub.publish(Clock(clock=stamp))
+        msg = joint_state(self.clock.stamp_ns(k), JOINT_NAMES, position=self.plant.angles_rad)
+        self._state_pub.publish(msg)
+        self.counters.states += 1
+
+    def wait_for_graph(self, executor: SingleThreadedExecutor) -> None:
+        """Block until the endpoints in ``wait_for`` exist (bounded by startup_timeout_s)."""
+        wanted = []
+        for entry in self.wait_for:
+            kind, _, rest = entry.partition(":")
+            topic, _, count = rest.rpartition(":")
+            if kind not in ("pub", "sub") or not topic or not count.isdigit():
+                raise ConfigError(f"wait_for entry {entry!r} is not 'pub|sub:<topic>:<count>'")
+            wanted.append((kind, topic, int(count)))
+        deadline = time.monotonic() + self.startup_timeout_s
+        while True:
+            missing = [(k, t, c) for k, t, c in wanted
+                       if (self.count_publishers(t) if k == "pub" else self.count_subscribers(t))
+                       < c]
+            if not missing:
+                break
+            if time.monotonic() > deadline:
+                raise ConfigError("graph not ready after "
+                                  f"{self.startup_timeout_s} s; still missing: {missing}")
+            executor.spin_once(timeout_sec=0.05)
+        settle_end = time.monotonic() + self.settle_s
+        while time.monotonic() < settle_end:
+            executor.spin_once(timeout_sec=0.05)
+        self.get_logger().info(f"graph ready; running {self.n_samples} samples in {self.mode}")
+
+    def _command_for(self, k: int, last: tuple[int, tuple[float, float]] | None,
+                     age_s: float) -> np.ndarray:
+        """Command to apply at sample k given the last valid one and its age."""
+        if last is None or age_s > self.command_timeout_s:
+            self.counters.timeout_samples += 1
+            self._warn_once("timeout", f"command timeout: no valid command for "
+                            f"{age_s:.3f} s at t = {self.clock.time_s(k):.2f} s; applying 0 V")
+            self._warned.discard("resumed")
+            return np.zeros(2)
+        if "timeout" in self._warned:
+            self._warned.discard("timeout")
+            self._warn_once("resumed", f"commands resumed at t = {self.clock.time_s(k):.2f} s")
+        self.counters.commands_applied += 1
+        return np.asarray(last[1])
+
+    def run(self) -> None:
+        """The whole run, then a summary line."""
+        executor = SingleThreadedExecutor()
+        executor.add_node(self)
+        self.wait_for_graph(executor)
+        start = time.monotonic()
+        if self.mode == "lockstep":
+            self._run_lockstep(executor)
+        else:
+            self._run_realtime(executor)
+        wall = time.monotonic() - start
+        c = self.counters
+        sim = self.n_samples * self.clock.sample_time_s
+        text = (f"done: {c.states} states, {c.commands_applied} commands applied, "
+                f"{c.missing} missing, {c.late} late, {c.timeout_samples} samples at 0 V "
+                f"(timeout), rejected {dict(c.rejected) or 0}; {sim:.2f} s simulated in "
+                f"{wall:.2f} s wall ({sim / wall:.1f}x real time)")
+        if c.periods_s:
+            jitter_ms = np.abs(np.asarray(c.periods_s) - self.clock.sample_time_s) * 1e3
+            text += (f"; loop period jitter p50 {np.percentile(jitter_ms, 50):.3f} ms, "
+                     f"p99 {np.percentile(jitter_ms, 99):.3f} ms, max {jitter_ms.max():.3f} ms")
+        self.get_logger().info(text)
+        executor.remove_node(self)
+
+    def _run_lockstep(self, executor: SingleThreadedExecutor) -> None:
+        last: tuple[int, tuple[float, float]] | None = None
+        for k in range(self.n_samples):
+            self._publish_state(k)
+            deadline = time.monotonic() + self.lockstep_wait_s
+            while k not in self._commands:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    break
+                executor.spin_once(timeout_sec=remaining)
+            volts = self._commands.pop(k, None)
+            for old in [j for j in self._commands if j < k]:
+                del self._commands[old]
+            if volts is None:
+                self.counters.missing += 1
+            else:
+                last = (k, volts)
+            age = (k - last[0]) * self.clock.sample_time_s if last is not None else np.inf
+            self.plant.step(self._command_for(k, last, age))
+
+    def _run_realtime(self, executor: SingleThreadedExecutor) -> None:
+        period = self.clock.sample_time_s
+        t0 = time.monotonic()
+        previous_publish = None
+        for k in range(self.n_samples):
+            now = time.monotonic()
+            if previous_publish is not None:
+                self.counters.periods_s.append(now - previous_publish)
+            previous_publish = now
+            self._publish_state(k)
+            step_at = t0 + (k + 1) * period
+            while (remaining := step_at - time.monotonic()) > 0:
+                executor.spin_once(timeout_sec=remaining)
+            latest = self._latest
+            if latest is None or latest[0] < k:
+                self.counters.missing += 1  # nothing answered state k before its deadline
+            self._deadline_passed = k
+            self._commands.clear()
+            age = time.monotonic() - latest[2] if latest is not None else np.inf
+            last = (latest[0], latest[1]) if latest is not None else None
+            self.plant.step(self._command_for(k, last, age))
+
+
+def main() -> int:
+    """Console script ``heli_plant_node``."""
+    return run_node(PlantNode, spin=lambda node: node.run() if isinstance(node, PlantNode)
+                    else None)

@@ -1,0 +1,161 @@
+"""ControllerNode: one shell for both laws (pid_controller_node, nnpd_controller_node).
+
+It answers every /joint_states sample with one /voltages command carrying the state's stamp,
+as soon as it holds the reference for that stamp. Parameters carry the LQR weights, the
+derived gain (``lqr.gain``, read it with a parameter get) and the law's settings; a live set
+is validated by redesigning, and an accepted one swaps the gains while the law keeps its state
+(filters, integrals, NN weights).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from heli_core.config import ConfigError
+from heli_core.design import Design, design
+from heli_core.scenario import LoadedScenario
+from heli_core.simulate import Controller, ControllerKind, rng_streams
+from heli_sil.graph import (
+    JOINT_NAMES,
+    JOINT_STATES,
+    MOTOR_NAMES,
+    NN_VOLTAGES,
+    REFERENCE,
+    REFERENCE_JOINTS,
+    VOLTAGES,
+)
+from heli_sil.ros_common import graph_qos, joint_state, stamp_ns
+from heli_sil.ros_params import ScenarioParameters
+
+GAIN_PARAMETER = "lqr.gain"
+
+
+def reorder(names: list[str], values: Any, wanted: tuple[str, ...]) -> np.ndarray | None:
+    """Values in the order of ``wanted`` (matched by name), or None if a name is missing."""
+    if len(names) != len(values):
+        return None
+    index = {n: i for i, n in enumerate(names)}
+    if any(w not in index for w in wanted):
+        return None
+    return np.array([values[index[w]] for w in wanted], dtype=float)
+
+
+class ControllerNode(Node):
+    """A controller of ``kind`` wired to the graph."""
+
+    def __init__(self, kind: ControllerKind) -> None:
+        super().__init__(f"{kind.value}_controller")
+        self.kind = kind
+        law = "pid." if kind is ControllerKind.PID else "nnpd."
+        self._params = ScenarioParameters(
+            self, ("lqr.", law, "sample_time_s", "saturation_volts", "parameter_set", "seed"),
+            on_change=self._redesign, validate=self._try_design,
+            read_only=("sample_time_s", "parameter_set", "seed", "nnpd.n_hidden",
+                       "nnpd.initial_input_weight_scale"))
+        self._design: Design = self._candidate
+        self._setting_gain = False
+        self.declare_parameter(GAIN_PARAMETER, self._gain_list(), ParameterDescriptor(
+            description="LQR gain K (2x8, row-major: V_front then V_rear; columns theta, phi, "
+                        "psi, dtheta, dphi, dpsi, int_theta, int_psi), derived from lqr.* "
+                        "[unit: V per state unit]"))
+        self.add_on_set_parameters_callback(self._guard_gain)
+        self._controller: Controller | None = None
+        self._pending: tuple[int, np.ndarray] | None = None
+        self._references: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.answered = 0
+        self._pub = self.create_publisher(JointState, VOLTAGES, graph_qos())
+        self._nn_pub = (self.create_publisher(JointState, NN_VOLTAGES, graph_qos())
+                        if kind is ControllerKind.NNPD else None)
+        self.create_subscription(JointState, JOINT_STATES, self._on_state, graph_qos())
+        self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, graph_qos())
+        k = self._design.lqr.k
+        self.get_logger().info(f"{kind.value} controller ready; LQR gain rows "
+                               f"{np.round(k, 4).tolist()}")
+
+    def _gain_list(self) -> list[float]:
+        return [float(v) for v in self._design.lqr.k.reshape(-1)]
+
+    def _guard_gain(self, params: list[Parameter]) -> SetParametersResult:
+        if any(p.name == GAIN_PARAMETER for p in params) and not self._setting_gain:
+            return SetParametersResult(
+                successful=False, reason=f"{GAIN_PARAMETER} is derived from lqr.q_weights, "
+                "lqr.q_state_order and lqr.r_weights; set those instead")
+        return SetParametersResult(successful=True)
+
+    def _try_design(self, loaded: LoadedScenario) -> None:
+        """Validation of a candidate scenario: it must give a valid design."""
+        try:
+            self._candidate = design(loaded)
+        except (np.linalg.LinAlgError, ValueError) as err:
+            if isinstance(err, ConfigError):
+                raise
+            raise ConfigError(f"the LQR design fails for these weights: {err}") from err
+
+    def _redesign(self, loaded: LoadedScenario) -> None:
+        self._design = self._candidate
+        if self._controller is not None:
+            self._controller.design = self._design
+        self._setting_gain = True
+        try:
+            self.set_parameters([Parameter(GAIN_PARAMETER, value=self._gain_list())])
+        finally:
+            self._setting_gain = False
+        self.get_logger().info("parameters changed: gains redesigned")
+
+    @property
+    def loaded(self) -> LoadedScenario:
+        """The scenario as the parameters currently say."""
+        return self._params.loaded
+
+    def _on_state(self, msg: JointState) -> None:
+        angles = reorder(list(msg.name), list(msg.position), JOINT_NAMES)
+        if angles is None:
+            self.get_logger().warn(f"ignoring joint state with names {list(msg.name)}",
+                                   throttle_duration_sec=5.0)
+            return
+        if self._controller is None:
+            s = self.loaded.scenario
+            _, controller_rng = rng_streams(s.seed)
+            self._controller = Controller(self.kind, self._design, s.sample_time_s, angles,
+                                          controller_rng, s.nnpd.initial_input_weight_scale)
+        self._pending = (stamp_ns(msg.header.stamp), angles)
+        self._try_answer()
+
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        if not msg.points:
+            return
+        p = msg.points[0]
+        names = list(msg.joint_names)
+        parts = [reorder(names, list(v), REFERENCE_JOINTS)
+                 for v in (p.positions, p.velocities, p.accelerations)]
+        if any(part is None for part in parts):
+            self.get_logger().warn(f"ignoring reference with joints {names}",
+                                   throttle_duration_sec=5.0)
+            return
+        pos, vel, acc = (np.asarray(part) for part in parts)
+        self._references[stamp_ns(msg.header.stamp)] = (pos, vel, acc)
+        self._try_answer()
+
+    def _try_answer(self) -> None:
+        if self._pending is None or self._controller is None:
+            return
+        stamp, angles = self._pending
+        ref = self._references.get(stamp)
+        if ref is None:
+            return
+        self._pending = None
+        for old in [s for s in self._references if s <= stamp]:
+            del self._references[old]
+        volts = self._controller.step(angles, *ref)
+        self._pub.publish(joint_state(stamp, MOTOR_NAMES, effort=volts))
+        if self._nn_pub is not None:
+            half = 0.5 * self._controller.nn_volts
+            self._nn_pub.publish(joint_state(stamp, MOTOR_NAMES, effort=np.array([half, half])))
+        self.answered += 1

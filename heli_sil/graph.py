@@ -1,0 +1,89 @@
+"""The graph's interface: topics, message types, QoS, joint names and stamps (no rclpy).
+
+This is the contract any controller node must meet (docs/graph.md):
+
+| topic | type | who publishes | content |
+|---|---|---|---|
+| /clock | rosgraph_msgs/Clock | plant | simulated time t_k |
+| /joint_states | sensor_msgs/JointState | plant | position [pitch, roll, yaw] rad at t_k |
+| /reference | trajectory_msgs/JointTrajectory | reference | one point for [pitch, yaw] |
+| /voltages | sensor_msgs/JointState | controller | effort [front, rear] V, stamp of the state |
+| /nnpd/nn_voltages | sensor_msgs/JointState | NNPD | NN's part of each motor's command |
+
+All topics are reliable, volatile, keep-last: a reliable publisher serves reliable and
+best-effort subscribers alike, and in lockstep one message is in flight per topic, so a depth
+of 10 loses nothing; the recorder asks for a deeper queue.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+CLOCK = "/clock"
+JOINT_STATES = "/joint_states"
+REFERENCE = "/reference"
+VOLTAGES = "/voltages"
+NN_VOLTAGES = "/nnpd/nn_voltages"
+
+TOPIC_TYPES = {
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    REFERENCE: "trajectory_msgs/msg/JointTrajectory",
+    VOLTAGES: "sensor_msgs/msg/JointState",
+    NN_VOLTAGES: "sensor_msgs/msg/JointState",
+}
+
+JOINT_NAMES = ("pitch", "roll", "yaw")  # = q order [theta, phi, psi]
+REFERENCE_JOINTS = ("pitch", "yaw")
+MOTOR_NAMES = ("front_motor", "rear_motor")
+
+QOS_DEPTH = 10
+RECORDER_QOS_DEPTH = 1000
+
+
+@dataclass(frozen=True)
+class SampleClock:
+    """Sample index <-> stamp: t_k = k T exactly as the in-process runner computes it."""
+
+    sample_time_s: float
+
+    @property
+    def sample_ns(self) -> int:
+        """T in nanoseconds."""
+        return int(round(self.sample_time_s * 1e9))
+
+    def stamp_ns(self, k: int) -> int:
+        """Stamp of sample k."""
+        return k * self.sample_ns
+
+    def index(self, stamp_ns: int) -> int:
+        """Sample index of a stamp (nearest)."""
+        return int(round(stamp_ns / self.sample_ns))
+
+    def time_s(self, k: int) -> float:
+        """t_k as a float, bit-identical to numpy.arange(n) * T."""
+        return float(k * self.sample_time_s)
+
+
+def split_ns(stamp_ns: int) -> tuple[int, int]:
+    """(sec, nanosec) of builtin_interfaces/Time."""
+    return stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000
+
+
+def parse_command(names: list[str], effort: list[float]
+                  ) -> tuple[tuple[float, float] | None, str]:
+    """[V_front, V_rear] from a /voltages message, or (None, reason) to reject it.
+
+    Reasons: ``names`` (not exactly front_motor and rear_motor), ``length`` (effort not one
+    value per name), ``non_finite`` (NaN or inf). Names may come in either order.
+    """
+    if sorted(names) != sorted(MOTOR_NAMES) or len(names) != len(MOTOR_NAMES):
+        return None, "names"
+    if len(effort) != len(names):
+        return None, "length"
+    values = dict(zip(names, effort, strict=True))
+    front, rear = float(values[MOTOR_NAMES[0]]), float(values[MOTOR_NAMES[1]])
+    if not (math.isfinite(front) and math.isfinite(rear)):
+        return None, "non_finite"
+    return (front, rear), ""

@@ -1,0 +1,261 @@
+"""Starts and supervises the graph's nodes as processes (ROS launch is not on PyPI).
+
+Each run gets a ROS domain of its own (a free one is claimed with a lock file unless given)
+and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. Node output is echoed prefixed with the
+node's name. Nodes are stopped as launch does: SIGINT, then SIGTERM, then SIGKILL, each after
+a timeout; the recorder last, so it drains what the others published.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fcntl
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+import yaml
+
+from heli_core.config import flatten
+from heli_core.scenario import LoadedScenario
+
+DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "heli-sil-domains"
+DOMAIN_RANGE = range(1, 101)
+
+
+class DomainLease:
+    """Exclusive use of one ROS_DOMAIN_ID on this machine (an flock held while running)."""
+
+    def __init__(self, domain_id: int | None = None) -> None:
+        DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+        candidates = [domain_id] if domain_id is not None else list(DOMAIN_RANGE)
+        for d in candidates:
+            fh = (DOMAIN_LOCK_DIR / f"{d}.lock").open("w")
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                fh.close()
+                continue
+            self.domain_id, self._fh = d, fh
+            return
+        if domain_id is not None:
+            raise RuntimeError(f"ROS domain {domain_id} is in use by another heli-sil run")
+        raise RuntimeError("no free ROS domain in 1..100")
+
+    def release(self) -> None:
+        """Give the domain back."""
+        self._fh.close()
+
+
+@dataclass
+class NodeProcess:
+    """One supervised process."""
+
+    name: str
+    argv: list[str]
+    process: subprocess.Popen[str] | None = None
+    tail: deque[str] = field(default_factory=lambda: deque(maxlen=20))
+    reader: threading.Thread | None = None
+    stopped_by_us: bool = False
+
+    def describe_exit(self) -> str:
+        """'exit 0', 'exit 2' or 'killed by SIGKILL'."""
+        assert self.process is not None
+        code = self.process.returncode
+        if code is None:
+            return "running"
+        if code < 0:
+            return f"killed by {signal.Signals(-code).name}"
+        return f"exit {code}"
+
+
+def _pump(stream: IO[str], node: NodeProcess, out: IO[str], lock: threading.Lock) -> None:
+    for line in stream:
+        line = line.rstrip("\n")
+        node.tail.append(line)
+        with lock:
+            print(f"[{node.name}] {line}", file=out, flush=True)
+
+
+class Graph:
+    """The processes of one run."""
+
+    def __init__(self, nodes: list[NodeProcess], env: dict[str, str], out: IO[str]) -> None:
+        self.nodes = nodes
+        self.env = env
+        self.out = out
+        self._lock = threading.Lock()
+
+    def say(self, text: str) -> None:
+        """Print an orchestrator line."""
+        with self._lock:
+            print(f"[heli-sil] {text}", file=self.out, flush=True)
+
+    def start(self) -> None:
+        """Start every node (own session: the terminal's Ctrl-C reaches only us)."""
+        for node in self.nodes:
+            node.process = subprocess.Popen(
+                node.argv, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL, text=True, bufsize=1, start_new_session=True)
+            assert node.process.stdout is not None
+            node.reader = threading.Thread(target=_pump, args=(node.process.stdout, node,
+                                                               self.out, self._lock), daemon=True)
+            node.reader.start()
+
+    def find(self, name: str) -> NodeProcess:
+        """The node called ``name``."""
+        return next(n for n in self.nodes if n.name == name)
+
+    def stop(self, node: NodeProcess, sigint_timeout_s: float = 5.0,
+             sigterm_timeout_s: float = 3.0) -> None:
+        """SIGINT, wait, SIGTERM, wait, SIGKILL (as launch does)."""
+        p = node.process
+        if p is None or p.poll() is not None:
+            return
+        node.stopped_by_us = True
+        for sig, timeout in ((signal.SIGINT, sigint_timeout_s),
+                             (signal.SIGTERM, sigterm_timeout_s), (signal.SIGKILL, 5.0)):
+            try:
+                p.send_signal(sig)
+            except ProcessLookupError:
+                return
+            try:
+                p.wait(timeout=timeout)
+                return
+            except subprocess.TimeoutExpired:
+                if sig is not signal.SIGKILL:
+                    self.say(f"{node.name} did not stop after {sig.name} within {timeout} s")
+
+    def stop_all(self, order: list[str]) -> None:
+        """Stop nodes in ``order`` (names), then any left."""
+        for name in order:
+            self.stop(self.find(name))
+        for node in self.nodes:
+            self.stop(node)
+        for node in self.nodes:
+            if node.reader is not None:
+                node.reader.join(timeout=2.0)
+
+    def report(self) -> bool:
+        """Print each node's exit status; True if all ended well (0, or stopped by us)."""
+        ok = True
+        for node in self.nodes:
+            status = node.describe_exit()
+            assert node.process is not None
+            code = node.process.returncode
+            good = code == 0 or (node.stopped_by_us and code in (-signal.SIGINT, 130))
+            ok = ok and good
+            self.say(f"{node.name}: {status}{'' if good else '  <-- failed'}")
+        return ok
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    """What ``heli-sil run`` asks for."""
+
+    controller: str
+    mode: str
+    seed: int
+    scenario_file: Path
+    bag_dir: Path
+    duration_s: float | None
+    domain_id: int | None
+    run_info: str
+    controller_cmd: list[str] | None = None
+    failure_grace_s: float = 1.0
+
+
+def write_params_file(path: Path, values: dict[str, object]) -> None:
+    """A --params-file that applies ``values`` to every node."""
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": values}}, sort_keys=True))
+
+
+def run_graph(req: RunRequest, out: IO[str] = sys.stdout) -> int:
+    """Run the graph to the end of the scenario; 0 when every node ended well."""
+    lease = DomainLease(req.domain_id)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    env.pop("ROS_STATIC_PEERS", None)
+    bindir = Path(sys.executable).parent
+    with tempfile.TemporaryDirectory(prefix="heli-sil-") as tmp:
+        params = Path(tmp) / "params.yaml"
+        topics = ["/clock", "/joint_states", "/reference", "/voltages"]
+        if req.controller == "nnpd":
+            topics.append("/nnpd/nn_voltages")
+        # One file for all nodes; each declares what it uses (undeclared values are ignored).
+        values: dict[str, object] = {
+            "scenario_file": str(req.scenario_file), "seed": req.seed, "mode": req.mode,
+            "bag_dir": str(req.bag_dir), "topics": topics, "run_info": req.run_info,
+            "wait_for": ["pub:/voltages:1", "sub:/voltages:2", "sub:/joint_states:2",
+                         "sub:/clock:2", "pub:/reference:1", "sub:/reference:2"]}
+        if req.duration_s is not None:
+            values["duration_s"] = req.duration_s
+        write_params_file(params, values)
+        ros_args = ["--ros-args", "--params-file", str(params)]
+        controller_name = f"{req.controller}_controller"
+        controller_argv = (req.controller_cmd if req.controller_cmd is not None
+                           else [str(bindir / f"{req.controller}_controller_node"), *ros_args])
+        nodes = [
+            NodeProcess("recorder", [str(bindir / "heli_recorder"), *ros_args]),
+            NodeProcess("reference", [str(bindir / "reference_node"), *ros_args]),
+            NodeProcess(controller_name, controller_argv),
+            NodeProcess("heli_plant", [str(bindir / "heli_plant_node"), *ros_args]),
+        ]
+        graph = Graph(nodes, env, out)
+        graph.say(f"domain {lease.domain_id}; bag {req.bag_dir}; controller {req.controller}; "
+                  f"mode {req.mode}; seed {req.seed}")
+        interrupted = {"flag": False}
+        previous = signal.signal(signal.SIGINT, lambda s, f: interrupted.update(flag=True))
+        failed: NodeProcess | None = None
+        try:
+            graph.start()
+            plant = graph.find("heli_plant")
+            assert plant.process is not None
+            while not interrupted["flag"]:
+                if plant.process.poll() is not None:
+                    break
+                dead = [n for n in nodes if n is not plant and n.process is not None
+                        and n.process.poll() is not None]
+                if dead:
+                    failed = dead[0]
+                    break
+                time.sleep(0.05)
+            if failed is not None:
+                graph.say(f"{failed.name} died ({failed.describe_exit()}); last output:")
+                for line in list(failed.tail)[-5:]:
+                    graph.say(f"  {line}")
+                graph.say(f"stopping the rest in {req.failure_grace_s} s")
+                time.sleep(req.failure_grace_s)  # let the plant's safety reaction be recorded
+            elif interrupted["flag"]:
+                graph.say("interrupted: stopping the graph")
+            graph.stop_all(["heli_plant", controller_name, "reference", "recorder"])
+        finally:
+            signal.signal(signal.SIGINT, previous)
+            for n in nodes:
+                if n.process is not None and n.process.poll() is None:
+                    n.process.kill()
+            lease.release()
+        ok = graph.report()
+        if interrupted["flag"]:
+            return 130
+        if failed is not None or not ok:
+            return 1
+        return 0
+
+
+def run_info(loaded: LoadedScenario, seed: int, **extra: object) -> str:
+    """What a bag stores about its run (JSON): version, seed, scenario values, parameters."""
+    from heli_sil import __version__
+    info = {"heli_sil_version": __version__, "seed": seed, "scenario_file": str(loaded.path),
+            "scenario": flatten(loaded.scenario), "parameter_set": loaded.parameters.name,
+            "parameters": dataclasses.asdict(loaded.parameters.params), **extra}
+    return json.dumps(info, sort_keys=True)

@@ -1,0 +1,120 @@
+"""The recorder node: the graph's topics into a rosbag2-layout MCAP bag (heli_sil.bag).
+
+Raw subscriptions hand over the exact CDR bytes, which are written unchanged. ``log_time`` is
+the message's own stamp (header stamp, or the clock value on /clock): simulated time, and the
+same for the same seed, so a bag is reproducible; rosbag2 would write the receive time.
+On SIGINT it keeps spinning until no message has arrived for ``drain_s``, then finishes the
+file, so every state and command published before the stop is in the bag.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
+
+from heli_sil.bag import BagWriter, qos_profile_dict
+from heli_sil.graph import RECORDER_QOS_DEPTH, TOPIC_TYPES
+from heli_sil.ros_common import graph_qos, stamp_ns
+
+
+def message_class(type_name: str) -> Any:
+    """The Python class of ``pkg/msg/Type``."""
+    pkg, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+class RecorderNode(Node):
+    """Subscribes to ``topics`` and writes them to ``bag_dir``."""
+
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        bag_dir = self.declare_parameter("bag_dir", "", ParameterDescriptor(
+            description="bag directory to create (must not exist)", read_only=True)).value
+        topics = self.declare_parameter("topics", sorted(TOPIC_TYPES), ParameterDescriptor(
+            description="topics to record (types from the graph contract)",
+            read_only=True)).value
+        run_info = self.declare_parameter("run_info", "{}", ParameterDescriptor(
+            description="JSON stored in the bag: seed, scenario, parameters, version",
+            read_only=True)).value
+        self.drain_s = float(self.declare_parameter("drain_s", 0.5, ParameterDescriptor(
+            description="after SIGINT, stop when no message came for this long [unit: s]",
+            read_only=True)).value)
+        if not bag_dir:
+            raise ValueError("parameter bag_dir is required")
+        unknown = [t for t in topics if t not in TOPIC_TYPES]
+        if unknown:
+            raise ValueError(f"no known type for topic(s) {unknown}")
+        json.loads(run_info)  # reject invalid JSON at start-up
+        self.writer = BagWriter(Path(bag_dir), custom_data={"heli_sil_run_info": run_info})
+        self.last_message_wall = time.monotonic()
+        self._classes = {t: message_class(TOPIC_TYPES[t]) for t in topics}
+        for topic in topics:
+            self.create_subscription(self._classes[topic], topic,
+                                     lambda data, topic=topic: self._on_message(topic, data),
+                                     graph_qos(RECORDER_QOS_DEPTH), raw=True)
+        self.get_logger().info(f"recording {len(topics)} topics to {bag_dir}")
+
+    def _offered_qos(self, topic: str) -> list[dict[str, Any]]:
+        profiles = []
+        for info in self.get_publishers_info_by_topic(topic):
+            q = info.qos_profile
+            profiles.append(qos_profile_dict(
+                reliable=q.reliability == ReliabilityPolicy.RELIABLE,
+                transient_local=q.durability == DurabilityPolicy.TRANSIENT_LOCAL,
+                depth=int(q.depth)))
+        return profiles or [qos_profile_dict()]
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        self.last_message_wall = time.monotonic()
+        msg = deserialize_message(data, self._classes[topic])
+        if hasattr(msg, "header"):
+            t = stamp_ns(msg.header.stamp)
+        elif hasattr(msg, "clock"):
+            t = stamp_ns(msg.clock)
+        else:
+            t = self.get_clock().now().nanoseconds
+        self.writer.add_topic(topic, TOPIC_TYPES[topic], self._offered_qos(topic))
+        self.writer.write(topic, bytes(data), t)
+
+
+def main() -> int:
+    """Console script ``heli_recorder``: records until SIGINT/SIGTERM, then drains and closes."""
+    rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = {"requested": False}
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop["requested"] = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        node = RecorderNode()
+    except Exception as err:  # a bad parameter: report it and fail
+        print(f"error: {err}", file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        while not stop["requested"]:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        while time.monotonic() - node.last_message_wall < node.drain_s:
+            rclpy.spin_once(node, timeout_sec=0.05)
+    finally:
+        node.writer.close()
+        counts = node.writer.message_counts()
+        node.get_logger().info(f"bag closed: {sum(counts.values())} messages {counts}")
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,61 @@
+"""ReferenceNode: on /clock t_k, publish the reference for t_k and t_{k+1} (one sample ahead).
+
+Publishing one sample ahead keeps the reference off the lockstep critical path: when the
+state for t_{k+1} reaches a controller, its reference is already there. Each sample's
+reference is published exactly once, stamped with its simulated time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from heli_core.scenario import LoadedScenario
+from heli_sil.graph import CLOCK, REFERENCE, REFERENCE_JOINTS, SampleClock
+from heli_sil.ros_common import graph_qos, run_node, stamp_ns, to_time
+from heli_sil.ros_params import ScenarioParameters
+
+
+class ReferenceNode(Node):
+    """Wires the scenario's CircleReference to /clock and /reference."""
+
+    def __init__(self) -> None:
+        super().__init__("reference")
+        self._params = ScenarioParameters(
+            self, ("reference.", "initial_posture_deg", "sample_time_s"), on_change=self._apply,
+            read_only=("sample_time_s",))
+        self._apply(self._params.loaded)
+        self._next_index = 0
+        self._pub = self.create_publisher(JointTrajectory, REFERENCE, graph_qos())
+        self.create_subscription(Clock, CLOCK, self._on_clock, graph_qos())
+
+    def _apply(self, loaded: LoadedScenario) -> None:
+        self._reference = loaded.reference()
+        self._clock = SampleClock(loaded.scenario.sample_time_s)
+
+    def _on_clock(self, msg: Clock) -> None:
+        k = self._clock.index(stamp_ns(msg.clock))
+        for j in range(max(k, self._next_index), k + 2):
+            self._publish(j)
+        self._next_index = max(self._next_index, k + 2)
+
+    def _publish(self, k: int) -> None:
+        pos, vel, acc = self._reference.sample(self._clock.time_s(k))
+        msg = JointTrajectory()
+        msg.header.stamp = to_time(self._clock.stamp_ns(k))
+        msg.joint_names = list(REFERENCE_JOINTS)
+        point = JointTrajectoryPoint()
+        point.positions = [float(v) for v in np.asarray(pos)]
+        point.velocities = [float(v) for v in np.asarray(vel)]
+        point.accelerations = [float(v) for v in np.asarray(acc)]
+        point.time_from_start = Duration(sec=0, nanosec=0)
+        msg.points = [point]
+        self._pub.publish(msg)
+
+
+def main() -> int:
+    """Console script ``reference_node``."""
+    return run_node(ReferenceNode)
