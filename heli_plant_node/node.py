@@ -28,7 +28,14 @@ from heli_core.config import ConfigError
 from heli_core.plant import Plant
 from heli_core.simulate import rng_streams
 from heli_sil.graph import CLOCK, JOINT_NAMES, JOINT_STATES, VOLTAGES, SampleClock, parse_command
-from heli_sil.ros_common import graph_qos, joint_state, run_node, stamp_ns, to_time
+from heli_sil.ros_common import (
+    declare_min_subscribers,
+    graph_qos,
+    joint_state,
+    run_node,
+    stamp_ns,
+    to_time,
+)
 from heli_sil.ros_params import ScenarioParameters
 
 PLANT_PREFIXES = ("parameter_set", "sample_time_s", "substeps", "duration_s", "saturation_volts",
@@ -65,11 +72,7 @@ class PlantNode(Node):
             "state before the sample counts as missing [unit: s]"))
         self.startup_timeout_s = float(self._declare(
             "startup_timeout_s", 30.0, "bound on waiting for the graph [unit: s]"))
-        self.wait_for = list(self._declare(
-            "wait_for", ["pub:/voltages:1", "sub:/joint_states:1"],
-            "endpoints to wait for before starting, each 'pub|sub:<topic>:<count>'"))
-        self.settle_s = float(self._declare(
-            "settle_s", 0.3, "wait after the graph is complete, for pairwise discovery [unit: s]"))
+        self.min_subscribers = declare_min_subscribers(self)
         for name, value in (("command_timeout_s", self.command_timeout_s),
                             ("lockstep_wait_s", self.lockstep_wait_s),
                             ("startup_timeout_s", self.startup_timeout_s)):
@@ -77,7 +80,7 @@ class PlantNode(Node):
                 raise ConfigError(f"{name} must be a finite number > 0, got {value}")
         loaded = self._params.loaded
         s = loaded.scenario
-        self.clock = SampleClock(s.sample_time_s)
+        self.samples = SampleClock(s.sample_time_s)
         self.n_samples = s.n_samples
         plant_rng, _ = rng_streams(s.seed)
         self.plant = Plant(loaded.plant_config(), np.deg2rad(s.initial_posture_deg), plant_rng)
@@ -88,7 +91,8 @@ class PlantNode(Node):
         self._deadline_passed = -1  # realtime: last sample whose command deadline has passed
         self._clock_pub = self.create_publisher(Clock, CLOCK, graph_qos())
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, graph_qos())
-        self.create_subscription(JointState, VOLTAGES, self._on_command, graph_qos())
+        self._command_sub = self.create_subscription(JointState, VOLTAGES, self._on_command,
+                                                     graph_qos())
 
     def _declare(self, name: str, default: object, text: str) -> object:
         return self.declare_parameter(name, default, ParameterDescriptor(
@@ -106,7 +110,7 @@ class PlantNode(Node):
             self._warn_once(f"reject-{reason}", f"rejected a command ({reason}): names "
                             f"{list(msg.name)}, effort {list(msg.effort)}; not applied")
             return
-        k = self.clock.index(stamp_ns(msg.header.stamp))
+        k = self.samples.index(stamp_ns(msg.header.stamp))
         if k <= self._deadline_passed:
             self.counters.late += 1  # realtime: arrived after the sample it answers was stepped
         self._commands[k] = volts
@@ -114,35 +118,34 @@ class PlantNode(Node):
             self._latest = (k, volts, time.monotonic())
 
     def _publish_state(self, k: int) -> None:
-        stamp = to_time(self.clock.stamp_ns(k))
+        stamp = to_time(self.samples.stamp_ns(k))
         self._clock_pub.publish(Clock(clock=stamp))
-        msg = joint_state(self.clock.stamp_ns(k), JOINT_NAMES, position=self.plant.angles_rad)
+        msg = joint_state(self.samples.stamp_ns(k), JOINT_NAMES, position=self.plant.angles_rad)
         self._state_pub.publish(msg)
         self.counters.states += 1
 
     def wait_for_graph(self, executor: SingleThreadedExecutor) -> None:
-        """Block until the endpoints in ``wait_for`` exist (bounded by startup_timeout_s)."""
-        wanted = []
-        for entry in self.wait_for:
-            kind, _, rest = entry.partition(":")
-            topic, _, count = rest.rpartition(":")
-            if kind not in ("pub", "sub") or not topic or not count.isdigit():
-                raise ConfigError(f"wait_for entry {entry!r} is not 'pub|sub:<topic>:<count>'")
-            wanted.append((kind, topic, int(count)))
+        """Block until the plant's own endpoints are matched (bounded by startup_timeout_s).
+
+        /joint_states and /clock need ``min_subscribers`` matched subscriptions each and
+        /voltages a matched publisher; the other nodes hold their own first messages until
+        their subscribers are matched (MatchedPublisher), so no sample is lost at the start.
+        """
         deadline = time.monotonic() + self.startup_timeout_s
         while True:
-            missing = [(k, t, c) for k, t, c in wanted
-                       if (self.count_publishers(t) if k == "pub" else self.count_subscribers(t))
-                       < c]
+            missing = {name: (have, want) for name, have, want in (
+                ("/joint_states subscribers", self._state_pub.get_subscription_count(),
+                 self.min_subscribers),
+                ("/clock subscribers", self._clock_pub.get_subscription_count(),
+                 self.min_subscribers),
+                ("/voltages publishers", self._command_sub.get_publisher_count(), 1))
+                if have < want}
             if not missing:
                 break
             if time.monotonic() > deadline:
-                raise ConfigError("graph not ready after "
-                                  f"{self.startup_timeout_s} s; still missing: {missing}")
-            executor.spin_once(timeout_sec=0.05)
-        settle_end = time.monotonic() + self.settle_s
-        while time.monotonic() < settle_end:
-            executor.spin_once(timeout_sec=0.05)
+                raise ConfigError(f"graph not ready after {self.startup_timeout_s} s; "
+                                  f"matched (have, want): {missing}")
+            executor.spin_once(timeout_sec=0.02)
         self.get_logger().info(f"graph ready; running {self.n_samples} samples in {self.mode}")
 
     def _command_for(self, k: int, last: tuple[int, tuple[float, float]] | None,
@@ -151,12 +154,12 @@ class PlantNode(Node):
         if last is None or age_s > self.command_timeout_s:
             self.counters.timeout_samples += 1
             self._warn_once("timeout", f"command timeout: no valid command for "
-                            f"{age_s:.3f} s at t = {self.clock.time_s(k):.2f} s; applying 0 V")
+                            f"{age_s:.3f} s at t = {self.samples.time_s(k):.2f} s; applying 0 V")
             self._warned.discard("resumed")
             return np.zeros(2)
         if "timeout" in self._warned:
             self._warned.discard("timeout")
-            self._warn_once("resumed", f"commands resumed at t = {self.clock.time_s(k):.2f} s")
+            self._warn_once("resumed", f"commands resumed at t = {self.samples.time_s(k):.2f} s")
         self.counters.commands_applied += 1
         return np.asarray(last[1])
 
@@ -172,13 +175,13 @@ class PlantNode(Node):
             self._run_realtime(executor)
         wall = time.monotonic() - start
         c = self.counters
-        sim = self.n_samples * self.clock.sample_time_s
+        sim = self.n_samples * self.samples.sample_time_s
         text = (f"done: {c.states} states, {c.commands_applied} commands applied, "
                 f"{c.missing} missing, {c.late} late, {c.timeout_samples} samples at 0 V "
                 f"(timeout), rejected {dict(c.rejected) or 0}; {sim:.2f} s simulated in "
                 f"{wall:.2f} s wall ({sim / wall:.1f}x real time)")
         if c.periods_s:
-            jitter_ms = np.abs(np.asarray(c.periods_s) - self.clock.sample_time_s) * 1e3
+            jitter_ms = np.abs(np.asarray(c.periods_s) - self.samples.sample_time_s) * 1e3
             text += (f"; loop period jitter p50 {np.percentile(jitter_ms, 50):.3f} ms, "
                      f"p99 {np.percentile(jitter_ms, 99):.3f} ms, max {jitter_ms.max():.3f} ms")
         self.get_logger().info(text)
@@ -201,11 +204,11 @@ class PlantNode(Node):
                 self.counters.missing += 1
             else:
                 last = (k, volts)
-            age = (k - last[0]) * self.clock.sample_time_s if last is not None else np.inf
+            age = (k - last[0]) * self.samples.sample_time_s if last is not None else np.inf
             self.plant.step(self._command_for(k, last, age))
 
     def _run_realtime(self, executor: SingleThreadedExecutor) -> None:
-        period = self.clock.sample_time_s
+        period = self.samples.sample_time_s
         t0 = time.monotonic()
         previous_publish = None
         for k in range(self.n_samples):

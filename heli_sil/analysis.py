@@ -11,7 +11,14 @@ from numpy.typing import NDArray
 
 from heli_core.metrics import mean_absolute_error_deg
 from heli_sil.bag import BagError
-from heli_sil.graph import JOINT_NAMES, JOINT_STATES, REFERENCE, REFERENCE_JOINTS, VOLTAGES
+from heli_sil.graph import (
+    JOINT_NAMES,
+    JOINT_STATES,
+    REFERENCE,
+    REFERENCE_JOINTS,
+    VOLTAGES,
+    parse_command,
+)
 
 Array = NDArray[np.float64]
 
@@ -62,7 +69,10 @@ def read_trajectory(bag: Path) -> BagTrajectory:
             refs[_ns(msg.header.stamp)] = np.array([msg.points[0].positions[index[n]]
                                                     for n in REFERENCE_JOINTS])
         elif topic == VOLTAGES:
-            cmds[_ns(msg.header.stamp)] = np.array(list(msg.effort)[:2], dtype=float)
+            volts, _ = parse_command(list(msg.name), list(msg.effort))
+            stamp = _ns(msg.header.stamp)
+            if volts is not None and stamp not in cmds:  # what the plant would have applied
+                cmds[stamp] = np.array(volts)
     stamps = sorted(s for s in states if s in refs)
     if not stamps:
         raise BagError(f"{bag}: no {JOINT_STATES} sample has a {REFERENCE} of the same stamp")

@@ -140,6 +140,7 @@ def default_bag_dir(controller: str, seed: int) -> Path:
 def cmd_run(args: argparse.Namespace) -> int:
     """Run the scenario through the ROS 2 graph and print the MAE computed from the bag."""
     from heli_sil.analysis import read_trajectory
+    from heli_sil.bag import BagError
     from heli_sil.orchestrator import RunRequest, run_graph, run_info
 
     loaded = _load(args)  # reject a bad scenario before starting any process
@@ -155,7 +156,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not (bag / "metadata.yaml").exists():
         print(f"heli-sil: no complete bag at {bag}", file=sys.stderr)
         return code or 1
-    traj = read_trajectory(bag)
+    try:
+        traj = read_trajectory(bag)
+    except BagError as err:
+        print(f"heli-sil: error: {err}", file=sys.stderr)
+        return code or 1
     print(f"bag {bag}: {len(traj.stamp_ns)} samples")
     print(mae_line(*traj.mae_deg()))
     return code

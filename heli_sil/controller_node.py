@@ -31,7 +31,13 @@ from heli_sil.graph import (
     REFERENCE_JOINTS,
     VOLTAGES,
 )
-from heli_sil.ros_common import graph_qos, joint_state, stamp_ns
+from heli_sil.ros_common import (
+    MatchedPublisher,
+    declare_min_subscribers,
+    graph_qos,
+    joint_state,
+    stamp_ns,
+)
 from heli_sil.ros_params import ScenarioParameters
 
 GAIN_PARAMETER = "lqr.gain"
@@ -70,8 +76,11 @@ class ControllerNode(Node):
         self._pending: tuple[int, np.ndarray] | None = None
         self._references: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.answered = 0
-        self._pub = self.create_publisher(JointState, VOLTAGES, graph_qos())
-        self._nn_pub = (self.create_publisher(JointState, NN_VOLTAGES, graph_qos())
+        min_subscribers = declare_min_subscribers(self)
+        self._pub = MatchedPublisher(self, JointState, VOLTAGES, min_subscribers)
+        # only the recorder listens to the NN's part
+        self._nn_pub = (MatchedPublisher(self, JointState, NN_VOLTAGES, min(min_subscribers - 1,
+                                                                             1))
                         if kind is ControllerKind.NNPD else None)
         self.create_subscription(JointState, JOINT_STATES, self._on_state, graph_qos())
         self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, graph_qos())

@@ -110,6 +110,7 @@ class Graph:
             node.reader = threading.Thread(target=_pump, args=(node.process.stdout, node,
                                                                self.out, self._lock), daemon=True)
             node.reader.start()
+            self.say(f"started {node.name} (pid {node.process.pid})")
 
     def find(self, name: str) -> NodeProcess:
         """The node called ``name``."""
@@ -195,8 +196,8 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout) -> int:
         values: dict[str, object] = {
             "scenario_file": str(req.scenario_file), "seed": req.seed, "mode": req.mode,
             "bag_dir": str(req.bag_dir), "topics": topics, "run_info": req.run_info,
-            "wait_for": ["pub:/voltages:1", "sub:/voltages:2", "sub:/joint_states:2",
-                         "sub:/clock:2", "pub:/reference:1", "sub:/reference:2"]}
+            # each publisher waits for its consumer and the recorder to be matched
+            "min_subscribers": 2}
         if req.duration_s is not None:
             values["duration_s"] = req.duration_s
         write_params_file(params, values)

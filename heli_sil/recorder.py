@@ -3,8 +3,10 @@
 Raw subscriptions hand over the exact CDR bytes, which are written unchanged. ``log_time`` is
 the message's own stamp (header stamp, or the clock value on /clock): simulated time, and the
 same for the same seed, so a bag is reproducible; rosbag2 would write the receive time.
-On SIGINT it keeps spinning until no message has arrived for ``drain_s``, then finishes the
-file, so every state and command published before the stop is in the bag.
+On SIGINT it keeps spinning until no message has arrived for ``drain_s`` (at most
+``max_drain_s``, so a publisher that never stops cannot keep it open), then finishes the file,
+so every state and command published before the stop is in the bag. On SIGTERM it finishes
+the file at once.
 """
 
 from __future__ import annotations
@@ -52,6 +54,8 @@ class RecorderNode(Node):
         self.drain_s = float(self.declare_parameter("drain_s", 0.5, ParameterDescriptor(
             description="after SIGINT, stop when no message came for this long [unit: s]",
             read_only=True)).value)
+        self.max_drain_s = float(self.declare_parameter("max_drain_s", 3.0, ParameterDescriptor(
+            description="bound on the drain after SIGINT [unit: s]", read_only=True)).value)
         if not bag_dir:
             raise ValueError("parameter bag_dir is required")
         unknown = [t for t in topics if t not in TOPIC_TYPES]
@@ -60,6 +64,7 @@ class RecorderNode(Node):
         json.loads(run_info)  # reject invalid JSON at start-up
         self.writer = BagWriter(Path(bag_dir), custom_data={"heli_sil_run_info": run_info})
         self.last_message_wall = time.monotonic()
+        self._added: set[str] = set()
         self._classes = {t: message_class(TOPIC_TYPES[t]) for t in topics}
         for topic in topics:
             self.create_subscription(self._classes[topic], topic,
@@ -86,17 +91,21 @@ class RecorderNode(Node):
             t = stamp_ns(msg.clock)
         else:
             t = self.get_clock().now().nanoseconds
-        self.writer.add_topic(topic, TOPIC_TYPES[topic], self._offered_qos(topic))
+        if topic not in self._added:
+            self.writer.add_topic(topic, TOPIC_TYPES[topic], self._offered_qos(topic))
+            self._added.add(topic)
         self.writer.write(topic, bytes(data), t)
 
 
 def main() -> int:
     """Console script ``heli_recorder``: records until SIGINT/SIGTERM, then drains and closes."""
     rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = {"requested": False}
+    stop = {"requested": False, "drain": True}
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
         stop["requested"] = True
+        if signum == signal.SIGTERM:
+            stop["drain"] = False
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
@@ -109,7 +118,9 @@ def main() -> int:
     try:
         while not stop["requested"]:
             rclpy.spin_once(node, timeout_sec=0.1)
-        while time.monotonic() - node.last_message_wall < node.drain_s:
+        drain_end = time.monotonic() + node.max_drain_s
+        while (stop["drain"] and time.monotonic() < drain_end
+               and time.monotonic() - node.last_message_wall < node.drain_s):
             rclpy.spin_once(node, timeout_sec=0.05)
     finally:
         node.writer.close()

@@ -9,6 +9,7 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from numpy.typing import NDArray
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -51,10 +52,70 @@ def joint_state(stamp: int, names: Sequence[str], position: Array | None = None,
     return msg
 
 
+class MatchedPublisher:
+    """A publisher that holds messages until ``min_subscribers`` subscriptions are matched.
+
+    With volatile QoS a message published before a subscriber is matched is lost to it; the
+    graph's first samples must reach every node (and the recorder), so they wait here.
+    Messages are kept in order and flushed as soon as the match count is reached.
+    """
+
+    def __init__(self, node: Node, msg_type: type, topic: str, min_subscribers: int) -> None:
+        self.publisher = node.create_publisher(msg_type, topic, graph_qos())
+        self.min_subscribers = min_subscribers
+        self._node = node
+        self._held: list[object] = []
+        self._open = min_subscribers <= 0
+        self._timer = None if self._open else node.create_timer(0.01, self.flush)
+
+    def publish(self, msg: object) -> None:
+        """Publish now if matched, else hold."""
+        if self._open or self.flush():
+            self.publisher.publish(msg)
+        else:
+            self._held.append(msg)
+
+    def flush(self) -> bool:
+        """Send held messages once matched; True when open."""
+        if not self._open and self.publisher.get_subscription_count() >= self.min_subscribers:
+            self._open = True
+            if self._timer is not None:
+                self._node.destroy_timer(self._timer)
+                self._timer = None
+            for msg in self._held:
+                self.publisher.publish(msg)
+            self._held.clear()
+        return self._open
+
+
+def declare_min_subscribers(node: Node) -> int:
+    """The ``min_subscribers`` parameter (matched subscriptions before publishing)."""
+    from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+    value = node.declare_parameter("min_subscribers", 1, ParameterDescriptor(
+        description="hold published messages until this many subscriptions are matched "
+                    "(the orchestrator sets 2: the consumer and the recorder)", read_only=True,
+        integer_range=[IntegerRange(from_value=0, to_value=100, step=1)])).value
+    return int(value)
+
+
+def wait_until_acknowledged(node: Node, timeout_s: float = 2.0) -> None:
+    """Let reliable subscribers (the recorder) acknowledge everything before the node exits.
+
+    A reliable writer that exits loses the samples a slow reader has not yet taken.
+    """
+    from rclpy.duration import Duration
+    for pub in list(node.publishers):
+        try:
+            pub.wait_for_all_acked(Duration(seconds=timeout_s))
+        except Exception:  # the context may already be shut down after SIGINT
+            return
+
+
 def run_node(factory: Callable[[], Node], spin: Callable[[Node], None] | None = None) -> int:
     """Jazzy main(): init, build, spin until Ctrl-C or shutdown, clean up; exit code.
 
-    A ConfigError while building (a rejected parameter) is reported and gives exit code 2.
+    A parameter rejected while building (by rclpy's ranges or the core's checks) is reported
+    and gives exit code 2.
     """
     rclpy.init(args=sys.argv)
     node: Node | None = None
@@ -67,11 +128,12 @@ def run_node(factory: Callable[[], Node], spin: Callable[[Node], None] | None = 
             spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ConfigError as err:
-        print(f"error: {err}", file=sys.stderr, flush=True)
+    except (ConfigError, ParameterException) as err:
+        print(f"error: rejected parameter: {err}", file=sys.stderr, flush=True)
         code = 2
     finally:
         if node is not None:
+            wait_until_acknowledged(node)
             node.destroy_node()
         rclpy.try_shutdown()
     return code

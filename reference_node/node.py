@@ -15,7 +15,14 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from heli_core.scenario import LoadedScenario
 from heli_sil.graph import CLOCK, REFERENCE, REFERENCE_JOINTS, SampleClock
-from heli_sil.ros_common import graph_qos, run_node, stamp_ns, to_time
+from heli_sil.ros_common import (
+    MatchedPublisher,
+    declare_min_subscribers,
+    graph_qos,
+    run_node,
+    stamp_ns,
+    to_time,
+)
 from heli_sil.ros_params import ScenarioParameters
 
 
@@ -29,23 +36,24 @@ class ReferenceNode(Node):
             read_only=("sample_time_s",))
         self._apply(self._params.loaded)
         self._next_index = 0
-        self._pub = self.create_publisher(JointTrajectory, REFERENCE, graph_qos())
+        self._pub = MatchedPublisher(self, JointTrajectory, REFERENCE,
+                                     declare_min_subscribers(self))
         self.create_subscription(Clock, CLOCK, self._on_clock, graph_qos())
 
     def _apply(self, loaded: LoadedScenario) -> None:
         self._reference = loaded.reference()
-        self._clock = SampleClock(loaded.scenario.sample_time_s)
+        self._samples = SampleClock(loaded.scenario.sample_time_s)
 
     def _on_clock(self, msg: Clock) -> None:
-        k = self._clock.index(stamp_ns(msg.clock))
+        k = self._samples.index(stamp_ns(msg.clock))
         for j in range(max(k, self._next_index), k + 2):
             self._publish(j)
         self._next_index = max(self._next_index, k + 2)
 
     def _publish(self, k: int) -> None:
-        pos, vel, acc = self._reference.sample(self._clock.time_s(k))
+        pos, vel, acc = self._reference.sample(self._samples.time_s(k))
         msg = JointTrajectory()
-        msg.header.stamp = to_time(self._clock.stamp_ns(k))
+        msg.header.stamp = to_time(self._samples.stamp_ns(k))
         msg.joint_names = list(REFERENCE_JOINTS)
         point = JointTrajectoryPoint()
         point.positions = [float(v) for v in np.asarray(pos)]

@@ -1,0 +1,261 @@
+"""The ROS 2 graph end to end: real processes on their own ROS domains."""
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heli_core.scenario import load_scenario
+from heli_core.simulate import ControllerKind, simulate
+from heli_sil.analysis import read_trajectory
+from heli_sil.orchestrator import DomainLease
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+BIN = Path(sys.executable).parent
+MAE = re.compile(r"mae_theta_deg=(\S+) mae_psi_deg=(\S+)$")
+
+
+def free_domain():
+    lease = DomainLease()
+    lease.release()
+    return lease.domain_id
+
+
+def heli_sil(*args, timeout=180):
+    return subprocess.run([str(BIN / "heli-sil"), *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def node_env(domain):
+    return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+
+
+@pytest.fixture(scope="module")
+def lockstep_nnpd_run(tmp_path_factory):
+    bag = tmp_path_factory.mktemp("graph") / "nnpd"
+    res = heli_sil("run", "--controller", "nnpd", "--duration", "2", "--seed", "11",
+                   "--bag", str(bag))
+    return res, bag
+
+
+def test_graph_run_all_nodes_exit_0_and_bag_is_complete(lockstep_nnpd_run):
+    res, bag = lockstep_nnpd_run
+    assert res.returncode == 0, res.stdout + res.stderr
+    for name in ("recorder", "reference", "nnpd_controller", "heli_plant"):
+        assert f"[heli-sil] {name}: exit 0" in res.stdout
+    assert MAE.search(res.stdout.strip().splitlines()[-1])
+    from mcap_ros2.reader import read_ros2_messages
+    stamps: dict[str, list[int]] = {}
+    for m in read_ros2_messages(str(bag / f"{bag.name}_0.mcap")):
+        s = m.ros_msg.clock if m.channel.topic == "/clock" else m.ros_msg.header.stamp
+        stamps.setdefault(m.channel.topic, []).append(s.sec * 10**9 + s.nanosec)
+    expected = [k * 10_000_000 for k in range(200)]
+    assert sorted(stamps["/joint_states"]) == expected  # one state per sample
+    assert sorted(stamps["/voltages"]) == expected  # one command per state
+    assert sorted(stamps["/clock"]) == expected
+    assert set(expected) <= set(stamps["/reference"])
+
+
+def test_lockstep_graph_equals_in_process_run(lockstep_nnpd_run):
+    _, bag = lockstep_nnpd_run
+    graph = read_trajectory(bag)
+    local = simulate(load_scenario(), ControllerKind.NNPD, seed=11, duration_s=2.0)
+    np.testing.assert_allclose(graph.angles_rad, local.angles_rad, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(graph.volts, local.volts, rtol=0, atol=1e-9)
+
+
+def test_bag_decodes_with_rosbags_and_stores_the_run(lockstep_nnpd_run):
+    import json
+
+    from rosbags.highlevel import AnyReader
+    _, bag = lockstep_nnpd_run
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        n = sum(1 for c, _, raw in reader.messages() if reader.deserialize(raw, c.msgtype))
+    assert counts["/joint_states"] == 200 and n == sum(counts.values())
+    import yaml
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["version"] == 9 and meta["ros_distro"] == "jazzy"
+    info = json.loads(meta["custom_data"]["heli_sil_run_info"])
+    assert info["seed"] == 11 and info["controller"] == "nnpd"
+    assert info["scenario"]["mass_step.value"] == 0.178 and "heli_sil_version" in info
+
+
+def test_two_graphs_side_by_side_without_crosstalk(tmp_path):
+    runs = [("pid", 21), ("nnpd", 22)]
+    procs = [subprocess.Popen([str(BIN / "heli-sil"), "run", "--controller", c, "--duration",
+                               "1.5", "--seed", str(s), "--bag", str(tmp_path / c)],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for c, s in runs]
+    outs = [p.communicate(timeout=180)[0] for p in procs]
+    domains = [re.search(r"\[heli-sil\] domain (\d+);", o).group(1) for o in outs]
+    assert domains[0] != domains[1]
+    for (controller, seed), proc, out in zip(runs, procs, outs, strict=True):
+        assert proc.returncode == 0, out
+        graph = read_trajectory(tmp_path / controller)
+        assert len(graph.stamp_ns) == 150  # no foreign states
+        local = simulate(load_scenario(), ControllerKind(controller), seed=seed, duration_s=1.5)
+        np.testing.assert_allclose(graph.angles_rad, local.angles_rad, atol=1e-12, err_msg=out)
+
+
+def test_realtime_mode_runs_and_reports_jitter(tmp_path):
+    res = heli_sil("run", "--controller", "pid", "--mode", "realtime", "--duration", "2",
+                   "--bag", str(tmp_path / "rt"))
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert re.search(r"loop period jitter p50 [\d.]+ ms, p99 [\d.]+ ms, max [\d.]+ ms", res.stdout)
+    assert len(read_trajectory(tmp_path / "rt").stamp_ns) == 200
+
+
+def test_killing_the_controller_triggers_the_timeout_and_a_clear_report(tmp_path):
+    proc = subprocess.Popen([str(BIN / "heli-sil"), "run", "--controller", "pid",
+                             "--duration", "60", "--bag", str(tmp_path / "killed")],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    controller_pid = None
+    deadline = time.monotonic() + 60
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        lines.append(line)
+        m = re.search(r"started pid_controller \(pid (\d+)\)", line)
+        if m:
+            controller_pid = int(m.group(1))
+        if "graph ready" in line:
+            break
+        assert time.monotonic() < deadline
+    time.sleep(1.0)
+    os.kill(controller_pid, signal.SIGKILL)
+    rest, _ = proc.communicate(timeout=60)
+    out = "".join(lines) + rest
+    assert proc.returncode == 1, out
+    assert "pid_controller died (killed by SIGKILL)" in out
+    assert "command timeout: no valid command" in out and "applying 0 V" in out
+    assert "pid_controller: killed by SIGKILL  <-- failed" in out
+    traj = read_trajectory(tmp_path / "killed")  # the bag is finished and readable
+    assert 50 < len(traj.stamp_ns) < 6000
+    assert np.isnan(traj.volts[-1]).all()  # the last states got no command
+
+
+class RosClient:
+    """A test-side rclpy node on a given domain."""
+
+    def __init__(self, domain):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node("heli_sil_test", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def wait(self, future, timeout=20.0):
+        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+        assert future.done(), "no answer in time"
+        return future.result()
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.shutdown(context=self.context)
+
+
+def test_bad_parameter_at_start_up_is_rejected_with_its_reason():
+    domain = free_domain()
+    res = subprocess.run([str(BIN / "nnpd_controller_node"), "--ros-args", "-p",
+                          "nnpd.f_gain:=-1.0"], env=node_env(domain), capture_output=True,
+                         text=True, timeout=60)
+    assert res.returncode == 2
+    assert "nnpd.f_gain out of range" in res.stderr
+    res = subprocess.run([str(BIN / "pid_controller_node"), "--ros-args", "-p",
+                          "lqr.r_weights:=[5.0, 0.0]"], env=node_env(domain),
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2
+    assert "R needs 2 weights > 0, got [5.0, 0.0]" in res.stderr
+
+
+def test_live_parameter_sets_are_validated_and_the_gain_follows():
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    domain = free_domain()
+    proc = subprocess.Popen([str(BIN / "pid_controller_node")], env=node_env(domain),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    client = RosClient(domain)
+    try:
+        params = AsyncParameterClient(client.node, "pid_controller")
+        assert params.wait_for_services(timeout_sec=20.0)
+        gain0 = list(client.wait(params.get_parameters(["lqr.gain"])).values[0]
+                     .double_array_value)
+        bad = client.wait(params.set_parameters([Parameter("lqr.r_weights",
+                                                           value=[5.0, -1.0])]))
+        assert not bad.results[0].successful
+        assert "R needs 2 weights > 0" in bad.results[0].reason
+        still = client.wait(params.get_parameters(["lqr.r_weights"])).values[0]
+        assert list(still.double_array_value) == [5.0, 5.0]
+        derived = client.wait(params.set_parameters([Parameter("lqr.gain", value=[0.0] * 16)]))
+        assert not derived.results[0].successful and "derived" in derived.results[0].reason
+        good = client.wait(params.set_parameters([Parameter("lqr.r_weights",
+                                                            value=[1.0, 1.0])]))
+        assert good.results[0].successful, good.results[0].reason
+        gain1 = list(client.wait(params.get_parameters(["lqr.gain"])).values[0]
+                     .double_array_value)
+        assert len(gain1) == 16 and abs(gain1[0]) > abs(gain0[0])  # cheaper input, larger gain
+    finally:
+        client.close()
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=20)
+    assert proc.returncode == 0
+
+
+def test_bad_commands_are_rejected_and_counted_while_the_run_continues(tmp_path):
+    from sensor_msgs.msg import JointState
+
+    from heli_sil.ros_common import graph_qos
+    domain = free_domain()
+    client = RosClient(domain)
+    pub = client.node.create_publisher(JointState, "/voltages", graph_qos())
+    stop = threading.Event()
+
+    def inject():
+        k = 0
+        while not stop.is_set():
+            bad = JointState(name=["front_motor", "rear_motor"])
+            bad.effort = [float("nan"), 1.0] if k % 2 == 0 else [1.0]
+            pub.publish(bad)
+            k += 1
+            time.sleep(0.005)
+
+    proc = subprocess.Popen([str(BIN / "heli-sil"), "run", "--controller", "pid", "--duration",
+                             "12", "--domain-id", str(domain), "--bag", str(tmp_path / "bad")],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    thread = threading.Thread(target=inject, daemon=True)
+    lines = []
+    try:
+        assert proc.stdout is not None
+        for line in proc.stdout:  # start injecting once the run has begun
+            lines.append(line)
+            if "graph ready" in line:
+                thread.start()
+                break
+        lines.append(proc.communicate(timeout=120)[0])
+    finally:
+        stop.set()
+        if thread.is_alive():
+            thread.join()
+        client.close()
+    out = "".join(lines)
+    assert proc.returncode == 0, out
+    m = re.search(r"rejected \{([^}]*)\}", out)
+    assert m, out
+    assert "'non_finite':" in m.group(1) and "'length':" in m.group(1)
+    assert "rejected a command (non_finite)" in out
+    assert "1200 commands applied, 0 missing" in out
+    local = simulate(load_scenario(), ControllerKind.PID, duration_s=12.0)
+    np.testing.assert_allclose(read_trajectory(tmp_path / "bad").angles_rad, local.angles_rad,
+                               atol=1e-12)
