@@ -16,7 +16,9 @@ C is built from the Christoffel symbols of M, so M' - 2C is skew-symmetric (Prop
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -90,17 +92,24 @@ class Friction:
 NO_FRICTION = Friction()
 
 
+def _mass_entries(xp: Any, rig: Rig, s_th: Any, c_th: Any, s_ph: Any, c_ph: Any
+                  ) -> tuple[Any, Any, Any, Any, Any]:
+    """(M11, M22, M33, M13, M23); M12 = 0. Works on floats (xp = math) and arrays (numpy)."""
+    p, a = rig.motor_inertia_kg_m2, rig.arm_inertia_kg_m2
+    s_ph2, c_th2 = s_ph * s_ph, c_th * c_th
+    return (a + 2 * p * s_ph2, 2 * p + 0 * s_ph, a * c_th2 + 2 * p * (1.0 - c_th2 * s_ph2),
+            2 * p * s_ph * c_ph * c_th, 2 * p * s_th)
+
+
 def mass_matrix(rig: Rig, q: Array) -> Array:
     """Inertia matrix M(q), shape (..., 3, 3)."""
     th, ph = q[..., THETA], q[..., PHI]
-    p2, a = 2.0 * rig.motor_inertia_kg_m2, rig.arm_inertia_kg_m2
-    s_ph2, c_th2 = np.sin(ph) ** 2, np.cos(th) ** 2
+    m11, m22, m33, m13, m23 = _mass_entries(np, rig, np.sin(th), np.cos(th), np.sin(ph),
+                                            np.cos(ph))
     m = np.zeros(q.shape[:-1] + (3, 3))
-    m[..., 0, 0] = a + p2 * s_ph2
-    m[..., 1, 1] = p2
-    m[..., 2, 2] = a * c_th2 + p2 * (1.0 - c_th2 * s_ph2)
-    m[..., 0, 2] = m[..., 2, 0] = rig.motor_inertia_kg_m2 * np.sin(2 * ph) * np.cos(th)
-    m[..., 1, 2] = m[..., 2, 1] = p2 * np.sin(th)
+    m[..., 0, 0], m[..., 1, 1], m[..., 2, 2] = m11, m22, m33
+    m[..., 0, 2] = m[..., 2, 0] = m13
+    m[..., 1, 2] = m[..., 2, 1] = m23
     return m
 
 
@@ -165,15 +174,71 @@ def input_map(rig: Rig, q: Array) -> Array:
     return kf * t
 
 
+def _coriolis_entries(rig: Rig, s_th: Any, c_th: Any, s_ph: Any, c_ph: Any, dth: Any,
+                      dph: Any, dps: Any) -> tuple[Any, Any, Any]:
+    """H = C(q, q') q' in closed form (MODEL_NOTES §2 with A = m_w Lw^2 + (2m + m_d) La^2).
+
+    tests/test_model.py checks it against the Christoffel-symbol matrix of coriolis_matrix.
+    """
+    p, a = rig.motor_inertia_kg_m2, rig.arm_inertia_kg_m2
+    s2ph, s2th = 2 * s_ph * c_ph, 2 * s_th * c_th
+    s_ph2, c_ph2, c_th2 = s_ph * s_ph, c_ph * c_ph, c_th * c_th
+    h1 = (2 * p * s2ph * dth * dph - 4 * p * s_ph2 * c_th * dph * dps
+          + 0.5 * s2th * (a - 2 * p * s_ph2) * dps * dps)
+    h2 = (-p * s2ph * dth * dth + 4 * p * s_ph2 * c_th * dth * dps
+          + p * s2ph * c_th2 * dps * dps)
+    h3 = (-p * s_th * s2ph * dth * dth + (2 * p * s_ph2 - a) * s2th * dth * dps
+          + 4 * p * c_th * c_ph2 * dth * dph - 2 * p * s2ph * c_th2 * dph * dps)
+    return h1, h2, h3
+
+
+def coriolis_vector(rig: Rig, q: Array, dq: Array) -> Array:
+    """H = C(q, q') q' (..., 3) from the closed form used by accelerations()."""
+    th, ph = q[..., THETA], q[..., PHI]
+    h = _coriolis_entries(rig, np.sin(th), np.cos(th), np.sin(ph), np.cos(ph), dq[..., 0],
+                          dq[..., 1], dq[..., 2])
+    return np.stack(np.broadcast_arrays(*h), axis=-1)
+
+
+def _accelerations(xp: Any, rig: Rig, friction: Friction, th: Any, ph: Any, dth: Any,
+                   dph: Any, dps: Any, v_front: Any, v_rear: Any, d1: Any, d2: Any, d3: Any
+                   ) -> tuple[Any, Any, Any]:
+    """Eq. (1) solved for q'' entry by entry; xp is math (floats) or numpy (arrays)."""
+    s_th, c_th, s_ph, c_ph = xp.sin(th), xp.cos(th), xp.sin(ph), xp.cos(ph)
+    la, lh, kf = rig.arm_body_m, rig.arm_motor_m, rig.thrust_per_volt_n_per_v
+    v_sum, v_diff = v_front + v_rear, v_front - v_rear
+    h1, h2, h3 = _coriolis_entries(rig, s_th, c_th, s_ph, c_ph, dth, dph, dps)
+    fv, fc, vs = (friction.viscous_n_m_s_per_rad, friction.coulomb_n_m,
+                  friction.coulomb_velocity_scale_rad_s)
+    r1 = (kf * la * c_ph * v_sum - h1 - rig.gravity_moment_n_m * c_th
+          - fv[0] * dth - fc[0] * xp.tanh(dth / vs) - d1)
+    r2 = kf * lh * v_diff - h2 - fv[1] * dph - fc[1] * xp.tanh(dph / vs) - d2
+    r3 = (kf * (-la * s_ph * c_th * v_sum + lh * s_th * v_diff) - h3
+          - fv[2] * dps - fc[2] * xp.tanh(dps / vs) - d3)
+    # M = [[m11, 0, m13], [0, m22, m23], [m13, m23, m33]]: eliminate with the Schur complement
+    m11, m22, m33, m13, m23 = _mass_entries(xp, rig, s_th, c_th, s_ph, c_ph)
+    a3 = (r3 - m13 * r1 / m11 - m23 * r2 / m22) / (m33 - m13 * m13 / m11 - m23 * m23 / m22)
+    return (r1 - m13 * a3) / m11, (r2 - m23 * a3) / m22, a3
+
+
 def accelerations(rig: Rig, friction: Friction, q: Array, dq: Array, volts: Array,
                   disturbance_n_m: Array | None = None) -> Array:
-    """Q'' from paper eq. (1). ``volts`` (..., 2) as applied (saturation is the plant's job)."""
-    rhs = np.einsum("...ij,...j->...i", input_map(rig, q), volts)
-    rhs = rhs - np.einsum("...ij,...j->...i", coriolis_matrix(rig, q, dq), dq)
-    rhs = rhs - gravity(rig, q) - friction.torque(dq)
-    if disturbance_n_m is not None:
-        rhs = rhs - disturbance_n_m
-    return np.linalg.solve(mass_matrix(rig, q), rhs[..., None])[..., 0]
+    """Q'' from paper eq. (1). ``volts`` (..., 2) as applied (saturation is the plant's job).
+
+    One state (shape (3,)) is evaluated with Python floats, a batch with numpy: the same
+    expressions either way (numpy's per-call cost dominates 3-vectors).
+    """
+    if np.ndim(q) == 1 and np.ndim(dq) == 1 and np.ndim(volts) == 1:
+        d = (0.0, 0.0, 0.0) if disturbance_n_m is None else tuple(
+            np.asarray(disturbance_n_m, dtype=float).tolist())
+        return np.array(_accelerations(math, rig, friction, *np.asarray(q, float)[:2].tolist(),
+                                       *np.asarray(dq, float).tolist(),
+                                       *np.asarray(volts, float).tolist(), *d))
+    dist = np.zeros(3) if disturbance_n_m is None else np.asarray(disturbance_n_m)
+    out = _accelerations(np, rig, friction, q[..., THETA], q[..., PHI], dq[..., 0], dq[..., 1],
+                         dq[..., 2], volts[..., 0], volts[..., 1], dist[..., 0], dist[..., 1],
+                         dist[..., 2])
+    return np.stack(np.broadcast_arrays(*out), axis=-1)
 
 
 def energy(rig: Rig, q: Array, dq: Array) -> Array:

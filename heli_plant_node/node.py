@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -32,6 +32,7 @@ from heli_sil.ros_common import (
     declare_min_subscribers,
     graph_qos,
     joint_state,
+    make_executor,
     run_node,
     stamp_ns,
     to_time,
@@ -73,6 +74,8 @@ class PlantNode(Node):
         self.startup_timeout_s = float(self._declare(
             "startup_timeout_s", 30.0, "bound on waiting for the graph [unit: s]"))
         self.min_subscribers = declare_min_subscribers(self)
+        self.min_command_publishers = int(self._declare(
+            "min_command_publishers", 1, "matched /voltages publishers to wait for at start"))
         for name, value in (("command_timeout_s", self.command_timeout_s),
                             ("lockstep_wait_s", self.lockstep_wait_s),
                             ("startup_timeout_s", self.startup_timeout_s)):
@@ -124,7 +127,7 @@ class PlantNode(Node):
         self._state_pub.publish(msg)
         self.counters.states += 1
 
-    def wait_for_graph(self, executor: SingleThreadedExecutor) -> None:
+    def wait_for_graph(self, executor: Executor) -> None:
         """Block until the plant's own endpoints are matched (bounded by startup_timeout_s).
 
         /joint_states and /clock need ``min_subscribers`` matched subscriptions each and
@@ -138,7 +141,8 @@ class PlantNode(Node):
                  self.min_subscribers),
                 ("/clock subscribers", self._clock_pub.get_subscription_count(),
                  self.min_subscribers),
-                ("/voltages publishers", self._command_sub.get_publisher_count(), 1))
+                ("/voltages publishers", self._command_sub.get_publisher_count(),
+                 self.min_command_publishers))
                 if have < want}
             if not missing:
                 break
@@ -165,7 +169,7 @@ class PlantNode(Node):
 
     def run(self) -> None:
         """The whole run, then a summary line."""
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(self)
         self.wait_for_graph(executor)
         start = time.monotonic()
@@ -187,7 +191,7 @@ class PlantNode(Node):
         self.get_logger().info(text)
         executor.remove_node(self)
 
-    def _run_lockstep(self, executor: SingleThreadedExecutor) -> None:
+    def _run_lockstep(self, executor: Executor) -> None:
         last: tuple[int, tuple[float, float]] | None = None
         for k in range(self.n_samples):
             self._publish_state(k)
@@ -207,7 +211,7 @@ class PlantNode(Node):
             age = (k - last[0]) * self.samples.sample_time_s if last is not None else np.inf
             self.plant.step(self._command_for(k, last, age))
 
-    def _run_realtime(self, executor: SingleThreadedExecutor) -> None:
+    def _run_realtime(self, executor: Executor) -> None:
         period = self.samples.sample_time_s
         t0 = time.monotonic()
         previous_publish = None

@@ -7,17 +7,19 @@ contract with scripts and checks).
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
+import yaml
 
-from heli_core.config import ConfigError
+from heli_core.config import ConfigError, flatten
 from heli_core.design import design
 from heli_core.lqr import STATE_NAMES
-from heli_core.scenario import LoadedScenario, load_scenario
+from heli_core.scenario import LoadedScenario, load_scenario, with_overrides
 from heli_core.simulate import ControllerKind, simulate
 
 
@@ -45,6 +47,16 @@ def _domain_id(text: str) -> int:
     if not 0 <= value <= 232:
         raise argparse.ArgumentTypeError(f"a ROS domain id is 0..232, got {value}")
     return value
+
+
+def _parameter(text: str) -> tuple[str, object]:
+    name, sep, value = text.partition("=")
+    if not sep or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.]*", name):
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    try:
+        return name, yaml.safe_load(value)
+    except yaml.YAMLError as err:
+        raise argparse.ArgumentTypeError(f"{name}: value is not YAML: {err}") from err
 
 
 def _add_scenario_arg(p: argparse.ArgumentParser) -> None:
@@ -148,7 +160,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     bag = args.bag if args.bag is not None else default_bag_dir(args.controller, seed)
     if bag.exists():
         raise ConfigError(f"bag directory {bag} exists already, not overwriting")
-    req = RunRequest(controller=args.controller, mode=args.mode, seed=seed,
+    overrides = dict(args.param)
+    if overrides:  # validate scenario settings here, with the core's messages
+        scenario_keys = set(flatten(loaded.scenario))
+        with_overrides(loaded, {k: v for k, v in overrides.items() if k in scenario_keys})
+    req = RunRequest(controller=args.controller, mode=args.mode, seed=seed, overrides=overrides,
                      scenario_file=loaded.path.resolve(), bag_dir=bag.resolve(),
                      duration_s=args.duration, domain_id=args.domain_id,
                      run_info=run_info(loaded, seed, controller=args.controller, mode=args.mode))
@@ -164,6 +180,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"bag {bag}: {len(traj.stamp_ns)} samples")
     print(mae_line(*traj.mae_deg()))
     return code
+
+
+def cmd_bench_lockstep(args: argparse.Namespace) -> int:
+    """Lockstep graph speed against the plain ping-pong rate."""
+    from heli_sil.bench import bench_lockstep
+    print(bench_lockstep(args.duration, args.round_trips))
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -200,7 +223,19 @@ def build_parser() -> argparse.ArgumentParser:
                      help="bag directory to create (default: bags/<time>_<controller>_seed<N>)")
     run.add_argument("--domain-id", type=_domain_id, default=None, metavar="N",
                      help="ROS_DOMAIN_ID (default: a free one, 1-100)")
+    run.add_argument("--param", type=_parameter, action="append", default=[],
+                     metavar="NAME=VALUE", help="set a node parameter for this run, e.g. "
+                     "nnpd.f_gain=10 or mass_step.interpretation=none (repeatable; YAML values)")
     run.set_defaults(func=cmd_run)
+
+    bench = sub.add_parser("bench", help="benchmarks (measured as ratios in one run)")
+    bench_sub = bench.add_subparsers(dest="bench_command", required=True, metavar="WHAT")
+    lock = bench_sub.add_parser("lockstep", help="graph speed vs the plain DDS ping-pong rate")
+    lock.add_argument("--duration", type=_positive_float, default=20.0, metavar="S",
+                      help="simulated seconds of the graph run (default 20)")
+    lock.add_argument("--round-trips", type=int, default=5000,
+                      help="ping-pong round trips (default 5000)")
+    lock.set_defaults(func=cmd_bench_lockstep)
 
     paper = sub.add_parser("paper", help="the main job: the paper scenario for both controllers")
     _add_scenario_arg(paper)

@@ -172,6 +172,7 @@ class RunRequest:
     domain_id: int | None
     run_info: str
     controller_cmd: list[str] | None = None
+    overrides: dict[str, object] = field(default_factory=dict)  # node parameters
     failure_grace_s: float = 1.0
 
 
@@ -200,6 +201,7 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout) -> int:
             "min_subscribers": 2}
         if req.duration_s is not None:
             values["duration_s"] = req.duration_s
+        values.update(req.overrides)
         write_params_file(params, values)
         ros_args = ["--ros-args", "--params-file", str(params)]
         controller_name = f"{req.controller}_controller"

@@ -14,6 +14,7 @@ from __future__ import annotations
 import importlib
 import json
 import signal
+import struct
 import sys
 import time
 from pathlib import Path
@@ -24,12 +25,24 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 
 from heli_sil.bag import BagWriter, qos_profile_dict
 from heli_sil.graph import RECORDER_QOS_DEPTH, TOPIC_TYPES
-from heli_sil.ros_common import graph_qos, stamp_ns
+from heli_sil.ros_common import graph_qos, make_executor
+
+
+def leading_stamp_ns(cdr: bytes) -> int:
+    """The stamp every graph topic starts with (Clock.clock or Header.stamp), read from CDR.
+
+    After the 4-byte encapsulation header come int32 sec and uint32 nanosec, in the byte order
+    the header's second byte names (1: little endian). Cheaper than deserialising each message.
+    """
+    if len(cdr) < 12:
+        raise ValueError(f"a {len(cdr)}-byte message cannot hold a stamp")
+    order = "<" if cdr[1] & 1 else ">"
+    sec, nanosec = struct.unpack_from(order + "iI", cdr, 4)
+    return int(sec) * 1_000_000_000 + int(nanosec)
 
 
 def message_class(type_name: str) -> Any:
@@ -84,13 +97,7 @@ class RecorderNode(Node):
 
     def _on_message(self, topic: str, data: bytes) -> None:
         self.last_message_wall = time.monotonic()
-        msg = deserialize_message(data, self._classes[topic])
-        if hasattr(msg, "header"):
-            t = stamp_ns(msg.header.stamp)
-        elif hasattr(msg, "clock"):
-            t = stamp_ns(msg.clock)
-        else:
-            t = self.get_clock().now().nanoseconds
+        t = leading_stamp_ns(data)
         if topic not in self._added:
             self.writer.add_topic(topic, TOPIC_TYPES[topic], self._offered_qos(topic))
             self._added.add(topic)
@@ -115,17 +122,20 @@ def main() -> int:
         print(f"error: {err}", file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return 2
+    executor = make_executor()
+    executor.add_node(node)
     try:
         while not stop["requested"]:
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
         drain_end = time.monotonic() + node.max_drain_s
         while (stop["drain"] and time.monotonic() < drain_end
                and time.monotonic() - node.last_message_wall < node.drain_s):
-            rclpy.spin_once(node, timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.05)
     finally:
         node.writer.close()
         counts = node.writer.message_counts()
         node.get_logger().info(f"bag closed: {sum(counts.values())} messages {counts}")
+        executor.remove_node(node)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -10,7 +10,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from numpy.typing import NDArray
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -98,6 +98,27 @@ def declare_min_subscribers(node: Node) -> int:
     return int(value)
 
 
+def make_executor() -> Executor:
+    """The executor every node uses: rclpy's C++ EventsExecutor, driven by spin_once.
+
+    It roughly halves the per-message overhead of the SingleThreadedExecutor on this kind of
+    machine (ROS_NOTES); its spin() can hang in Jazzy, spin_once works, so loops call that.
+    """
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor()
+
+
+def spin_until_shutdown(node: Node) -> None:
+    """spin() built from spin_once (see make_executor)."""
+    executor = make_executor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.remove_node(node)
+
+
 def wait_until_acknowledged(node: Node, timeout_s: float = 2.0) -> None:
     """Let reliable subscribers (the recorder) acknowledge everything before the node exits.
 
@@ -122,10 +143,7 @@ def run_node(factory: Callable[[], Node], spin: Callable[[Node], None] | None = 
     code = 0
     try:
         node = factory()
-        if spin is None:
-            rclpy.spin(node)
-        else:
-            spin(node)
+        (spin or spin_until_shutdown)(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ConfigError, ParameterException) as err:

@@ -229,28 +229,20 @@ def test_bad_commands_are_rejected_and_counted_while_the_run_continues(tmp_path)
             bad.effort = [float("nan"), 1.0] if k % 2 == 0 else [1.0]
             pub.publish(bad)
             k += 1
-            time.sleep(0.005)
+            time.sleep(0.002)
 
-    proc = subprocess.Popen([str(BIN / "heli-sil"), "run", "--controller", "pid", "--duration",
-                             "12", "--domain-id", str(domain), "--bag", str(tmp_path / "bad")],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     thread = threading.Thread(target=inject, daemon=True)
-    lines = []
-    try:
-        assert proc.stdout is not None
-        for line in proc.stdout:  # start injecting once the run has begun
-            lines.append(line)
-            if "graph ready" in line:
-                thread.start()
-                break
-        lines.append(proc.communicate(timeout=120)[0])
+    thread.start()
+    try:  # the plant starts once it is matched with the controller and this injector
+        res = heli_sil("run", "--controller", "pid", "--duration", "12", "--domain-id",
+                       str(domain), "--bag", str(tmp_path / "bad"), "--param",
+                       "min_command_publishers=2")
     finally:
         stop.set()
-        if thread.is_alive():
-            thread.join()
+        thread.join()
         client.close()
-    out = "".join(lines)
-    assert proc.returncode == 0, out
+    out = res.stdout
+    assert res.returncode == 0, out + res.stderr
     m = re.search(r"rejected \{([^}]*)\}", out)
     assert m, out
     assert "'non_finite':" in m.group(1) and "'length':" in m.group(1)

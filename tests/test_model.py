@@ -147,3 +147,26 @@ def test_batch_evaluation_equals_single(rig, rng):
     batch = accelerations(rig, fr, q, dq, volts)
     single = np.stack([accelerations(rig, fr, q[i], dq[i], volts[i]) for i in range(5)])
     np.testing.assert_allclose(batch, single, rtol=1e-13, atol=1e-13)
+
+
+def test_closed_form_coriolis_equals_the_christoffel_matrix(rig, rng):
+    from heli_core.model import coriolis_vector
+    q, dq = random_states(rng)
+    np.testing.assert_allclose(coriolis_vector(rig, q, dq),
+                               np.einsum("nij,nj->ni", coriolis_matrix(rig, q, dq), dq),
+                               atol=1e-12)
+
+
+def test_accelerations_equal_a_dense_solve_of_eq_1(rig, rng):
+    fr = Friction((0.02, 0.01, 0.02), (0.01, 0.01, 0.01))
+    q, dq = random_states(rng)
+    volts = rng.uniform(-5, 5, size=(len(q), 2))
+    dist = rng.normal(scale=0.1, size=(len(q), 3))
+    rhs = (np.einsum("nij,nj->ni", input_map(rig, q), volts)
+           - np.einsum("nij,nj->ni", coriolis_matrix(rig, q, dq), dq)
+           - gravity(rig, q) - fr.torque(dq) - dist)
+    dense = np.linalg.solve(mass_matrix(rig, q), rhs[..., None])[..., 0]
+    np.testing.assert_allclose(accelerations(rig, fr, q, dq, volts, dist), dense, atol=1e-10)
+    for i in range(3):  # the single-state path (Python floats) too
+        np.testing.assert_allclose(accelerations(rig, fr, q[i], dq[i], volts[i], dist[i]),
+                                   dense[i], atol=1e-10)

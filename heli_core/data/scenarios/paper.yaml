@@ -13,7 +13,7 @@ sample_time_s:
   reason: "paper §4: sampling time T = 0.01 s"
 substeps:
   value: 4
-  reason: "open: the paper's MATLAB solver is not stated; RK4 at 2.5 ms resolves the fastest closed-loop dynamics (tests/test_plant.py shows 4 and 16 sub-steps agree to 1e-6 rad)"
+  reason: "open: the paper's MATLAB solver is not stated; RK4 at 2.5 ms: over the 40 s closed loop 4 and 16 sub-steps differ by < 4e-6 rad and the MAE by < 1e-5 deg (1 sub-step: 2.4e-5 rad)"
 duration_s:
   value: 40.0
   reason: "open: run length not stated; 40 s covers the lead-in, 10 s before the step at 15 s and 25 s after it (more than one period of the circle)"
