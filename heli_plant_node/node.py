@@ -3,7 +3,10 @@
 Modes (parameter ``mode``):
 - ``lockstep``: sample k is integrated only after the command answering state k arrived (or
   ``lockstep_wait_s`` of wall time passed: the sample is counted missing and the last command
-  is held). Deterministic, as fast as the graph allows.
+  is held; after a miss the wait shrinks twentyfold until commands resume, since the
+  controller is evidently gone). The answer to state 0 may take up to ``startup_timeout_s``:
+  the graph is ready when its first sample is answered. Deterministic, as fast as the graph
+  allows.
 - ``realtime``: a 100 Hz wall-clock loop applies the latest command; commands that do not
   answer the previous state in time are counted late, missing ones missing.
 Safety: with no valid command for ``command_timeout_s`` (simulated time in lockstep, wall time
@@ -69,7 +72,7 @@ class PlantNode(Node):
             "command_timeout_s", 0.05, "no valid command for this long: apply 0 V "
             "(simulated time in lockstep, wall time in realtime) [unit: s]"))
         self.lockstep_wait_s = float(self._declare(
-            "lockstep_wait_s", 0.1, "lockstep: wall time to wait for the command answering a "
+            "lockstep_wait_s", 1.0, "lockstep: wall time to wait for the command answering a "
             "state before the sample counts as missing [unit: s]"))
         self.startup_timeout_s = float(self._declare(
             "startup_timeout_s", 30.0, "bound on waiting for the graph [unit: s]"))
@@ -195,7 +198,13 @@ class PlantNode(Node):
         last: tuple[int, tuple[float, float]] | None = None
         for k in range(self.n_samples):
             self._publish_state(k)
-            deadline = time.monotonic() + self.lockstep_wait_s
+            if k == 0:
+                patience = self.startup_timeout_s  # first answer: the graph's warm-up
+            elif last is not None and last[0] == k - 1:
+                patience = self.lockstep_wait_s
+            else:
+                patience = self.lockstep_wait_s / 20.0
+            deadline = time.monotonic() + patience
             while k not in self._commands:
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:

@@ -173,7 +173,7 @@ class RunRequest:
     run_info: str
     controller_cmd: list[str] | None = None
     overrides: dict[str, object] = field(default_factory=dict)  # node parameters
-    failure_grace_s: float = 1.0
+    failure_grace_s: float = 2.0
 
 
 def write_params_file(path: Path, values: dict[str, object]) -> None:
