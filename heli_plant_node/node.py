@@ -30,7 +30,16 @@ from sensor_msgs.msg import JointState
 from heli_core.config import ConfigError
 from heli_core.plant import Plant
 from heli_core.simulate import rng_streams
-from heli_sil.graph import CLOCK, JOINT_NAMES, JOINT_STATES, VOLTAGES, SampleClock, parse_command
+from heli_sil.graph import (
+    CLOCK,
+    JOINT_NAMES,
+    JOINT_STATES,
+    NODE_PARAMETERS,
+    NODE_READ_ONLY,
+    VOLTAGES,
+    SampleClock,
+    parse_command,
+)
 from heli_sil.ros_common import (
     declare_min_subscribers,
     graph_qos,
@@ -41,9 +50,6 @@ from heli_sil.ros_common import (
     to_time,
 )
 from heli_sil.ros_params import ScenarioParameters
-
-PLANT_PREFIXES = ("parameter_set", "sample_time_s", "substeps", "duration_s", "saturation_volts",
-                  "initial_posture_deg", "seed", "mass_step.", "disturbance.", "friction.")
 
 
 @dataclass
@@ -64,7 +70,8 @@ class PlantNode(Node):
 
     def __init__(self) -> None:
         super().__init__("heli_plant")
-        self._params = ScenarioParameters(self, PLANT_PREFIXES, read_only=PLANT_PREFIXES)
+        self._params = ScenarioParameters(self, NODE_PARAMETERS["heli_plant"],
+                                          read_only=NODE_READ_ONLY["heli_plant"])
         self.mode = self._declare("mode", "lockstep", "lockstep or realtime")
         if self.mode not in ("lockstep", "realtime"):
             raise ConfigError(f"mode must be 'lockstep' or 'realtime', got {self.mode!r}")

@@ -27,6 +27,8 @@ from heli_sil.graph import (
     JOINT_STATES,
     MOTOR_NAMES,
     NN_VOLTAGES,
+    NODE_PARAMETERS,
+    NODE_READ_ONLY,
     REFERENCE,
     REFERENCE_JOINTS,
     VOLTAGES,
@@ -59,12 +61,10 @@ class ControllerNode(Node):
     def __init__(self, kind: ControllerKind) -> None:
         super().__init__(f"{kind.value}_controller")
         self.kind = kind
-        law = "pid." if kind is ControllerKind.PID else "nnpd."
+        name = self.get_name()
         self._params = ScenarioParameters(
-            self, ("lqr.", law, "sample_time_s", "saturation_volts", "parameter_set", "seed"),
-            on_change=self._redesign, validate=self._try_design,
-            read_only=("sample_time_s", "parameter_set", "seed", "nnpd.n_hidden",
-                       "nnpd.initial_input_weight_scale"))
+            self, NODE_PARAMETERS[name], on_change=self._redesign, validate=self._try_design,
+            read_only=NODE_READ_ONLY[name])
         self._design: Design = self._candidate
         self._setting_gain = False
         self.declare_parameter(GAIN_PARAMETER, self._gain_list(), ParameterDescriptor(

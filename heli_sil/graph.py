@@ -38,6 +38,27 @@ JOINT_NAMES = ("pitch", "roll", "yaw")  # = q order [theta, phi, psi]
 REFERENCE_JOINTS = ("pitch", "yaw")
 MOTOR_NAMES = ("front_motor", "rear_motor")
 
+# Scenario settings each node declares as parameters (prefixes of the dotted names) and which
+# of them are fixed at start-up. The plant's scenario is fixed for a run; the controllers' gains
+# and hyperparameters can be set live (except what changes the law's state layout).
+NODE_PARAMETERS: dict[str, tuple[str, ...]] = {
+    "heli_plant": ("parameter_set", "sample_time_s", "substeps", "duration_s",
+                   "saturation_volts", "initial_posture_deg", "seed", "mass_step.",
+                   "disturbance.", "friction."),
+    "reference": ("reference.", "initial_posture_deg", "sample_time_s"),
+    "pid_controller": ("lqr.", "pid.", "sample_time_s", "saturation_volts", "parameter_set",
+                       "seed"),
+    "nnpd_controller": ("lqr.", "nnpd.", "sample_time_s", "saturation_volts", "parameter_set",
+                        "seed"),
+}
+NODE_READ_ONLY: dict[str, tuple[str, ...]] = {
+    "heli_plant": NODE_PARAMETERS["heli_plant"],
+    "reference": ("sample_time_s",),
+    "pid_controller": ("sample_time_s", "parameter_set", "seed"),
+    "nnpd_controller": ("sample_time_s", "parameter_set", "seed", "nnpd.n_hidden",
+                        "nnpd.initial_input_weight_scale"),
+}
+
 QOS_DEPTH = 10
 RECORDER_QOS_DEPTH = 1000
 
@@ -87,3 +108,10 @@ def parse_command(names: list[str], effort: list[float]
     if not (math.isfinite(front) and math.isfinite(rear)):
         return None, "non_finite"
     return (front, rear), ""
+
+
+def node_parameter_values(flat_scenario: dict[str, object]) -> dict[str, dict[str, object]]:
+    """{node: {parameter: value}} for a flattened scenario (heli_core.config.flatten)."""
+    return {node: {k: v for k, v in flat_scenario.items()
+                   if any(k.startswith(p) for p in prefixes)}
+            for node, prefixes in NODE_PARAMETERS.items()}

@@ -14,7 +14,14 @@ from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from heli_core.scenario import LoadedScenario
-from heli_sil.graph import CLOCK, REFERENCE, REFERENCE_JOINTS, SampleClock
+from heli_sil.graph import (
+    CLOCK,
+    NODE_PARAMETERS,
+    NODE_READ_ONLY,
+    REFERENCE,
+    REFERENCE_JOINTS,
+    SampleClock,
+)
 from heli_sil.ros_common import (
     MatchedPublisher,
     declare_min_subscribers,
@@ -31,9 +38,9 @@ class ReferenceNode(Node):
 
     def __init__(self) -> None:
         super().__init__("reference")
-        self._params = ScenarioParameters(
-            self, ("reference.", "initial_posture_deg", "sample_time_s"), on_change=self._apply,
-            read_only=("sample_time_s",))
+        self._params = ScenarioParameters(self, NODE_PARAMETERS["reference"],
+                                          on_change=self._apply,
+                                          read_only=NODE_READ_ONLY["reference"])
         self._apply(self._params.loaded)
         self._next_index = 0
         self._pub = MatchedPublisher(self, JointTrajectory, REFERENCE,

@@ -251,3 +251,23 @@ def test_bad_commands_are_rejected_and_counted_while_the_run_continues(tmp_path)
     local = simulate(load_scenario(), ControllerKind.PID, duration_s=12.0)
     np.testing.assert_allclose(read_trajectory(tmp_path / "bad").angles_rad, local.angles_rad,
                                atol=1e-12)
+
+
+def test_ctrl_c_stops_the_whole_graph_cleanly(tmp_path):
+    proc = subprocess.Popen([str(BIN / "heli-sil"), "run", "--controller", "nnpd",
+                             "--duration", "120", "--bag", str(tmp_path / "intr")],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        lines.append(line)
+        if "graph ready" in line:
+            break
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)  # what a terminal's Ctrl-C sends
+    out = "".join(lines) + proc.communicate(timeout=60)[0]
+    assert proc.returncode == 130, out
+    assert "interrupted: stopping the graph" in out
+    for name in ("recorder", "reference", "nnpd_controller", "heli_plant"):
+        assert f"[heli-sil] {name}: exit 0" in out, out
+    assert len(read_trajectory(tmp_path / "intr").stamp_ns) > 10  # the bag was finished
