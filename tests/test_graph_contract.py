@@ -13,7 +13,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_committed_params_file_is_the_paper_scenario():
     committed = (ROOT / "config" / "paper.params.yaml").read_text()
-    assert committed == params_yaml(load_scenario()), "run: heli-sil params --out config/paper.params.yaml"
+    regenerate = "run: heli-sil params --out config/paper.params.yaml"
+    assert committed == params_yaml(load_scenario()), regenerate
 
 
 def test_every_topic_starts_with_a_stamp_the_recorder_can_read():
