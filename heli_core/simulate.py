@@ -18,9 +18,10 @@ from numpy.typing import NDArray
 
 from heli_core.design import Design, design
 from heli_core.metrics import mean_absolute_error_deg
+from heli_core.model import Rig
 from heli_core.nnpd import N_INPUTS, NnpdState, nnpd_step
 from heli_core.pid import PidState, pid_step
-from heli_core.plant import Plant
+from heli_core.plant import Plant, draw_disturbance, saturate, step_state
 from heli_core.scenario import LoadedScenario
 
 Array = NDArray[np.float64]
@@ -43,20 +44,22 @@ class Controller:
     """One controller's law with its state, stepping once per sample (used by nodes too)."""
 
     def __init__(self, kind: ControllerKind, gains: Design, sample_time_s: float,
-                 first_angles_rad: Array, rng: np.random.Generator,
+                 first_angles_rad: Array, rng: np.random.Generator | list[np.random.Generator],
                  initial_input_weight_scale: float = 0.0) -> None:
+        """``first_angles_rad`` (3,) or (B, 3); for a batch, one generator per run."""
         self.kind = kind
         self.design = gains
         self.dt_s = sample_time_s
-        self.nn_volts = 0.0
+        self.nn_volts: Array = np.zeros(np.shape(first_angles_rad)[:-1])
         if kind is ControllerKind.PID:
             self.pid_state = PidState.initial(first_angles_rad)
         else:
             g = gains.nnpd
             v0 = None
             if initial_input_weight_scale > 0.0:
-                v0 = rng.uniform(-initial_input_weight_scale, initial_input_weight_scale,
-                                 (N_INPUTS, g.n_hidden))
+                s, shape = initial_input_weight_scale, (N_INPUTS, g.n_hidden)
+                v0 = (np.stack([r.uniform(-s, s, shape) for r in rng]) if isinstance(rng, list)
+                      else rng.uniform(-s, s, shape))
             self.nnpd_state = NnpdState.initial(g, first_angles_rad, v0)
 
     def step(self, angles_rad: Array, ref_pos: Array, ref_vel: Array, ref_acc: Array) -> Array:
@@ -67,7 +70,7 @@ class Controller:
             return volts
         self.nnpd_state, out = nnpd_step(self.design.nnpd, self.nnpd_state, angles_rad,
                                          ref_pos, ref_vel, ref_acc, self.dt_s)
-        self.nn_volts = float(out.nn_volts)
+        self.nn_volts = out.nn_volts
         return out.volts
 
 
@@ -124,3 +127,47 @@ def simulate(loaded: LoadedScenario, kind: ControllerKind, seed: int | None = No
         volts[k] = plant.step(command)
         nn_volts[k] = controller.nn_volts
     return Trajectory(times, angles, ref_pos, volts, nn_volts)
+
+
+def run_seeds(seed: int, n_runs: int) -> list[int]:
+    """One integer seed per Monte Carlo run, spawned from ``seed`` (SeedSequence.spawn).
+
+    Run i of a Monte Carlo is the single run ``simulate(..., seed=run_seeds(S, N)[i])``, so a
+    run can be repeated alone, in-process or through the graph.
+    """
+    return [int(child.generate_state(1)[0]) for child in np.random.SeedSequence(seed).spawn(n_runs)]
+
+
+def simulate_batch(loaded: LoadedScenario, kind: ControllerKind, seeds: list[int],
+                   duration_s: float | None = None, gains: Design | None = None) -> Array:
+    """(theta, psi) MAE in degrees of one run per seed, all runs stepped together (B, 2).
+
+    Run b equals ``simulate(loaded, kind, seeds[b])`` up to floating-point rounding: the same
+    laws, plant step and reference over arrays of runs; each run's disturbance is drawn from
+    its own generator (drawn for the whole run at once, which is the same stream).
+    """
+    s = loaded.scenario
+    n = int(round((s.duration_s if duration_s is None else duration_s) / s.sample_time_s))
+    gains = design(loaded) if gains is None else gains
+    cfg = loaded.plant_config()
+    streams = [rng_streams(seed) for seed in seeds]
+    disturbance = np.stack([draw_disturbance(cfg, plant_rng, (n,)) for plant_rng, _ in streams],
+                           axis=1)  # (n, B, 3)
+    q0 = np.broadcast_to(np.deg2rad(s.initial_posture_deg), (len(seeds), 3))
+    x = np.concatenate([q0, np.zeros_like(q0)], axis=-1)
+    controller = Controller(kind, gains, s.sample_time_s, x[:, :3].copy(),
+                            [c for _, c in streams], s.nnpd.initial_input_weight_scale)
+    ref_pos, ref_vel, ref_acc = loaded.reference().sample(
+        np.arange(n, dtype=np.float64) * s.sample_time_s)
+    rigs = (Rig.from_params(cfg.params), Rig.from_params(cfg.params, cfg.mass_step_added_kg))
+    abs_error = np.zeros((len(seeds), 2))
+    for k in range(n):
+        angles = x[:, :3]
+        abs_error += np.abs(ref_pos[k] - angles[:, [0, 2]])
+        shape = angles.shape[:-1] + (2,)
+        command = controller.step(angles, np.broadcast_to(ref_pos[k], shape),
+                                  np.broadcast_to(ref_vel[k], shape),
+                                  np.broadcast_to(ref_acc[k], shape))
+        rig = rigs[1] if cfg.mass_step_active(k * s.sample_time_s) else rigs[0]
+        x = step_state(cfg, rig, x, saturate(command, cfg.saturation_volts), disturbance[k])
+    return np.asarray(np.rad2deg(abs_error / n))

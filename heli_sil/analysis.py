@@ -1,12 +1,25 @@
-"""Offline analysis of bags with MCAP readers only (no ROS graph, no rclpy)."""
+"""Offline analysis of bags with MCAP readers only (no ROS graph, no rclpy).
+
+Bags are streamed from the start with the non-seeking MCAP reader, so a file cut off
+mid-write (no summary, no footer) still yields every complete record before the cut. A bag
+lacking a needed topic, with gaps or cut off gets a message saying what is missing from when;
+what is complete is still analysed. Works for this project's bags, for bags written by
+rosbag2 and by ``rosbags`` with the same topics.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+import struct
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from mcap_ros2.reader import read_ros2_messages
+import yaml
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader
+from mcap_ros2.decoder import DecoderFactory
 from numpy.typing import NDArray
 
 from heli_core.metrics import mean_absolute_error_deg
@@ -14,6 +27,7 @@ from heli_sil.bag import BagError
 from heli_sil.graph import (
     JOINT_NAMES,
     JOINT_STATES,
+    NN_VOLTAGES,
     REFERENCE,
     REFERENCE_JOINTS,
     VOLTAGES,
@@ -21,6 +35,7 @@ from heli_sil.graph import (
 )
 
 Array = NDArray[np.float64]
+NEEDED = (JOINT_STATES, REFERENCE)
 
 
 @dataclass(frozen=True)
@@ -30,55 +45,209 @@ class BagTrajectory:
     stamp_ns: NDArray[np.int64]
     angles_rad: Array  # (N, 3) [theta, phi, psi]
     reference_rad: Array  # (N, 2)
-    volts: Array  # (N, 2), NaN where a state has no command in the bag
+    volts: Array  # (N, 2), NaN where a state has no valid command in the bag
+    nn_volts: Array  # (N,) NN part of each motor's command; NaN where not recorded
+
+    @property
+    def time_s(self) -> Array:
+        """Stamps in seconds."""
+        return np.asarray(self.stamp_ns * 1e-9)
 
     def mae_deg(self) -> tuple[float, float]:
-        """(theta, psi) MAE of eq. (45), degrees."""
+        """(theta, psi) MAE of eq. (45), degrees, over the paired samples."""
         mae = mean_absolute_error_deg(self.reference_rad, self.angles_rad[:, [0, 2]])
         return float(mae[0]), float(mae[1])
+
+
+@dataclass
+class BagReport:
+    """What analysing one bag found."""
+
+    path: str
+    samples: int = 0
+    duration_s: float = 0.0
+    mae_theta_deg: float | None = None
+    mae_psi_deg: float | None = None
+    warnings: list[str] = field(default_factory=list)
+    error: str | None = None
+    run_info: dict[str, Any] | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return dict(self.__dict__)
 
 
 def mcap_file(bag: Path) -> Path:
     """The .mcap file of a bag directory (or the file itself)."""
     if bag.is_file():
         return bag
+    if not bag.exists():
+        raise BagError(f"{bag}: no such file or directory")
     files = sorted(bag.glob("*.mcap"))
     if not files:
-        raise BagError(f"{bag}: no .mcap file")
+        raise BagError(f"{bag}: no .mcap file in the directory")
     return files[0]
 
 
-def _ns(stamp: object) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)  # type: ignore[attr-defined]
+def _ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _pick(names: list[str], values: Any, wanted: tuple[str, ...]) -> Array | None:
+    if len(values) != len(names):
+        return None
+    index = {n: i for i, n in enumerate(names)}
+    if any(w not in index for w in wanted):
+        return None
+    return np.array([values[index[w]] for w in wanted], dtype=float)
+
+
+@dataclass
+class _Collected:
+    states: dict[int, Array] = field(default_factory=dict)
+    refs: dict[int, Array] = field(default_factory=dict)
+    cmds: dict[int, Array] = field(default_factory=dict)
+    nn: dict[int, float] = field(default_factory=dict)
+    topics: set[str] = field(default_factory=set)
+    truncated_after_ns: int | None = None
+    last_log_ns: int = 0
+
+
+def _collect(path: Path) -> _Collected:
+    out = _Collected()
+    topics = [JOINT_STATES, REFERENCE, VOLTAGES, NN_VOLTAGES]
+    with path.open("rb") as fh:
+        reader = NonSeekingReader(fh, decoder_factories=[DecoderFactory()])
+        try:
+            # file order, not log-time order: sorting would buffer everything and lose it all
+            # at a cut; pairing is by stamp anyway
+            for _, channel, message, msg in reader.iter_decoded_messages(log_time_order=False):
+                out.topics.add(channel.topic)
+                out.last_log_ns = max(out.last_log_ns, message.log_time)
+                if channel.topic not in topics:
+                    continue
+                if channel.topic == JOINT_STATES:
+                    q = _pick(list(msg.name), list(msg.position), JOINT_NAMES)
+                    if q is not None:
+                        out.states.setdefault(_ns(msg.header.stamp), q)
+                elif channel.topic == REFERENCE and msg.points:
+                    r = _pick(list(msg.joint_names), list(msg.points[0].positions),
+                              REFERENCE_JOINTS)
+                    if r is not None:
+                        out.refs.setdefault(_ns(msg.header.stamp), r)
+                elif channel.topic == VOLTAGES:
+                    volts, _ = parse_command(list(msg.name), list(msg.effort))
+                    if volts is not None:  # what the plant would have applied
+                        out.cmds.setdefault(_ns(msg.header.stamp), np.array(volts))
+                elif channel.topic == NN_VOLTAGES and len(msg.effort) >= 1:
+                    out.nn.setdefault(_ns(msg.header.stamp), float(msg.effort[0]))
+        except (McapError, EOFError, struct.error, ValueError):
+            out.truncated_after_ns = out.last_log_ns
+    return out
 
 
 def read_trajectory(bag: Path) -> BagTrajectory:
     """Pair each /joint_states sample with the /reference and /voltages of the same stamp."""
-    states: dict[int, Array] = {}
-    refs: dict[int, Array] = {}
-    cmds: dict[int, Array] = {}
-    for m in read_ros2_messages(str(mcap_file(bag)), topics=[JOINT_STATES, REFERENCE, VOLTAGES]):
-        msg = m.ros_msg
-        topic = m.channel.topic
-        if topic == JOINT_STATES:
-            index = {n: i for i, n in enumerate(msg.name)}
-            states[_ns(msg.header.stamp)] = np.array([msg.position[index[n]]
-                                                      for n in JOINT_NAMES])
-        elif topic == REFERENCE and msg.points:
-            index = {n: i for i, n in enumerate(msg.joint_names)}
-            refs[_ns(msg.header.stamp)] = np.array([msg.points[0].positions[index[n]]
-                                                    for n in REFERENCE_JOINTS])
-        elif topic == VOLTAGES:
-            volts, _ = parse_command(list(msg.name), list(msg.effort))
-            stamp = _ns(msg.header.stamp)
-            if volts is not None and stamp not in cmds:  # what the plant would have applied
-                cmds[stamp] = np.array(volts)
-    stamps = sorted(s for s in states if s in refs)
+    c = _collect(mcap_file(bag))
+    return _pair(bag, c)
+
+
+def _pair(bag: Path, c: _Collected) -> BagTrajectory:
+    stamps = sorted(s for s in c.states if s in c.refs)
     if not stamps:
+        missing = [t for t in NEEDED if t not in c.topics]
+        if missing:
+            raise BagError(f"{bag}: lacks {', '.join(missing)} (has: "
+                           f"{', '.join(sorted(c.topics)) or 'no messages'})")
         raise BagError(f"{bag}: no {JOINT_STATES} sample has a {REFERENCE} of the same stamp")
     nan2 = np.full(2, np.nan)
     return BagTrajectory(
         stamp_ns=np.array(stamps, dtype=np.int64),
-        angles_rad=np.array([states[s] for s in stamps]),
-        reference_rad=np.array([refs[s] for s in stamps]),
-        volts=np.array([cmds.get(s, nan2) for s in stamps]))
+        angles_rad=np.array([c.states[s] for s in stamps]),
+        reference_rad=np.array([c.refs[s] for s in stamps]),
+        volts=np.array([c.cmds.get(s, nan2) for s in stamps]),
+        nn_volts=np.array([c.nn.get(s, np.nan) for s in stamps]))
+
+
+def _run_info(bag: Path) -> dict[str, Any] | None:
+    meta = bag / "metadata.yaml" if bag.is_dir() else bag.parent / "metadata.yaml"
+    if not meta.is_file():
+        return None
+    info = yaml.safe_load(meta.read_text()).get("rosbag2_bagfile_information", {})
+    custom = info.get("custom_data") or {}
+    text = custom.get("heli_sil_run_info")
+    return json.loads(text) if text else None
+
+
+def _runs(sorted_stamps: list[int], period_ns: int) -> list[tuple[int, int, int]]:
+    """Gaps in a sorted stamp list: (last stamp before, first stamp after, samples missing)."""
+    gaps = []
+    for a, b in zip(sorted_stamps, sorted_stamps[1:], strict=False):
+        missing = int(round((b - a) / period_ns)) - 1
+        if missing > 0:
+            gaps.append((a, b, missing))
+    return gaps
+
+
+def analyze_bag(bag: Path) -> BagReport:
+    """Read one bag and report its MAE and everything that is missing or wrong in it."""
+    report = BagReport(path=str(bag))
+    try:
+        path = mcap_file(bag)
+        report.run_info = _run_info(bag)
+        if bag.is_dir() and not (bag / "metadata.yaml").is_file():
+            report.warnings.append("no metadata.yaml: the recorder did not finish this bag")
+        c = _collect(path)
+    except (BagError, OSError) as err:
+        report.error = str(err)
+        return report
+    if c.truncated_after_ns is not None:
+        report.warnings.append(
+            f"cut off mid-write: complete records end at log time "
+            f"{c.truncated_after_ns * 1e-9:.3f} s; what follows is lost")
+    for topic in (*NEEDED, VOLTAGES):
+        if topic not in c.topics:
+            report.warnings.append(f"lacks {topic}")
+    try:
+        traj = _pair(bag, c)
+    except BagError as err:
+        report.error = str(err)
+        return report
+    period = None
+    if report.run_info is not None:
+        period = int(round(report.run_info["scenario"]["sample_time_s"] * 1e9))
+    states = sorted(c.states)
+    if period is None and len(states) > 1:
+        period = int(np.median(np.diff(states)))
+    if period:
+        for a, b, n in _runs(states, period):
+            report.warnings.append(f"gap: no {JOINT_STATES} from t = {a * 1e-9:.3f} s to "
+                                   f"{b * 1e-9:.3f} s ({n} samples)")
+    unpaired = sorted(s for s in c.states if s not in c.refs)
+    if unpaired:
+        report.warnings.append(f"{len(unpaired)} {JOINT_STATES} samples have no {REFERENCE} "
+                               f"(first at t = {unpaired[0] * 1e-9:.3f} s); left out")
+    if VOLTAGES in c.topics:
+        unanswered = int(np.isnan(traj.volts[:, 0]).sum())
+        if unanswered:
+            first = traj.stamp_ns[np.isnan(traj.volts[:, 0])][0] * 1e-9
+            report.warnings.append(f"{unanswered} states have no valid {VOLTAGES} command "
+                                   f"(first at t = {first:.3f} s)")
+    report.samples = len(traj.stamp_ns)
+    report.duration_s = float((traj.stamp_ns[-1] - traj.stamp_ns[0]) * 1e-9)
+    report.mae_theta_deg, report.mae_psi_deg = traj.mae_deg()
+    return report
+
+
+def format_table(reports: list[BagReport]) -> str:
+    """A plain-text table, one row per bag, warnings below."""
+    lines = [f"{'bag':<50} {'samples':>8} {'dur s':>7} {'MAE theta deg':>14} "
+             f"{'MAE psi deg':>12}"]
+    for r in reports:
+        if r.error is not None:
+            lines.append(f"{r.path:<50} error: {r.error}")
+            continue
+        lines.append(f"{r.path:<50} {r.samples:>8d} {r.duration_s:>7.2f} "
+                     f"{r.mae_theta_deg:>14.6f} {r.mae_psi_deg:>12.6f}")
+        lines.extend(f"    warning: {w}" for w in r.warnings)
+    return "\n".join(lines)

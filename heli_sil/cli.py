@@ -7,6 +7,7 @@ contract with scripts and checks).
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import sys
 import time
@@ -246,6 +247,37 @@ def cmd_params(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_analyze(args: argparse.Namespace) -> int:
+    """MAE of each bag (offline, MCAP readers only); exit 1 if a bag could not be analysed."""
+    import json
+
+    from heli_sil.analysis import analyze_bag, format_table
+    reports = [analyze_bag(b) for b in args.bags]
+    if args.json:
+        print(json.dumps([r.as_dict() for r in reports], indent=2))
+    else:
+        print(format_table(reports))
+    return 1 if any(r.error is not None for r in reports) else 0
+
+
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    """N runs per controller; the table of mean +- std MAE, per-run results with seeds."""
+    from heli_sil.montecarlo import format_table, run_montecarlo, settings_for
+    controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    settings = settings_for(args.scenario, args.runs, controllers, args.seed, args.through_graph,
+                            args.duration)
+    out = args.out or Path("results") / (
+        f"montecarlo_{'graph' if args.through_graph else 'inprocess'}_n{args.runs}"
+        f"_seed{args.seed}")
+    jobs = args.jobs or (os.cpu_count() or 1)
+    start = time.perf_counter()
+    t, rows = run_montecarlo(settings, out, jobs=jobs, progress=not args.no_progress)
+    wall = time.perf_counter() - start
+    print(format_table(t))
+    print(f"{len(rows)} runs in {out} (runs.csv, montecarlo.json); {wall:.1f} s wall this time")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with all subcommands."""
     parser = argparse.ArgumentParser(prog="heli-sil", description=__doc__.splitlines()[0])
@@ -284,6 +316,29 @@ def build_parser() -> argparse.ArgumentParser:
                      metavar="NAME=VALUE", help="set a node parameter for this run, e.g. "
                      "nnpd.f_gain=10 or mass_step.interpretation=none (repeatable; YAML values)")
     run.set_defaults(func=cmd_run)
+
+    ana = sub.add_parser("analyze", help="MAE of recorded bags, offline (no ROS graph)")
+    ana.add_argument("bags", nargs="+", type=Path, metavar="BAG",
+                     help="bag directories (rosbag2 layout) or .mcap files")
+    ana.add_argument("--json", action="store_true", help="machine-readable output")
+    ana.set_defaults(func=cmd_analyze)
+
+    mc = sub.add_parser("montecarlo", help="the paper's Monte Carlo (resumable)")
+    mc.add_argument("--runs", type=int, required=True, metavar="N", help="runs per controller")
+    mc.add_argument("--controllers", default="pid,nnpd", help="comma-separated (default pid,nnpd)")
+    mc.add_argument("--seed", type=_nonnegative_int, default=0,
+                    help="seed S; run i uses the i-th seed spawned from S (default 0)")
+    mc.add_argument("--through-graph", action="store_true",
+                    help="every run through the lockstep ROS graph, recorded, MAE from the bags")
+    mc.add_argument("--jobs", type=int, default=None, metavar="J",
+                    help="parallel workers (graphs on separate domains); default: CPU count")
+    mc.add_argument("--duration", type=_positive_float, default=None, metavar="S")
+    mc.add_argument("--out", type=Path, default=None, metavar="DIR",
+                    help="results directory (default results/montecarlo_<mode>_n<N>_seed<S>); "
+                         "re-running with the same settings resumes")
+    mc.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_scenario_arg(mc)
+    mc.set_defaults(func=cmd_montecarlo)
 
     par = sub.add_parser("params", help="the nodes' --params-file for a scenario")
     _add_scenario_arg(par)

@@ -181,8 +181,12 @@ def write_params_file(path: Path, values: dict[str, object]) -> None:
     path.write_text(yaml.safe_dump({"/**": {"ros__parameters": values}}, sort_keys=True))
 
 
-def run_graph(req: RunRequest, out: IO[str] = sys.stdout) -> int:
-    """Run the graph to the end of the scenario; 0 when every node ended well."""
+def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
+              stop: threading.Event | None = None) -> int:
+    """Run the graph to the end of the scenario; 0 when every node ended well.
+
+    Ctrl-C (in the main thread) or ``stop`` (from any thread) stops the graph cleanly: 130.
+    """
     lease = DomainLease(req.domain_id)
     env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
@@ -217,13 +221,18 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout) -> int:
         graph.say(f"domain {lease.domain_id}; bag {req.bag_dir}; controller {req.controller}; "
                   f"mode {req.mode}; seed {req.seed}")
         interrupted = {"flag": False}
-        previous = signal.signal(signal.SIGINT, lambda s, f: interrupted.update(flag=True))
+        in_main = threading.current_thread() is threading.main_thread()
+        previous = (signal.signal(signal.SIGINT, lambda s, f: interrupted.update(flag=True))
+                    if in_main else None)
         failed: NodeProcess | None = None
         try:
             graph.start()
             plant = graph.find("heli_plant")
             assert plant.process is not None
             while not interrupted["flag"]:
+                if stop is not None and stop.is_set():
+                    interrupted["flag"] = True
+                    break
                 if plant.process.poll() is not None:
                     break
                 dead = [n for n in nodes if n is not plant and n.process is not None
@@ -242,7 +251,8 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout) -> int:
                 graph.say("interrupted: stopping the graph")
             graph.stop_all(["heli_plant", controller_name, "reference", "recorder"])
         finally:
-            signal.signal(signal.SIGINT, previous)
+            if in_main:
+                signal.signal(signal.SIGINT, previous)
             for n in nodes:
                 if n.process is not None and n.process.poll() is None:
                     n.process.kill()
