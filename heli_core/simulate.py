@@ -135,7 +135,8 @@ def run_seeds(seed: int, n_runs: int) -> list[int]:
     Run i of a Monte Carlo is the single run ``simulate(..., seed=run_seeds(S, N)[i])``, so a
     run can be repeated alone, in-process or through the graph.
     """
-    return [int(child.generate_state(1)[0]) for child in np.random.SeedSequence(seed).spawn(n_runs)]
+    children = np.random.SeedSequence(seed).spawn(n_runs)
+    return [int(child.generate_state(1)[0]) for child in children]
 
 
 def simulate_batch(loaded: LoadedScenario, kind: ControllerKind, seeds: list[int],
