@@ -39,7 +39,7 @@ FLOAT_RANGES = {
     "nnpd.weight_bound": (0.0, 1e6), "nnpd.derivative_cutoff_rad_s": (0.1, 1e4),
     "pid.derivative_cutoff_rad_s": (0.1, 1e4),
 }
-INT_RANGES = {"substeps": (1, 1000), "nnpd.n_hidden": (1, 1000), "seed": (0, 2**31 - 1),
+INT_RANGES = {"substeps": (1, 1000), "nnpd.n_hidden": (1, 1000), "seed": (0, 2**63 - 1),
               "reference.direction": (-1, 1)}
 
 

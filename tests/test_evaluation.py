@@ -1,0 +1,168 @@
+"""Evaluation: bag analysis and the Monte Carlo."""
+
+import csv
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heli_sil.analysis import analyze_bag, read_trajectory
+
+BIN = Path(sys.executable).parent
+FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "rosbag2_reference"
+
+
+def write_rosbags_bag(path: Path, n: int, theta_err: float, psi_err: np.ndarray) -> None:
+    """A bag written by the independent `rosbags` library: states and references."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    js, jt = ts.types["sensor_msgs/msg/JointState"], ts.types["trajectory_msgs/msg/JointTrajectory"]
+    pt, hdr = ts.types["trajectory_msgs/msg/JointTrajectoryPoint"], ts.types["std_msgs/msg/Header"]
+    stamp, dur = ts.types["builtin_interfaces/msg/Time"], ts.types["builtin_interfaces/msg/Duration"]
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c_js = w.add_connection("/joint_states", js.__msgtype__, typestore=ts)
+        c_ref = w.add_connection("/reference", jt.__msgtype__, typestore=ts)
+        for k in range(n):
+            t = k * 10_000_000
+            h = hdr(stamp=stamp(sec=t // 10**9, nanosec=t % 10**9), frame_id="")
+            ref = np.array([0.1 * np.sin(k / 50), 0.2 * np.cos(k / 70)])
+            state = js(header=h, name=["pitch", "roll", "yaw"],
+                       position=np.array([ref[0] - theta_err, 0.0, ref[1] - psi_err[k]]),
+                       velocity=np.array([]), effort=np.array([]))
+            point = pt(positions=ref, velocities=np.zeros(2), accelerations=np.zeros(2),
+                       effort=np.array([]), time_from_start=dur(sec=0, nanosec=0))
+            traj = jt(header=h, joint_names=["pitch", "yaw"], points=[point])
+            w.write(c_js, t, ts.serialize_cdr(state, js.__msgtype__))
+            w.write(c_ref, t, ts.serialize_cdr(traj, jt.__msgtype__))
+
+
+def test_mae_of_a_synthetic_bag_written_by_rosbags_has_the_known_answer(tmp_path):
+    n = 400
+    psi_err = np.where(np.arange(n) % 2 == 0, 0.02, -0.04)  # |e| averages 0.03 rad
+    write_rosbags_bag(tmp_path / "syn", n, theta_err=0.01, psi_err=psi_err)
+    report = analyze_bag(tmp_path / "syn")
+    assert report.error is None
+    assert report.samples == n
+    assert report.mae_theta_deg == pytest.approx(np.rad2deg(0.01), rel=1e-9)
+    assert report.mae_psi_deg == pytest.approx(np.rad2deg(0.03), rel=1e-9)
+    assert "lacks /voltages" in report.warnings
+
+
+@pytest.mark.parametrize("name", ["talker.mcap", "only_topics.mcap"])
+def test_real_rosbag2_bags_are_read_and_what_is_missing_is_said(name):
+    report = analyze_bag(FIXTURES / name)
+    assert report.error is not None and "lacks /joint_states, /reference" in report.error
+    if name == "talker.mcap":
+        assert "(has: /rosout, /topic)" in report.error  # every message was read
+
+
+def test_gaps_are_reported_and_the_rest_is_analysed(tmp_path):
+    n = 300
+    write_rosbags_bag(tmp_path / "full", n, 0.01, np.full(n, 0.02))
+    # drop samples 100..149 from a copy by re-writing only the others
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    with AnyReader([tmp_path / "full"]) as r, \
+            Writer(tmp_path / "gappy", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {c.topic: w.add_connection(c.topic, c.msgtype, typestore=r.typestore)
+                 for c in r.connections}
+        for c, t, raw in r.messages():
+            if not 100 * 10_000_000 <= t < 150 * 10_000_000:
+                w.write(conns[c.topic], t, raw)
+    report = analyze_bag(tmp_path / "gappy")
+    assert report.samples == 250
+    assert any("gap: no /joint_states from t = 0.990 s to 1.500 s (50 samples)" in w
+               for w in report.warnings), report.warnings
+    assert report.mae_theta_deg == pytest.approx(np.rad2deg(0.01))
+
+
+def test_a_truncated_bag_is_analysed_up_to_its_last_complete_record(tmp_path):
+    from rclpy.serialization import serialize_message
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from heli_sil.bag import BagWriter, qos_profile_dict
+    from heli_sil.ros_common import joint_state, to_time
+    bag = tmp_path / "cut"
+    with BagWriter(bag, chunk_size=4096) as w:
+        w.add_topic("/joint_states", "sensor_msgs/msg/JointState", [qos_profile_dict()])
+        w.add_topic("/reference", "trajectory_msgs/msg/JointTrajectory", [qos_profile_dict()])
+        for k in range(2000):
+            t = k * 10_000_000
+            w.write("/joint_states", serialize_message(joint_state(
+                t, ["pitch", "roll", "yaw"], position=np.array([0.0, 0.0, 0.0]))), t)
+            ref = JointTrajectory(joint_names=["pitch", "yaw"])
+            ref.header.stamp = to_time(t)
+            ref.points = [JointTrajectoryPoint(positions=[0.01 * (k % 7), 0.0])]
+            w.write("/reference", serialize_message(ref), t)
+    whole = read_trajectory(bag)
+    mcap = bag / "cut_0.mcap"
+    mcap.write_bytes(mcap.read_bytes()[: int(mcap.stat().st_size * 0.6)])
+    (bag / "metadata.yaml").unlink()
+    report = analyze_bag(bag)
+    assert report.error is None
+    assert any("cut off mid-write" in w for w in report.warnings), report.warnings
+    assert any("recorder did not finish" in w for w in report.warnings)
+    assert 500 < report.samples < 2000
+    expected = np.rad2deg(np.abs(whole.reference_rad[: report.samples, 0]).mean())
+    assert report.mae_theta_deg == pytest.approx(expected)
+
+
+def run_mc(*args, timeout=300):
+    return subprocess.run([str(BIN / "heli-sil"), "montecarlo", "--no-progress", *args],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def rows(path):
+    with (path / "runs.csv").open() as fh:
+        return sorted((r["controller"], int(r["run"]), int(r["seed"]), float(r["mae_theta_deg"]),
+                       float(r["mae_psi_deg"])) for r in csv.DictReader(fh))
+
+
+def test_montecarlo_is_deterministic(tmp_path):
+    a = run_mc("--runs", "3", "--duration", "3", "--seed", "5", "--out", str(tmp_path / "a"))
+    b = run_mc("--runs", "3", "--duration", "3", "--seed", "5", "--out", str(tmp_path / "b"))
+    c = run_mc("--runs", "3", "--duration", "3", "--seed", "6", "--out", str(tmp_path / "c"))
+    assert a.returncode == b.returncode == c.returncode == 0, a.stderr
+    assert rows(tmp_path / "a") == rows(tmp_path / "b")
+    assert rows(tmp_path / "a") != rows(tmp_path / "c")
+    table_a = a.stdout.splitlines()[:3]
+    assert table_a == b.stdout.splitlines()[:3]
+
+
+def test_in_process_and_through_graph_agree_and_an_interrupted_run_resumes(tmp_path):
+    local = run_mc("--runs", "2", "--duration", "2", "--seed", "9", "--out", str(tmp_path / "l"))
+    assert local.returncode == 0, local.stderr
+    out = tmp_path / "g"
+    args = [str(BIN / "heli-sil"), "montecarlo", "--no-progress", "--runs", "2", "--duration",
+            "2", "--seed", "9", "--through-graph", "--jobs", "1", "--out", str(out)]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not ((out / "runs.csv").exists() and len((out / "runs.csv").read_text().splitlines()) >= 2):
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)  # interrupt after the first finished run
+    proc.communicate(timeout=60)
+    first = rows(out)
+    assert 1 <= len(first) < 4
+    resumed = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    graph = rows(out)
+    assert len(graph) == 4 and set(first) <= set(graph)  # kept, not redone
+    for g, l in zip(graph, rows(tmp_path / "l"), strict=True):
+        assert g[:3] == l[:3]
+        assert g[3] == pytest.approx(l[3], abs=1e-9) and g[4] == pytest.approx(l[4], abs=1e-9)
+    bags = sorted(p.name for p in (out / "bags").iterdir() if p.is_dir())
+    assert bags == ["nnpd_0000", "nnpd_0001", "pid_0000", "pid_0001"]
+    assert all((out / "bags" / b / "metadata.yaml").exists() for b in bags)
+
+
+def test_resume_refuses_other_settings(tmp_path):
+    assert run_mc("--runs", "2", "--duration", "1", "--out", str(tmp_path / "x")).returncode == 0
+    other = run_mc("--runs", "3", "--duration", "1", "--out", str(tmp_path / "x"))
+    assert other.returncode == 2 and "holds a Monte Carlo with other settings" in other.stderr
+
