@@ -21,9 +21,10 @@ def write_rosbags_bag(path: Path, n: int, theta_err: float, psi_err: np.ndarray)
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
     ts = get_typestore(Stores.ROS2_JAZZY)
-    js, jt = ts.types["sensor_msgs/msg/JointState"], ts.types["trajectory_msgs/msg/JointTrajectory"]
-    pt, hdr = ts.types["trajectory_msgs/msg/JointTrajectoryPoint"], ts.types["std_msgs/msg/Header"]
-    stamp, dur = ts.types["builtin_interfaces/msg/Time"], ts.types["builtin_interfaces/msg/Duration"]
+    t = ts.types
+    js, jt = t["sensor_msgs/msg/JointState"], t["trajectory_msgs/msg/JointTrajectory"]
+    pt, hdr = t["trajectory_msgs/msg/JointTrajectoryPoint"], t["std_msgs/msg/Header"]
+    stamp, dur = t["builtin_interfaces/msg/Time"], t["builtin_interfaces/msg/Duration"]
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         c_js = w.add_connection("/joint_states", js.__msgtype__, typestore=ts)
         c_ref = w.add_connection("/reference", jt.__msgtype__, typestore=ts)
@@ -142,7 +143,8 @@ def test_in_process_and_through_graph_agree_and_an_interrupted_run_resumes(tmp_p
             "2", "--seed", "9", "--through-graph", "--jobs", "1", "--out", str(out)]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while not ((out / "runs.csv").exists() and len((out / "runs.csv").read_text().splitlines()) >= 2):
+    csv_path = out / "runs.csv"
+    while not (csv_path.exists() and len(csv_path.read_text().splitlines()) >= 2):
         assert proc.poll() is None and time.monotonic() < deadline
         time.sleep(0.1)
     proc.send_signal(signal.SIGINT)  # interrupt after the first finished run
@@ -153,9 +155,9 @@ def test_in_process_and_through_graph_agree_and_an_interrupted_run_resumes(tmp_p
     assert resumed.returncode == 0, resumed.stderr
     graph = rows(out)
     assert len(graph) == 4 and set(first) <= set(graph)  # kept, not redone
-    for g, l in zip(graph, rows(tmp_path / "l"), strict=True):
-        assert g[:3] == l[:3]
-        assert g[3] == pytest.approx(l[3], abs=1e-9) and g[4] == pytest.approx(l[4], abs=1e-9)
+    for g, p in zip(graph, rows(tmp_path / "l"), strict=True):
+        assert g[:3] == p[:3]
+        assert g[3] == pytest.approx(p[3], abs=1e-9) and g[4] == pytest.approx(p[4], abs=1e-9)
     bags = sorted(p.name for p in (out / "bags").iterdir() if p.is_dir())
     assert bags == ["nnpd_0000", "nnpd_0001", "pid_0000", "pid_0001"]
     assert all((out / "bags" / b / "metadata.yaml").exists() for b in bags)
