@@ -82,7 +82,7 @@ class Trajectory:
     angles_rad: Array  # (N, 3) [theta, phi, psi]
     reference_rad: Array  # (N, 2) [theta_r, psi_r]
     volts: Array  # (N, 2) applied [V_front, V_rear]
-    nn_volts: Array  # (N,) NN contribution to V_s (0 for the PID)
+    nn_volts: Array  # (N,) NN part of each motor's command, T_bar^+ f_hat / 2 (0 for the PID)
 
     def mae_deg(self) -> tuple[float, float]:
         """(theta, psi) MAE of eq. (45) in degrees."""
@@ -96,7 +96,8 @@ class Trajectory:
         with path.open("w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(["time_s", "theta_rad", "phi_rad", "psi_rad", "theta_ref_rad",
-                        "psi_ref_rad", "v_front_volts", "v_rear_volts", "nn_volts"])
+                        "psi_ref_rad", "v_front_volts", "v_rear_volts",
+                        "nn_volts_per_motor"])
             for k in range(len(self.time_s)):
                 w.writerow([f"{self.time_s[k]:.6f}", *(repr(float(v)) for v in self.angles_rad[k]),
                             *(repr(float(v)) for v in self.reference_rad[k]),
@@ -125,7 +126,7 @@ def simulate(loaded: LoadedScenario, kind: ControllerKind, seed: int | None = No
         angles[k] = plant.angles_rad
         command = controller.step(angles[k], ref_pos[k], ref_vel[k], ref_acc[k])
         volts[k] = plant.step(command)
-        nn_volts[k] = controller.nn_volts
+        nn_volts[k] = 0.5 * controller.nn_volts
     return Trajectory(times, angles, ref_pos, volts, nn_volts)
 
 

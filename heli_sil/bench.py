@@ -16,12 +16,15 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from heli_sil.orchestrator import DomainLease, RunRequest, run_graph, run_info
 
 PING, PONG = "/bench/ping", "/bench/pong"
+Array = NDArray[np.float64]
 
 
 def echo_main() -> int:
@@ -118,3 +121,75 @@ def bench_lockstep(duration_s: float, round_trips: int) -> str:
 
 if __name__ == "__main__":
     sys.exit(echo_main() if sys.argv[1:] == ["echo"] else 2)
+
+
+def solve_ivp_run(loaded: Any, kind: Any, seed: int) -> tuple[float, float]:
+    """One closed-loop run the plain way: scipy's solve_ivp per sample, same model and laws."""
+    from scipy.integrate import solve_ivp
+
+    from heli_core.design import design
+    from heli_core.model import Rig, accelerations
+    from heli_core.plant import draw_disturbance, saturate
+    from heli_core.simulate import Controller, rng_streams
+
+    s = loaded.scenario
+    cfg = loaded.plant_config()
+    gains = design(loaded)
+    plant_rng, controller_rng = rng_streams(seed)
+    x = np.concatenate([np.deg2rad(s.initial_posture_deg), np.zeros(3)])
+    controller = Controller(kind, gains, s.sample_time_s, x[:3], controller_rng)
+    n = s.n_samples
+    times = np.arange(n) * s.sample_time_s
+    ref_pos, ref_vel, ref_acc = loaded.reference().sample(times)
+    before, after = Rig.from_params(cfg.params), Rig.from_params(cfg.params,
+                                                                 cfg.mass_step_added_kg)
+    err = np.zeros(2)
+    for k in range(n):
+        err += np.abs(ref_pos[k] - x[[0, 2]])
+        volts = saturate(controller.step(x[:3], ref_pos[k], ref_vel[k], ref_acc[k]),
+                         cfg.saturation_volts)
+        tau_d = draw_disturbance(cfg, plant_rng)
+        rig = after if cfg.mass_step_active(times[k]) else before
+
+        def f(_t: float, xx: Array, rig: Any = rig, volts: Array = volts,
+              tau_d: Array = tau_d) -> Array:
+            return np.concatenate([xx[3:], accelerations(rig, cfg.friction, xx[:3], xx[3:],
+                                                         volts, tau_d)])
+        x = solve_ivp(f, (times[k], times[k] + s.sample_time_s), x, rtol=1e-8,
+                      atol=1e-10).y[:, -1]
+        if x[0] < cfg.elevation_stop_rad:  # the table
+            x[0], x[3] = cfg.elevation_stop_rad, max(x[3], 0.0)
+    mae = np.rad2deg(err / n)
+    return float(mae[0]), float(mae[1])
+
+
+def bench_montecarlo(runs: int, baseline_runs: int, graph_runs: int, jobs: int) -> str:
+    """In-process Monte Carlo vs a per-run solve_ivp loop; through-graph runs per minute."""
+    from heli_core.scenario import load_scenario
+    from heli_core.simulate import ControllerKind, run_seeds
+    from heli_sil.montecarlo import run_montecarlo, settings_for
+
+    loaded = load_scenario()
+    with tempfile.TemporaryDirectory(prefix="heli-sil-bench-") as tmp:
+        start = time.perf_counter()
+        run_montecarlo(settings_for(None, runs, ("pid", "nnpd"), 0, False), Path(tmp) / "mc",
+                       jobs=jobs, progress=False)
+        mc_s = time.perf_counter() - start
+        seeds = run_seeds(0, baseline_runs)
+        start = time.perf_counter()
+        for kind in (ControllerKind.PID, ControllerKind.NNPD):
+            for seed in seeds:
+                solve_ivp_run(loaded, kind, seed)
+        per_run_s = (time.perf_counter() - start) / (2 * baseline_runs)
+        baseline_s = per_run_s * 2 * runs
+        start = time.perf_counter()
+        run_montecarlo(settings_for(None, graph_runs, ("pid", "nnpd"), 0, True),
+                       Path(tmp) / "graph", jobs=jobs, progress=False)
+        graph_s = time.perf_counter() - start
+    per_minute = 2 * graph_runs / graph_s * 60
+    return (f"in-process Monte Carlo, {runs} runs x 2 controllers, {jobs} workers: {mc_s:.1f} s\n"
+            f"solve_ivp loop (RK45, rtol 1e-8, per sample), measured on {2 * baseline_runs} "
+            f"runs: {per_run_s:.2f} s per run -> {baseline_s:.0f} s for {2 * runs} runs\n"
+            f"speed-up over the solve_ivp loop: {baseline_s / mc_s:.0f}x\n"
+            f"through the graph ({2 * graph_runs} runs, {jobs} graphs in parallel): "
+            f"{per_minute:.1f} runs/min -> {2 * runs / per_minute:.0f} min for {2 * runs} runs")

@@ -13,6 +13,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -131,8 +132,44 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report(loaded: LoadedScenario, out: Path, runs: int, seed: int, jobs: int,
+            series: dict[str, Any], sources: dict[str, str], with_sensitivity: bool,
+            sensitivity_runs: int, progress: bool, duration_s: float | None = None) -> Path:
+    """Monte Carlo (in-process), optional sensitivity, and the report files under ``out``."""
+    from heli_sil.montecarlo import format_table, run_montecarlo, settings_for
+    from heli_sil.report import sensitivity, write_report
+    settings = settings_for(loaded.path, runs, ("pid", "nnpd"), seed, False, duration_s)
+    table, _ = run_montecarlo(settings, out / "montecarlo", jobs=jobs, progress=progress)
+    print(format_table(table))
+    rows = (sensitivity(loaded, sensitivity_runs, seed, out / "sensitivity", jobs, progress,
+                        duration_s) if with_sensitivity else None)
+    return write_report(out / "report", loaded, table, f"in-process, {runs} runs", seed,
+                        series, sources, rows, sensitivity_runs)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Table 1 from an in-process Monte Carlo, figures of one run per controller, assumptions."""
+    from heli_sil.analysis import read_trajectory
+    loaded = _load(args)
+    out = args.out or Path("results") / f"report_n{args.runs}_seed{args.seed}"
+    series: dict[str, Any] = {}
+    sources: dict[str, str] = {}
+    if args.bags:
+        for name, bag in zip(("pid", "nnpd"), args.bags, strict=True):
+            series[name], sources[name] = read_trajectory(bag), f"bag {bag}"
+    else:
+        for kind in (ControllerKind.PID, ControllerKind.NNPD):
+            series[kind.value] = simulate(loaded, kind, duration_s=args.duration)
+            sources[kind.value] = f"in-process, seed {loaded.scenario.seed}"
+    report = _report(loaded, out, args.runs, args.seed, args.jobs or (os.cpu_count() or 1),
+                     series, sources, args.sensitivity, args.sensitivity_runs,
+                     not args.no_progress, args.duration)
+    print(f"report: {report}")
+    return 0
+
+
 def cmd_paper(args: argparse.Namespace) -> int:
-    """The main job: the paper scenario for both controllers (through the graph by default)."""
+    """The main job: both controllers through the graph, then the report of those runs."""
     loaded = _load(args)
     seed = loaded.scenario.seed if args.seed is None else args.seed
     if args.in_process:
@@ -146,13 +183,18 @@ def cmd_paper(args: argparse.Namespace) -> int:
     from heli_sil.analysis import read_trajectory
     from heli_sil.orchestrator import RunRequest, run_graph, run_info
 
-    out_dir = args.out or Path("bags") / f"{time.strftime('%Y%m%d-%H%M%S')}_paper_seed{seed}"
-    if out_dir.exists():
-        raise ConfigError(f"{out_dir} exists already, not overwriting")
-    out_dir.mkdir(parents=True)
-    rows = []
+    name = f"{time.strftime('%Y%m%d-%H%M%S')}_paper_seed{seed}"
+    out_dir = args.out or Path("results") / name
+    bag_dir = args.out / "bags" if args.out else Path("bags") / name
+    for d in (out_dir, bag_dir):
+        if d.exists():
+            raise ConfigError(f"{d} exists already, not overwriting")
+    bag_dir.mkdir(parents=True)
+    series: dict[str, Any] = {}
+    sources: dict[str, str] = {}
+    lines = []
     for kind in (ControllerKind.PID, ControllerKind.NNPD):
-        bag, log = out_dir / kind.value, out_dir / f"{kind.value}.log"
+        bag, log = bag_dir / kind.value, bag_dir / f"{kind.value}.log"
         req = RunRequest(controller=kind.value, mode="lockstep", seed=seed,
                          scenario_file=loaded.path.resolve(), bag_dir=bag.resolve(),
                          duration_s=None, domain_id=None,
@@ -167,9 +209,16 @@ def cmd_paper(args: argparse.Namespace) -> int:
             print(f"heli-sil: the {kind.value} graph run failed (exit {code}); log: {log}",
                   file=sys.stderr)
             return code
-        rows.append((kind, read_trajectory(bag).mae_deg(), wall, bag))
-    for kind, (th, ps), wall, bag in rows:
-        print(f"{kind.value:<5} (graph, {wall:.1f} s wall, bag {bag}) {mae_line(th, ps)}")
+        series[kind.value] = read_trajectory(bag)
+        sources[kind.value] = f"graph (lockstep), seed {seed}, bag {bag}"
+        line = f"{kind.value:<5} (graph, {wall:.1f} s wall, bag {bag}) " + mae_line(
+            *series[kind.value].mae_deg())
+        print(line, flush=True)
+        lines.append(line)
+    report = _report(loaded, out_dir, args.runs, seed, os.cpu_count() or 1, series, sources,
+                     not args.no_sensitivity, args.sensitivity_runs, not args.no_progress)
+    print("\n".join(lines))
+    print(f"report written under {report.parent} (report.md, table1.md, figures/)")
     return 0
 
 
@@ -278,6 +327,14 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_montecarlo(args: argparse.Namespace) -> int:
+    """Monte Carlo speed against the plain solve_ivp way, and through-graph throughput."""
+    from heli_sil.bench import bench_montecarlo
+    print(bench_montecarlo(args.runs, args.baseline_runs, args.graph_runs,
+                           args.jobs or (os.cpu_count() or 1)))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with all subcommands."""
     parser = argparse.ArgumentParser(prog="heli-sil", description=__doc__.splitlines()[0])
@@ -353,6 +410,15 @@ def build_parser() -> argparse.ArgumentParser:
     lock.add_argument("--round-trips", type=int, default=5000,
                       help="ping-pong round trips (default 5000)")
     lock.set_defaults(func=cmd_bench_lockstep)
+    mcb = bench_sub.add_parser("montecarlo", help="in-process Monte Carlo vs a solve_ivp loop, "
+                               "and through-graph runs per minute")
+    mcb.add_argument("--runs", type=int, default=500, help="runs per controller (default 500)")
+    mcb.add_argument("--baseline-runs", type=int, default=2,
+                     help="solve_ivp runs per controller to time (default 2)")
+    mcb.add_argument("--graph-runs", type=int, default=4,
+                     help="graph runs per controller to time (default 4)")
+    mcb.add_argument("--jobs", type=int, default=None, metavar="J")
+    mcb.set_defaults(func=cmd_bench_montecarlo)
 
     paper = sub.add_parser("paper", help="the main job: the paper scenario for both "
                            "controllers through the graph (one bag each)")
@@ -361,7 +427,32 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--in-process", action="store_true",
                        help="run the closed loops in-process instead (no ROS)")
     paper.add_argument("--out", type=Path, default=None, metavar="DIR",
-                       help="directory for the bags and logs (default bags/<time>_paper_seed<N>)")
+                       help="one directory for bags, Monte Carlo and report (default: bags "
+                            "in bags/<time>_paper_seed<N>, the rest in results/<same>)")
+    paper.add_argument("--runs", type=int, default=500, metavar="N",
+                       help="Monte Carlo runs per controller for Table 1 (default 500)")
+    paper.add_argument("--no-sensitivity", action="store_true")
+    paper.add_argument("--sensitivity-runs", type=int, default=20, metavar="N")
+    paper.add_argument("--no-progress", action="store_true")
+
+    rep = sub.add_parser("report", help="Table 1, figures 4-7, assumptions (and sensitivity)")
+    _add_scenario_arg(rep)
+    rep.add_argument("--runs", type=int, default=500, metavar="N",
+                     help="Monte Carlo runs per controller (default 500)")
+    rep.add_argument("--seed", type=_nonnegative_int, default=0)
+    rep.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="default results/report_n<N>_seed<S>")
+    rep.add_argument("--bags", type=Path, nargs=2, metavar=("PID_BAG", "NNPD_BAG"),
+                     help="draw the figures from these bags (default: in-process runs)")
+    rep.add_argument("--sensitivity", action="store_true",
+                     help="add the table of how the MAE moves with each open choice")
+    rep.add_argument("--sensitivity-runs", type=int, default=20, metavar="N",
+                     help="runs per controller and point (default 20)")
+    rep.add_argument("--jobs", type=int, default=None, metavar="J")
+    rep.add_argument("--duration", type=_positive_float, default=None, metavar="S",
+                     help="simulated seconds per run (default: the scenario's)")
+    rep.add_argument("--no-progress", action="store_true")
+    rep.set_defaults(func=cmd_report)
     paper.set_defaults(func=cmd_paper)
     return parser
 

@@ -43,3 +43,15 @@ def test_without_disturbance_seeds_do_not_matter(paper):
     a = simulate(quiet, ControllerKind.PID, seed=1, duration_s=1.0)
     b = simulate(quiet, ControllerKind.PID, seed=2, duration_s=1.0)
     np.testing.assert_array_equal(a.angles_rad, b.angles_rad)
+
+
+def test_fixed_step_rk4_agrees_with_an_adaptive_solver(paper):
+    """The plant's RK4 (4 sub-steps under ZOH) against scipy's RK45 at rtol 1e-8."""
+    import dataclasses
+
+    from heli_sil.bench import solve_ivp_run
+    short = dataclasses.replace(paper, scenario=dataclasses.replace(paper.scenario,
+                                                                    duration_s=4.0))
+    ours = simulate(short, ControllerKind.NNPD, seed=7).mae_deg()
+    reference = solve_ivp_run(short, ControllerKind.NNPD, seed=7)
+    np.testing.assert_allclose(ours, reference, atol=1e-6)

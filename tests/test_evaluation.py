@@ -168,3 +168,29 @@ def test_resume_refuses_other_settings(tmp_path):
     other = run_mc("--runs", "3", "--duration", "1", "--out", str(tmp_path / "x"))
     assert other.returncode == 2 and "holds a Monte Carlo with other settings" in other.stderr
 
+
+
+def test_report_files_exist_and_figures_are_real_images(tmp_path):
+    import json
+
+    import matplotlib.image as mpimg
+    out = tmp_path / "rep"
+    res = subprocess.run([str(BIN / "heli-sil"), "report", "--runs", "3", "--duration", "16",
+                          "--out", str(out), "--sensitivity", "--sensitivity-runs", "2",
+                          "--no-progress"], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    report = out / "report"
+    table = json.loads((report / "table1.json").read_text())["table"]
+    assert table["pid"]["theta"]["n"] == 3 and table["nnpd"]["psi"]["n"] == 3
+    md = (report / "table1.md").read_text()
+    assert "| PID | 3 |" in md and "| NNPD | 3 |" in md and "±" in md
+    text = (report / "report.md").read_text()
+    assert "mass_step.interpretation" in text  # the assumptions are listed
+    sens = json.loads((report / "sensitivity.json").read_text())
+    assert any("infeasible" in r for r in sens)  # 17.8 % of the body mass
+    assert all("ratio_theta" in r for r in sens if "infeasible" not in r)
+    for name in ("fig4_path_of_point_c", "fig5_generalized_coordinates",
+                 "fig6_tracking_errors", "fig7_control_inputs"):
+        image = mpimg.imread(report / "figures" / f"{name}.png")
+        assert image.shape[0] > 300 and image.shape[1] > 500
+        assert image[..., :3].std() > 0.05  # not a blank canvas

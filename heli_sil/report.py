@@ -1,0 +1,250 @@
+"""The report: Table 1, figures 4-7 of one run per controller, assumptions, sensitivity.
+
+Figures are drawn with matplotlib (Agg) from a run's series, whether it came from a bag
+(heli_sil.analysis.BagTrajectory) or from the in-process runner (heli_core.simulate).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from numpy.typing import NDArray  # noqa: E402
+
+from heli_core.config import ConfigError  # noqa: E402
+from heli_core.scenario import LoadedScenario, with_overrides  # noqa: E402
+from heli_sil.montecarlo import Stat, run_montecarlo, settings_for  # noqa: E402
+
+Array = NDArray[np.float64]
+COLORS = {"pid": "tab:blue", "nnpd": "tab:red"}
+
+
+class Series(Protocol):
+    """What a figure needs of one run."""
+
+    @property
+    def time_s(self) -> Array: ...  # noqa: D102
+    @property
+    def angles_rad(self) -> Array: ...  # noqa: D102
+    @property
+    def reference_rad(self) -> Array: ...  # noqa: D102
+    @property
+    def volts(self) -> Array: ...  # noqa: D102
+    @property
+    def nn_volts(self) -> Array: ...  # noqa: D102
+
+
+def _mark_step(ax: Any, t_step: float) -> None:
+    ax.axvline(t_step, color="0.4", ls=":", lw=1)
+
+
+def figures(runs: dict[str, Series], loaded: LoadedScenario, out: Path) -> list[Path]:
+    """Figures 4-7 in the spirit of the paper; returns the PNG paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    t_step = loaded.scenario.mass_step.time_s
+    step_label = f"mass step t = {t_step:g} s"
+    paths = []
+    any_run = next(iter(runs.values()))
+    ref_deg = np.rad2deg(any_run.reference_rad)
+
+    fig, ax = plt.subplots(figsize=(6.4, 5.2))
+    ax.plot(ref_deg[:, 1], ref_deg[:, 0], "k--", lw=1.2, label="reference")
+    for name, r in runs.items():
+        q = np.rad2deg(r.angles_rad)
+        ax.plot(q[:, 2], q[:, 0], color=COLORS.get(name), lw=1, label=name.upper())
+        k = int(np.searchsorted(r.time_s, t_step))
+        if k < len(q):
+            ax.plot(q[k, 2], q[k, 0], "o", color=COLORS.get(name), ms=5)
+    ax.set_xlabel("travel ψ (deg)")
+    ax.set_ylabel("elevation θ (deg)")
+    ax.set_title(f"Fig. 4: path of point C (dots: {step_label})")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    paths.append(_save(fig, out / "fig4_path_of_point_c.png"))
+
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+    labels = ("pitch θ (deg)", "roll φ (deg)", "yaw ψ (deg)")
+    for i, ax in enumerate(axes):
+        if i != 1:
+            ax.plot(any_run.time_s, ref_deg[:, 0 if i == 0 else 1], "k--", lw=1, label="ref")
+        for name, r in runs.items():
+            ax.plot(r.time_s, np.rad2deg(r.angles_rad[:, i]), color=COLORS.get(name), lw=1,
+                    label=name.upper())
+        _mark_step(ax, t_step)
+        ax.set_ylabel(labels[i])
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right")
+    axes[0].set_title("Fig. 5: generalized coordinates")
+    axes[-1].set_xlabel("time (s)")
+    paths.append(_save(fig, out / "fig5_generalized_coordinates.png"))
+
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    for i, (ax, label) in enumerate(zip(axes, ("e_θ (deg)", "e_ψ (deg)"), strict=True)):
+        for name, r in runs.items():
+            err = np.rad2deg(r.reference_rad[:, i] - r.angles_rad[:, 0 if i == 0 else 2])
+            ax.plot(r.time_s, err, color=COLORS.get(name), lw=1, label=name.upper())
+        _mark_step(ax, t_step)
+        ax.axhline(0, color="k", lw=0.5)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right")
+    axes[0].set_title(f"Fig. 6: tracking errors (dotted: {step_label})")
+    axes[-1].set_xlabel("time (s)")
+    paths.append(_save(fig, out / "fig6_tracking_errors.png"))
+
+    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 2.8 * len(runs) + 0.6), sharex=True,
+                             squeeze=False)
+    for ax, (name, r) in zip(axes[:, 0], runs.items(), strict=True):
+        ax.plot(r.time_s, r.volts[:, 0], lw=1, label="V_front")
+        ax.plot(r.time_s, r.volts[:, 1], lw=1, label="V_rear")
+        if np.any(np.isfinite(r.nn_volts) & (r.nn_volts != 0)):
+            ax.plot(r.time_s, r.nn_volts, lw=1.2, color="k", label="NN part (per motor)")
+        sat = loaded.scenario.saturation_volts
+        for v in (-sat, sat):
+            ax.axhline(v, color="0.5", lw=0.6, ls="--")
+        _mark_step(ax, t_step)
+        ax.set_ylabel(f"{name.upper()} (V)")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    axes[0, 0].set_title("Fig. 7: control inputs (dashed: saturation)")
+    axes[-1, 0].set_xlabel("time (s)")
+    paths.append(_save(fig, out / "fig7_control_inputs.png"))
+    return paths
+
+
+def _save(fig: Any, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def table1_markdown(t: dict[str, dict[str, Stat]], mode: str, seed: int) -> str:
+    """Table 1 of the paper, for this project."""
+    lines = [f"Table 1. MAE over the Monte Carlo runs ({mode}, seed {seed}): mean ± sample "
+             "standard deviation, degrees.", "",
+             "| controller | N | MAE θ (deg) | MAE ψ (deg) |", "|---|---|---|---|"]
+    for c, cols in t.items():
+        th, ps = cols["theta"], cols["psi"]
+        lines.append(f"| {c.upper()} | {th.n} | {th.mean:.4f} ± {th.std:.4f} | "
+                     f"{ps.mean:.4f} ± {ps.std:.4f} |")
+    return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class Variation:
+    """One alternative of one open choice."""
+
+    choice: str
+    alternative: str
+    overrides: dict[str, Any]
+
+
+def sensitivity_variations(loaded: LoadedScenario) -> list[Variation]:
+    """The plausible alternatives of each open choice (docs/scenario.md)."""
+    s = loaded.scenario
+    fr = s.friction
+    paper_q_order = ["phi", "theta", "psi", "dphi", "dtheta", "dpsi", "int_theta", "int_psi"]
+    return [
+        Variation("baseline", "the paper scenario as chosen", {}),
+        Variation("circle size", "radius 10 deg", {"reference.radius_deg": 10.0}),
+        Variation("circle size", "radius 25 deg", {"reference.radius_deg": 25.0}),
+        Variation("circle period", "10 s", {"reference.period_s": 10.0}),
+        Variation("circle period", "40 s", {"reference.period_s": 40.0}),
+        Variation("tau_d N(0; 0.01)", "0.01 is the std", {"disturbance.meaning": "std"}),
+        Variation("mass step", "no step at all", {"mass_step.interpretation": "none"}),
+        Variation("mass step", "17.8 % of the body mass",
+                  {"mass_step.interpretation": "body_mass_fraction"}),
+        Variation("friction", "none", {"friction.viscous_n_m_s_per_rad": [0.0] * 3,
+                                       "friction.coulomb_n_m": [0.0] * 3}),
+        Variation("friction", "x3", {
+            "friction.viscous_n_m_s_per_rad": [3 * v for v in fr.viscous_n_m_s_per_rad],
+            "friction.coulomb_n_m": [3 * v for v in fr.coulomb_n_m]}),
+        Variation("Q state order", "[phi, theta, psi, ...] (the paper's q order)",
+                  {"lqr.q_state_order": paper_q_order}),
+        Variation("PID reference rates", "not fed forward", {"pid.feed_reference_rates": False}),
+    ]
+
+
+def sensitivity(loaded: LoadedScenario, runs: int, seed: int, out: Path, jobs: int,
+                progress: bool, duration_s: float | None = None) -> list[dict[str, Any]]:
+    """A small Monte Carlo per variation; rows with means and PID/NNPD ratios."""
+    rows: list[dict[str, Any]] = []
+    for i, v in enumerate(sensitivity_variations(loaded)):
+        row: dict[str, Any] = {"choice": v.choice, "alternative": v.alternative,
+                               "overrides": v.overrides}
+        try:
+            with_overrides(loaded, v.overrides)
+        except ConfigError as err:
+            row["infeasible"] = str(err).split(": ", 1)[-1]
+            rows.append(row)
+            continue
+        settings = settings_for(loaded.path, runs, ("pid", "nnpd"), seed, False,
+                                duration_s=duration_s, overrides=v.overrides)
+        t, _ = run_montecarlo(settings, out / f"{i:02d}", jobs=jobs, progress=progress)
+        for c in ("pid", "nnpd"):
+            for a in ("theta", "psi"):
+                row[f"{c}_{a}"] = t[c][a].mean
+        row["ratio_theta"] = row["pid_theta"] / row["nnpd_theta"]
+        row["ratio_psi"] = row["pid_psi"] / row["nnpd_psi"]
+        rows.append(row)
+    return rows
+
+
+def sensitivity_markdown(rows: list[dict[str, Any]], runs: int) -> str:
+    """The sensitivity table."""
+    lines = [f"Sensitivity: mean MAE (deg) over {runs} runs per controller and point; ratio = "
+             "PID / NNPD (above 1: NNPD better).", "",
+             "| open choice | alternative | PID θ | PID ψ | NNPD θ | NNPD ψ | ratio θ | ratio ψ |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if "infeasible" in r:
+            lines.append(f"| {r['choice']} | {r['alternative']} | {r['infeasible']} "
+                         "| | | | | |")
+            continue
+        lines.append(f"| {r['choice']} | {r['alternative']} | {r['pid_theta']:.3f} | "
+                     f"{r['pid_psi']:.3f} | {r['nnpd_theta']:.3f} | {r['nnpd_psi']:.3f} | "
+                     f"{r['ratio_theta']:.2f} | {r['ratio_psi']:.2f} |")
+    return "\n".join(lines)
+
+
+def write_report(out: Path, loaded: LoadedScenario, t: dict[str, dict[str, Stat]], mode: str,
+                 seed: int, runs: dict[str, Series], run_sources: dict[str, str],
+                 sensitivity_rows: list[dict[str, Any]] | None, sensitivity_runs: int) -> Path:
+    """report.md, table1.md/.json, figures/, sensitivity.md/.json under ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    table_md = table1_markdown(t, mode, seed)
+    (out / "table1.md").write_text(table_md + "\n", encoding="utf-8")
+    (out / "table1.json").write_text(json.dumps(
+        {"mode": mode, "seed": seed,
+         "table": {c: {a: asdict(s) for a, s in cols.items()} for c, cols in t.items()}},
+        indent=2), encoding="utf-8")
+    figs = figures(runs, loaded, out / "figures")
+    single = []
+    for name, r in runs.items():
+        err = np.abs(r.reference_rad - r.angles_rad[:, [0, 2]])
+        th, ps = np.rad2deg(err.mean(axis=0))
+        single.append(f"| {name.upper()} | {run_sources[name]} | {th:.4f} | {ps:.4f} |")
+    parts = [f"# heli-sil report: scenario '{loaded.scenario.name}'", "", table_md, "",
+             "## The run behind the figures", "",
+             "| controller | source | MAE θ (deg) | MAE ψ (deg) |", "|---|---|---|---|", *single,
+             "", *[f"![{p.stem}](figures/{p.name})" for p in figs], ""]
+    if sensitivity_rows is not None:
+        sens_md = sensitivity_markdown(sensitivity_rows, sensitivity_runs)
+        (out / "sensitivity.md").write_text(sens_md + "\n", encoding="utf-8")
+        (out / "sensitivity.json").write_text(json.dumps(sensitivity_rows, indent=2),
+                                              encoding="utf-8")
+        parts += ["## Sensitivity to the open choices", "", sens_md, ""]
+    parts += ["## Assumptions (the scenario's open choices and their reasons)", "",
+              *[f"- `{k}`: {v}" for k, v in loaded.reasons.items()], ""]
+    report = out / "report.md"
+    report.write_text("\n".join(parts), encoding="utf-8")
+    return report
