@@ -31,6 +31,7 @@ from heli_sil.graph import (
     REFERENCE,
     REFERENCE_JOINTS,
     VOLTAGES,
+    by_name,
     parse_command,
 )
 
@@ -93,15 +94,6 @@ def _ns(stamp: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def _pick(names: list[str], values: Any, wanted: tuple[str, ...]) -> Array | None:
-    if len(values) != len(names):
-        return None
-    index = {n: i for i, n in enumerate(names)}
-    if any(w not in index for w in wanted):
-        return None
-    return np.array([values[index[w]] for w in wanted], dtype=float)
-
-
 @dataclass
 class _Collected:
     states: dict[int, Array] = field(default_factory=dict)
@@ -127,11 +119,11 @@ def _collect(path: Path) -> _Collected:
                 if channel.topic not in topics:
                     continue
                 if channel.topic == JOINT_STATES:
-                    q = _pick(list(msg.name), list(msg.position), JOINT_NAMES)
+                    q = by_name(list(msg.name), list(msg.position), JOINT_NAMES)
                     if q is not None:
                         out.states.setdefault(_ns(msg.header.stamp), q)
                 elif channel.topic == REFERENCE and msg.points:
-                    r = _pick(list(msg.joint_names), list(msg.points[0].positions),
+                    r = by_name(list(msg.joint_names), list(msg.points[0].positions),
                               REFERENCE_JOINTS)
                     if r is not None:
                         out.refs.setdefault(_ns(msg.header.stamp), r)

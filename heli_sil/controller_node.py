@@ -9,8 +9,6 @@ is validated by redesigning, and an accepted one swaps the gains while the law k
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
@@ -32,6 +30,7 @@ from heli_sil.graph import (
     REFERENCE,
     REFERENCE_JOINTS,
     VOLTAGES,
+    by_name,
 )
 from heli_sil.ros_common import (
     MatchedPublisher,
@@ -43,16 +42,6 @@ from heli_sil.ros_common import (
 from heli_sil.ros_params import ScenarioParameters
 
 GAIN_PARAMETER = "lqr.gain"
-
-
-def reorder(names: list[str], values: Any, wanted: tuple[str, ...]) -> np.ndarray | None:
-    """Values in the order of ``wanted`` (matched by name), or None if a name is missing."""
-    if len(names) != len(values):
-        return None
-    index = {n: i for i, n in enumerate(names)}
-    if any(w not in index for w in wanted):
-        return None
-    return np.array([values[index[w]] for w in wanted], dtype=float)
 
 
 class ControllerNode(Node):
@@ -124,7 +113,7 @@ class ControllerNode(Node):
         return self._params.loaded
 
     def _on_state(self, msg: JointState) -> None:
-        angles = reorder(list(msg.name), list(msg.position), JOINT_NAMES)
+        angles = by_name(list(msg.name), list(msg.position), JOINT_NAMES)
         if angles is None:
             self.get_logger().warn(f"ignoring joint state with names {list(msg.name)}",
                                    throttle_duration_sec=5.0)
@@ -142,7 +131,7 @@ class ControllerNode(Node):
             return
         p = msg.points[0]
         names = list(msg.joint_names)
-        parts = [reorder(names, list(v), REFERENCE_JOINTS)
+        parts = [by_name(names, list(v), REFERENCE_JOINTS)
                  for v in (p.positions, p.velocities, p.accelerations)]
         if any(part is None for part in parts):
             self.get_logger().warn(f"ignoring reference with joints {names}",

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 CLOCK = "/clock"
 JOINT_STATES = "/joint_states"
@@ -115,3 +116,17 @@ def node_parameter_values(flat_scenario: dict[str, object]) -> dict[str, dict[st
     return {node: {k: v for k, v in flat_scenario.items()
                    if any(k.startswith(p) for p in prefixes)}
             for node, prefixes in NODE_PARAMETERS.items()}
+
+
+def by_name(names: list[str], values: Any, wanted: tuple[str, ...]) -> Any:
+    """``values`` in the order of ``wanted``, matched by name, as a float array.
+
+    None when a name is missing or the lengths differ: messages may list joints in any order.
+    """
+    import numpy as np
+    if len(values) != len(names):
+        return None
+    index = {n: i for i, n in enumerate(names)}
+    if any(w not in index for w in wanted):
+        return None
+    return np.array([values[index[w]] for w in wanted], dtype=float)
