@@ -397,6 +397,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_arg(mc)
     mc.set_defaults(func=cmd_montecarlo)
 
+    from heli_sil.ros_inspect import add_parsers
+    add_parsers(sub, _domain_id)
+
     par = sub.add_parser("params", help="the nodes' --params-file for a scenario")
     _add_scenario_arg(par)
     par.add_argument("--out", type=Path, default=None, metavar="FILE")

@@ -62,8 +62,8 @@ class ScenarioParameters:
     """Declares scenario leaves on a node and keeps the validated scenario in ``loaded``.
 
     ``prefixes`` select the leaves (a leaf is declared when its name starts with one of them).
-    ``on_change`` is called with the new LoadedScenario after an accepted live set; names in
-    ``read_only`` cannot be changed at run time.
+    ``on_change`` is called with the new LoadedScenario after an accepted live set; leaves
+    starting with one of ``read_only`` cannot be changed at run time.
     """
 
     def __init__(self, node: Node, prefixes: Iterable[str],
@@ -80,10 +80,10 @@ class ScenarioParameters:
         base = load_scenario(Path(path) if path else None, check=False)
         defaults = flatten(base.scenario)
         self.names = [n for n in defaults if any(n.startswith(p) for p in prefixes)]
-        frozen = set(read_only)
+        frozen = tuple(read_only)  # prefixes, like ``prefixes``
         for name in self.names:
-            node.declare_parameter(name, defaults[name],
-                                   _descriptor(name, defaults[name], base.reasons, name in frozen))
+            node.declare_parameter(name, defaults[name], _descriptor(
+                name, defaults[name], base.reasons, any(name.startswith(p) for p in frozen)))
         self.loaded = self._check(base, {n: node.get_parameter(n).value for n in self.names})
         node.add_on_set_parameters_callback(self._on_set)
 

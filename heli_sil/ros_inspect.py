@@ -1,0 +1,337 @@
+"""ros2cli-like inspection for pip-only installs: topic list|info|echo|hz, node list, param.
+
+Each command joins the given ROS domain (``--domain-id``, default: ROS_DOMAIN_ID) with a
+short-lived node, waits ``--spin-time`` for discovery (as ros2cli's daemon-less mode does) and
+answers like its ros2cli counterpart: same arguments where they exist, YAML-like echo output,
+``hz`` with min/max/std of the period, ``param set`` exiting non-zero on rejection.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from collections import deque
+from typing import Any
+
+import yaml
+
+from heli_sil.recorder import message_class
+
+PARAMETER_SERVICE_TIMEOUT_S = 10.0  # a node's parameter services must answer within this
+
+
+class Session:
+    """An rclpy context and node on one domain."""
+
+    def __init__(self, domain_id: int | None, spin_time_s: float) -> None:
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        domain = domain_id if domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", 0))
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node(f"heli_sil_cli_{os.getpid()}", context=self.context,
+                                      start_parameter_services=False)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.spin_time_s = spin_time_s
+
+    def stable(self, probe: Any, quiet_s: float = 1.0) -> Any:
+        """``probe()`` once discovery has settled.
+
+        That is after at least spin_time and ``quiet_s`` without change (at most
+        4 x spin_time): a fixed wait misses late participants on a loaded machine.
+        """
+        start = last_change = time.monotonic()
+        value = probe()
+        while True:
+            self.spin_for(0.1)
+            now = time.monotonic()
+            current = probe()
+            if current != value:
+                value, last_change = current, now
+            settled = now - start >= self.spin_time_s and now - last_change >= quiet_s
+            if settled or now - start >= 4 * self.spin_time_s:
+                return value
+
+    def spin_for(self, seconds: float) -> None:
+        """Process events for a while (discovery, messages)."""
+        end = time.monotonic() + seconds
+        while (remaining := end - time.monotonic()) > 0:
+            self.executor.spin_once(timeout_sec=min(remaining, 0.05))
+
+    def wait(self, future: Any, timeout_s: float) -> Any:
+        """Spin until ``future`` is done (or the timeout)."""
+        end = time.monotonic() + timeout_s
+        while not future.done() and time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+        return future.result() if future.done() else None
+
+    def close(self) -> None:
+        """Leave the domain."""
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+
+def message_to_plain(msg: Any) -> Any:
+    """A ROS message as nested dicts and lists (field order kept)."""
+    if hasattr(msg, "get_fields_and_field_types"):
+        return {name: message_to_plain(getattr(msg, name))
+                for name in msg.get_fields_and_field_types()}
+    if isinstance(msg, list | tuple) or type(msg).__name__ in ("array", "ndarray"):
+        return [message_to_plain(v) for v in msg]
+    if isinstance(msg, float) and math.isnan(msg):
+        return ".nan"
+    return msg.item() if hasattr(msg, "item") else msg
+
+
+def _types(s: Session) -> dict[str, list[str]]:
+    return s.stable(lambda: dict(s.node.get_topic_names_and_types()))
+
+
+def cmd_topic_list(s: Session, args: argparse.Namespace) -> int:
+    """ros2 topic list [-t]."""
+    for topic, types in sorted(_types(s).items()):
+        print(f"{topic} [{', '.join(types)}]" if args.show_types else topic)
+    return 0
+
+
+def _qos_text(q: Any) -> list[str]:
+    return [f"  Reliability: {q.reliability.name}", f"  History (Depth): {q.history.name} "
+            f"({q.depth})", f"  Durability: {q.durability.name}",
+            f"  Lifespan: {q.lifespan}", f"  Deadline: {q.deadline}",
+            f"  Liveliness: {q.liveliness.name}"]
+
+
+def cmd_topic_info(s: Session, args: argparse.Namespace) -> int:
+    """ros2 topic info TOPIC [-v]."""
+    types = _types(s).get(args.topic)
+    if types is None:
+        print(f"Unknown topic '{args.topic}'", file=sys.stderr)
+        return 1
+    pubs, subs = s.stable(lambda: (s.node.get_publishers_info_by_topic(args.topic),
+                                   s.node.get_subscriptions_info_by_topic(args.topic)))
+    print(f"Type: {', '.join(types)}")
+    for label, infos in (("Publisher", pubs), ("Subscription", subs)):
+        print(f"{label} count: {len(infos)}")
+        if args.verbose:
+            for info in infos:
+                print(f"\nNode name: {info.node_name}\nNode namespace: {info.node_namespace}\n"
+                      f"Topic type: {info.topic_type}\nEndpoint type: {label.upper()}\n"
+                      "QoS profile:")
+                print("\n".join(_qos_text(info.qos_profile)))
+    return 0
+
+
+def _subscribe(s: Session, topic: str, callback: Any) -> bool:
+    from heli_sil.ros_common import graph_qos
+    types = _types(s).get(topic)
+    if not types:
+        print(f"Unknown topic '{topic}' (no publisher seen; is --domain-id right?)",
+              file=sys.stderr)
+        return False
+    s.node.create_subscription(message_class(types[0]), topic, callback, graph_qos(100))
+    return True
+
+
+def cmd_topic_echo(s: Session, args: argparse.Namespace) -> int:
+    """ros2 topic echo TOPIC [--once] [--field F] [--times N]: YAML documents split by ---."""
+    received: deque[Any] = deque()
+    if not _subscribe(s, args.topic, lambda m: received.append(m)):
+        return 1
+    shown = 0
+    end = None if args.timeout is None else time.monotonic() + args.timeout
+    limit = 1 if args.once else args.times
+    while limit is None or shown < limit:
+        if end is not None and time.monotonic() > end:
+            return 0 if shown else 1
+        s.executor.spin_once(timeout_sec=0.05)
+        while received and (limit is None or shown < limit):
+            plain = message_to_plain(received.popleft())
+            for part in (args.field.split(".") if args.field else []):
+                plain = plain[part]
+            text = yaml.safe_dump(plain, sort_keys=False, default_flow_style=False)
+            print(text.rstrip("\n").replace("'.nan'", ".nan"))
+            print("---", flush=True)
+            shown += 1
+    return 0
+
+
+def hz_summary(arrivals_s: list[float]) -> str:
+    """ros2 topic hz's lines for a window of arrival times."""
+    import numpy as np
+    periods = np.diff(np.asarray(arrivals_s))
+    mean = periods.mean()
+    return (f"average rate: {1.0 / mean:.3f}\n\tmin: {periods.min():.3f}s max: "
+            f"{periods.max():.3f}s std dev: {periods.std():.5f}s window: {len(periods) + 1}")
+
+
+def cmd_topic_hz(s: Session, args: argparse.Namespace) -> int:
+    """ros2 topic hz TOPIC [--window N]: rate, min/max/std of the period, once a second."""
+    arrivals: deque[float] = deque(maxlen=args.window)
+    if not _subscribe(s, args.topic, lambda _m: arrivals.append(time.monotonic())):
+        return 1
+    end = None if args.duration is None else time.monotonic() + args.duration
+    next_print = time.monotonic() + 1.0
+    printed = False
+    while end is None or time.monotonic() < end:
+        s.executor.spin_once(timeout_sec=0.05)
+        if time.monotonic() >= next_print:
+            next_print += 1.0
+            if len(arrivals) > 1:
+                print(hz_summary(list(arrivals)), flush=True)
+                printed = True
+    return 0 if printed else 1
+
+
+def cmd_node_list(s: Session, args: argparse.Namespace) -> int:
+    """ros2 node list."""
+    own = s.node.get_name()
+    for name, namespace in sorted(s.stable(s.node.get_node_names_and_namespaces)):
+        if name != own:
+            print(f"{namespace.rstrip('/')}/{name}")
+    return 0
+
+
+def _param_client(s: Session, node: str) -> Any:
+    from rclpy.parameter_client import AsyncParameterClient
+    client = AsyncParameterClient(s.node, node.lstrip("/"))
+    if not client.wait_for_services(timeout_sec=PARAMETER_SERVICE_TIMEOUT_S):
+        print(f"Node not found: {node}", file=sys.stderr)
+        return None
+    return client
+
+
+def cmd_param_list(s: Session, args: argparse.Namespace) -> int:
+    """ros2 param list NODE."""
+    client = _param_client(s, args.node)
+    if client is None:
+        return 1
+    result = s.wait(client.list_parameters(), 10.0)
+    if result is None:
+        return 1
+    print(f"{args.node if args.node.startswith('/') else '/' + args.node}:")
+    for name in sorted(result.result.names):
+        print(f"  {name}")
+    return 0
+
+
+def parameter_value_plain(value: Any) -> Any:
+    """A rcl_interfaces/ParameterValue as a Python value."""
+    from rclpy.parameter import parameter_value_to_python
+    v = parameter_value_to_python(value)
+    return list(v) if isinstance(v, list | tuple) or type(v).__name__ == "array" else v
+
+
+def cmd_param_get(s: Session, args: argparse.Namespace) -> int:
+    """ros2 param get NODE NAME."""
+    client = _param_client(s, args.node)
+    if client is None:
+        return 1
+    result = s.wait(client.get_parameters([args.name]), 10.0)
+    if result is None or not result.values or result.values[0].type == 0:
+        print(f"Parameter not set: {args.name}", file=sys.stderr)
+        return 1
+    value = parameter_value_plain(result.values[0])
+    kind = type(value).__name__ if not isinstance(value, list) else "array"
+    names = {"float": "Double", "int": "Integer", "str": "String", "bool": "Boolean",
+             "array": "Array"}
+    print(f"{names.get(kind, kind)} value is: {value}")
+    return 0
+
+
+def cmd_param_set(s: Session, args: argparse.Namespace) -> int:
+    """ros2 param set NODE NAME VALUE (YAML value); exit 1 when the node rejects it."""
+    from rclpy.parameter import Parameter
+    client = _param_client(s, args.node)
+    if client is None:
+        return 1
+    value = yaml.safe_load(args.value)
+    if isinstance(value, list) and value and all(isinstance(v, int | float) for v in value) \
+            and any(isinstance(v, float) for v in value):
+        value = [float(v) for v in value]
+    result = s.wait(client.set_parameters([Parameter(args.name, value=value)]), 10.0)
+    if result is None:
+        print("Setting parameter failed: no answer", file=sys.stderr)
+        return 1
+    r = result.results[0]
+    if not r.successful:
+        print(f"Setting parameter failed: {r.reason}", file=sys.stderr)
+        return 1
+    print("Set parameter successful")
+    return 0
+
+
+def add_parsers(sub: Any, domain_arg: Any) -> None:
+    """Add the topic, node and param subcommands to the heli-sil parser."""
+    def common(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--domain-id", type=domain_arg, default=None, metavar="N",
+                       help="ROS domain (default: ROS_DOMAIN_ID, else 0)")
+        p.add_argument("--spin-time", type=float, default=2.0, metavar="S",
+                       help="seconds to wait for discovery (default 2)")
+
+    topic = sub.add_parser("topic", help="like ros2 topic: list, info, echo, hz")
+    tsub = topic.add_subparsers(dest="topic_command", required=True, metavar="VERB")
+    p = tsub.add_parser("list", help="topics on the domain")
+    p.add_argument("-t", "--show-types", action="store_true")
+    common(p)
+    p.set_defaults(func=run_inspect, inspect=cmd_topic_list)
+    p = tsub.add_parser("info", help="type and endpoints of a topic")
+    p.add_argument("topic")
+    p.add_argument("-v", "--verbose", action="store_true", help="endpoints with their QoS")
+    common(p)
+    p.set_defaults(func=run_inspect, inspect=cmd_topic_info)
+    p = tsub.add_parser("echo", help="print messages as YAML documents")
+    p.add_argument("topic")
+    p.add_argument("--once", action="store_true", help="print one message and exit")
+    p.add_argument("--times", type=int, default=None, metavar="N", help="print N messages")
+    p.add_argument("--field", default=None, help="print only this field (dotted)")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="give up after S seconds (exit 1 if nothing came)")
+    common(p)
+    p.set_defaults(func=run_inspect, inspect=cmd_topic_echo)
+    p = tsub.add_parser("hz", help="publishing rate with min/max/std of the period")
+    p.add_argument("topic")
+    p.add_argument("-w", "--window", type=int, default=10000, metavar="N")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="stop after S seconds (default: until Ctrl-C)")
+    common(p)
+    p.set_defaults(func=run_inspect, inspect=cmd_topic_hz)
+
+    node = sub.add_parser("node", help="like ros2 node: list")
+    nsub = node.add_subparsers(dest="node_command", required=True, metavar="VERB")
+    p = nsub.add_parser("list", help="nodes on the domain")
+    common(p)
+    p.set_defaults(func=run_inspect, inspect=cmd_node_list)
+
+    param = sub.add_parser("param", help="like ros2 param: list, get, set")
+    psub = param.add_subparsers(dest="param_command", required=True, metavar="VERB")
+    p = psub.add_parser("list", help="a node's parameters")
+    p.add_argument("node")
+    common(p)
+    p.set_defaults(func=run_inspect, inspect=cmd_param_list)
+    p = psub.add_parser("get", help="one parameter's value")
+    p.add_argument("node")
+    p.add_argument("name")
+    common(p)
+    p.set_defaults(func=run_inspect, inspect=cmd_param_get)
+    p = psub.add_parser("set", help="set a parameter (exit 1 when the node rejects it)")
+    p.add_argument("node")
+    p.add_argument("name")
+    p.add_argument("value", help="YAML value, e.g. 10.0 or '[5.0, 5.0]'")
+    common(p)
+    p.set_defaults(func=run_inspect, inspect=cmd_param_set)
+
+
+def run_inspect(args: argparse.Namespace) -> int:
+    """Open a session on the domain and run the chosen inspection command."""
+    s = Session(args.domain_id, args.spin_time)
+    try:
+        return int(args.inspect(s, args))
+    finally:
+        s.close()

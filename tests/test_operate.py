@@ -1,0 +1,99 @@
+"""Operating a running graph with heli-sil's ros2cli-like commands."""
+
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from heli_sil.orchestrator import DomainLease
+
+BIN = Path(sys.executable).parent
+
+
+@pytest.fixture(scope="module")
+def live_graph(tmp_path_factory):
+    lease = DomainLease()
+    domain = lease.domain_id
+    lease.release()
+    bag = tmp_path_factory.mktemp("live") / "bag"
+    # real time: what an operator watches, and light on the machine while the tests inspect it
+    proc = subprocess.Popen([str(BIN / "heli-sil"), "run", "--controller", "nnpd", "--mode",
+                             "realtime", "--duration", "600", "--domain-id", str(domain),
+                             "--bag", str(bag)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert proc.stdout is not None
+    deadline = time.monotonic() + 60
+    for line in proc.stdout:
+        if "graph ready" in line:
+            break
+        assert time.monotonic() < deadline
+    # keep reading: a full pipe would block the orchestrator's output and stall the graph
+    threading.Thread(target=lambda: [None for _ in proc.stdout], daemon=True).start()
+    yield str(domain)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=60)
+
+
+def cli(domain, *args, timeout=60):
+    return subprocess.run([str(BIN / "heli-sil"), *args, "--domain-id", domain, "--spin-time",
+                           "2"], capture_output=True, text=True, timeout=timeout)
+
+
+def test_node_list(live_graph):
+    res = cli(live_graph, "node", "list")
+    assert res.returncode == 0, res.stderr
+    assert set(res.stdout.split()) >= {"/heli_plant", "/nnpd_controller", "/reference",
+                                       "/recorder"}
+
+
+def test_topic_list_and_info(live_graph):
+    res = cli(live_graph, "topic", "list", "-t")
+    assert "/joint_states [sensor_msgs/msg/JointState]" in res.stdout
+    assert "/voltages [sensor_msgs/msg/JointState]" in res.stdout
+    info = cli(live_graph, "topic", "info", "/voltages", "-v")
+    assert info.returncode == 0, info.stderr
+    assert "Type: sensor_msgs/msg/JointState" in info.stdout
+    assert "Publisher count: 1" in info.stdout and "Subscription count: 2" in info.stdout
+    assert "Node name: nnpd_controller" in info.stdout and "Reliability: RELIABLE" in info.stdout
+    missing = cli(live_graph, "topic", "info", "/nope")
+    assert missing.returncode == 1 and "Unknown topic '/nope'" in missing.stderr
+
+
+def test_topic_echo(live_graph):
+    res = cli(live_graph, "topic", "echo", "/joint_states", "--times", "2", "--timeout", "30")
+    assert res.returncode == 0, res.stderr
+    docs = [d for d in res.stdout.split("---\n") if d.strip()]
+    assert len(docs) == 2
+    assert "name:\n- pitch\n- roll\n- yaw\nposition:\n- " in docs[0]
+    field = cli(live_graph, "topic", "echo", "/voltages", "--once", "--field", "name")
+    assert field.stdout.startswith("- front_motor\n- rear_motor\n---")
+
+
+def test_topic_hz(live_graph):
+    res = cli(live_graph, "topic", "hz", "/clock", "--duration", "3")
+    assert res.returncode == 0, res.stderr
+    m = re.search(r"average rate: ([\d.]+)\n\tmin: [\d.]+s max: [\d.]+s std dev: [\d.]+s "
+                  r"window: \d+", res.stdout)
+    assert m and 90 < float(m.group(1)) < 110  # the plant's 100 Hz
+
+
+def test_param_list_get_set(live_graph):
+    listed = cli(live_graph, "param", "list", "/nnpd_controller")
+    assert listed.returncode == 0, listed.stderr
+    assert "  nnpd.f_gain" in listed.stdout and "  lqr.gain" in listed.stdout
+    got = cli(live_graph, "param", "get", "/nnpd_controller", "nnpd.f_gain")
+    assert got.stdout.strip() == "Double value is: 20.0"
+    bad = cli(live_graph, "param", "set", "/nnpd_controller", "lqr.r_weights", "[5.0, -1.0]")
+    assert bad.returncode == 1
+    assert "Setting parameter failed: R needs 2 weights > 0" in bad.stderr
+    ro = cli(live_graph, "param", "set", "/heli_plant", "mass_step.value", "0.5")
+    assert ro.returncode == 1 and "read-only" in ro.stderr
+    good = cli(live_graph, "param", "set", "/nnpd_controller", "nnpd.f_gain", "10.0")
+    assert good.returncode == 0 and "Set parameter successful" in good.stdout
+    assert cli(live_graph, "param", "get", "/nnpd_controller",
+               "nnpd.f_gain").stdout.strip() == "Double value is: 10.0"
