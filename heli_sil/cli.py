@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import shlex
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -235,17 +236,25 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     loaded = _load(args)  # reject a bad scenario before starting any process
     seed = loaded.scenario.seed if args.seed is None else args.seed
-    bag = args.bag if args.bag is not None else default_bag_dir(args.controller, seed)
+    if (args.controller is None) == (args.controller_cmd is None):
+        raise ConfigError("give exactly one of --controller and --controller-cmd")
+    external = shlex.split(args.controller_cmd) if args.controller_cmd is not None else None
+    if external is not None and not external:
+        raise ConfigError("--controller-cmd is empty")
+    controller = args.controller or "external"
+    bag = args.bag if args.bag is not None else default_bag_dir(controller, seed)
     if bag.exists():
         raise ConfigError(f"bag directory {bag} exists already, not overwriting")
     overrides = dict(args.param)
     if overrides:  # validate scenario settings here, with the core's messages
         scenario_keys = set(flatten(loaded.scenario))
         with_overrides(loaded, {k: v for k, v in overrides.items() if k in scenario_keys})
-    req = RunRequest(controller=args.controller, mode=args.mode, seed=seed, overrides=overrides,
+    req = RunRequest(controller=controller, mode=args.mode, seed=seed, overrides=overrides,
                      scenario_file=loaded.path.resolve(), bag_dir=bag.resolve(),
                      duration_s=args.duration, domain_id=args.domain_id,
-                     run_info=run_info(loaded, seed, controller=args.controller, mode=args.mode))
+                     run_info=run_info(loaded, seed, controller=controller, mode=args.mode,
+                                       controller_cmd=args.controller_cmd),
+                     controller_cmd=external)
     code = run_graph(req)
     if not (bag / "metadata.yaml").exists():
         print(f"heli-sil: no complete bag at {bag}", file=sys.stderr)
@@ -358,7 +367,10 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(func=cmd_simulate)
 
     run = sub.add_parser("run", help="run the scenario through the ROS 2 graph, record a bag")
-    run.add_argument("--controller", required=True, choices=[k.value for k in ControllerKind])
+    run.add_argument("--controller", choices=[k.value for k in ControllerKind], default=None)
+    run.add_argument("--controller-cmd", default=None, metavar="COMMAND",
+                     help="run this command as the controller instead of ours (any language; "
+                          "contract: docs/controller_contract.md)")
     run.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
                      help="lockstep: deterministic, as fast as the graph allows (default); "
                           "realtime: 100 Hz on the wall clock")

@@ -26,6 +26,7 @@ JOINT_STATES = "/joint_states"
 REFERENCE = "/reference"
 VOLTAGES = "/voltages"
 NN_VOLTAGES = "/nnpd/nn_voltages"
+DIAGNOSTICS = "/diagnostics"
 
 TOPIC_TYPES = {
     CLOCK: "rosgraph_msgs/msg/Clock",
@@ -33,6 +34,7 @@ TOPIC_TYPES = {
     REFERENCE: "trajectory_msgs/msg/JointTrajectory",
     VOLTAGES: "sensor_msgs/msg/JointState",
     NN_VOLTAGES: "sensor_msgs/msg/JointState",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }
 
 JOINT_NAMES = ("pitch", "roll", "yaw")  # = q order [theta, phi, psi]

@@ -176,9 +176,13 @@ class RunRequest:
     failure_grace_s: float = 2.0
 
 
-def write_params_file(path: Path, values: dict[str, object]) -> None:
-    """A --params-file that applies ``values`` to every node."""
-    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": values}}, sort_keys=True))
+def write_params_file(path: Path, values: dict[str, object],
+                      per_node: dict[str, dict[str, object]] | None = None) -> None:
+    """A --params-file: ``values`` for every node, ``per_node`` for the named ones."""
+    data: dict[str, object] = {"/**": {"ros__parameters": values}}
+    for node, node_values in (per_node or {}).items():
+        data[node] = {"ros__parameters": node_values}
+    path.write_text(yaml.safe_dump(data, sort_keys=True))
 
 
 def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
@@ -194,23 +198,32 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
     bindir = Path(sys.executable).parent
     with tempfile.TemporaryDirectory(prefix="heli-sil-") as tmp:
         params = Path(tmp) / "params.yaml"
-        topics = ["/clock", "/joint_states", "/reference", "/voltages"]
+        topics = ["/clock", "/joint_states", "/reference", "/voltages", "/diagnostics"]
         if req.controller == "nnpd":
             topics.append("/nnpd/nn_voltages")
         # One file for all nodes; each declares what it uses (undeclared values are ignored).
         values: dict[str, object] = {
             "scenario_file": str(req.scenario_file), "seed": req.seed, "mode": req.mode,
-            "bag_dir": str(req.bag_dir), "topics": topics, "run_info": req.run_info,
-            # each publisher waits for its consumer and the recorder to be matched
-            "min_subscribers": 2}
+            "bag_dir": str(req.bag_dir), "topics": topics, "run_info": req.run_info}
         if req.duration_s is not None:
             values["duration_s"] = req.duration_s
         values.update(req.overrides)
-        write_params_file(params, values)
-        ros_args = ["--ros-args", "--params-file", str(params)]
         controller_name = f"{req.controller}_controller"
+        # Each publisher holds its first messages until its consumers and the recorder are
+        # matched: the plant's /joint_states and /clock (controller or reference, recorder),
+        # our controller's /voltages (plant, recorder), the reference's /reference (our
+        # controller and the recorder; an external controller may not listen to it).
+        per_node: dict[str, dict[str, object]] = {
+            "heli_plant": {"min_subscribers": 2},
+            controller_name: {"min_subscribers": 2},
+            "reference": {"min_subscribers": 1 if req.controller_cmd is not None else 2},
+        }
+        write_params_file(params, values, per_node)
+        ros_args = ["--ros-args", "--params-file", str(params)]
         controller_argv = (req.controller_cmd if req.controller_cmd is not None
                            else [str(bindir / f"{req.controller}_controller_node"), *ros_args])
+        # an external controller finds the run's parameters here (docs/controller_contract.md)
+        env["HELI_SIL_PARAMS_FILE"] = str(params)
         nodes = [
             NodeProcess("recorder", [str(bindir / "heli_recorder"), *ros_args]),
             NodeProcess("reference", [str(bindir / "reference_node"), *ros_args]),

@@ -18,6 +18,7 @@ from heli_sil.graph import (
     CLOCK,
     NODE_PARAMETERS,
     NODE_READ_ONLY,
+    RECORDER_QOS_DEPTH,
     REFERENCE,
     REFERENCE_JOINTS,
     SampleClock,
@@ -45,7 +46,8 @@ class ReferenceNode(Node):
         self._next_index = 0
         self._pub = MatchedPublisher(self, JointTrajectory, REFERENCE,
                                      declare_min_subscribers(self))
-        self.create_subscription(Clock, CLOCK, self._on_clock, graph_qos())
+        # deep queue: with a controller that ignores /reference nothing holds the plant back
+        self.create_subscription(Clock, CLOCK, self._on_clock, graph_qos(RECORDER_QOS_DEPTH))
 
     def _apply(self, loaded: LoadedScenario) -> None:
         self._reference = loaded.reference()
@@ -53,7 +55,8 @@ class ReferenceNode(Node):
 
     def _on_clock(self, msg: Clock) -> None:
         k = self._samples.index(stamp_ns(msg.clock))
-        for j in range(max(k, self._next_index), k + 2):
+        # every sample since the last one published, so a missed tick leaves no gap
+        for j in range(self._next_index, k + 2):
             self._publish(j)
         self._next_index = max(self._next_index, k + 2)
 

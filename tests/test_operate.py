@@ -97,3 +97,67 @@ def test_param_list_get_set(live_graph):
     assert good.returncode == 0 and "Set parameter successful" in good.stdout
     assert cli(live_graph, "param", "get", "/nnpd_controller",
                "nnpd.f_gain").stdout.strip() == "Double value is: 10.0"
+
+
+MINIMAL_CONTROLLER = '''
+import signal, sys
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+rclpy.init()
+node = rclpy.create_node("my_controller")
+qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+pub = node.create_publisher(JointState, "/voltages", qos)
+pending = []
+
+def answer(state):
+    pending.append(state)
+    if pub.get_subscription_count() < 2:  # the plant and the recorder
+        return
+    while pending:
+        s = pending.pop(0)
+        theta = s.position[list(s.name).index("pitch")]
+        cmd = JointState(name=["rear_motor", "front_motor"])
+        cmd.header.stamp = s.header.stamp
+        v = -2.5 - 8.0 * theta
+        cmd.effort = [v, v]
+        pub.publish(cmd)
+
+node.create_subscription(JointState, "/joint_states", answer, qos)
+try:
+    rclpy.spin(node)
+except KeyboardInterrupt:
+    pass
+'''
+
+
+def test_an_external_controller_runs_in_place_of_ours(tmp_path):
+    script = tmp_path / "my_controller.py"
+    script.write_text(MINIMAL_CONTROLLER)
+    bag = tmp_path / "ext"
+    res = subprocess.run([str(BIN / "heli-sil"), "run", "--controller-cmd",
+                          f"{sys.executable} {script}", "--duration", "3", "--bag", str(bag)],
+                         capture_output=True, text=True, timeout=180)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "[heli-sil] external_controller: exit 0" in res.stdout
+    assert "300 commands applied, 0 missing" in res.stdout
+    assert re.search(r"mae_theta_deg=\S+ mae_psi_deg=\S+$", res.stdout.strip())
+    from heli_sil.analysis import read_trajectory
+    traj = read_trajectory(bag)
+    assert len(traj.stamp_ns) == 300
+    expected = -2.5 - 8.0 * traj.angles_rad[:, 0]
+    import numpy as np
+    np.testing.assert_allclose(traj.volts[:, 0], expected)  # as sent; the plant saturates
+    import json
+
+    import yaml
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    info = json.loads(meta["custom_data"]["heli_sil_run_info"])
+    assert info["controller"] == "external" and "my_controller.py" in info["controller_cmd"]
+
+
+def test_run_needs_exactly_one_controller(tmp_path):
+    res = subprocess.run([str(BIN / "heli-sil"), "run", "--duration", "1", "--bag",
+                          str(tmp_path / "x")], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "exactly one of --controller and --controller-cmd" in res.stderr
