@@ -21,6 +21,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -32,6 +33,7 @@ from heli_core.plant import Plant
 from heli_core.simulate import rng_streams
 from heli_sil.graph import (
     CLOCK,
+    DIAGNOSTICS,
     JOINT_NAMES,
     JOINT_STATES,
     NODE_PARAMETERS,
@@ -41,7 +43,9 @@ from heli_sil.graph import (
     parse_command,
 )
 from heli_sil.ros_common import (
+    DIAGNOSTICS_PERIOD_S,
     declare_min_subscribers,
+    diagnostic_array,
     graph_qos,
     joint_state,
     make_executor,
@@ -63,6 +67,7 @@ class PlantCounters:
     timeout_samples: int = 0
     rejected: Counter[str] = field(default_factory=Counter)
     periods_s: list[float] = field(default_factory=list)
+    saturated_samples: int = 0  # samples where saturation cut the command
 
 
 class PlantNode(Node):
@@ -102,6 +107,9 @@ class PlantNode(Node):
         self._latest: tuple[int, tuple[float, float], float] | None = None  # (k, volts, wall)
         self._warned: set[str] = set()
         self._deadline_passed = -1  # realtime: last sample whose command deadline has passed
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, graph_qos())
+        self._run_start = time.monotonic()
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self._clock_pub = self.create_publisher(Clock, CLOCK, graph_qos())
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, graph_qos())
         self._command_sub = self.create_subscription(JointState, VOLTAGES, self._on_command,
@@ -110,6 +118,26 @@ class PlantNode(Node):
     def _declare(self, name: str, default: object, text: str) -> object:
         return self.declare_parameter(name, default, ParameterDescriptor(
             description=text, read_only=True)).value
+
+    def _publish_diagnostics(self) -> None:
+        c = self.counters
+        sim_s = self.plant.time_s
+        wall_s = time.monotonic() - self._run_start
+        values: dict[str, object] = {
+            "mode": self.mode, "simulated_time_s": f"{sim_s:.2f}", "states": c.states,
+            "commands_applied": c.commands_applied, "missing": c.missing, "late": c.late,
+            "timeout_samples": c.timeout_samples,
+            "rejected": sum(c.rejected.values()), **{f"rejected_{k}": v
+                                                     for k, v in sorted(c.rejected.items())},
+            "saturation_time_s": f"{c.saturated_samples * self.samples.sample_time_s:.2f}",
+            "real_time_factor": f"{sim_s / wall_s:.2f}" if wall_s > 0 else "0"}
+        if c.periods_s:
+            jitter_ms = np.abs(np.asarray(c.periods_s[-1000:]) - self.samples.sample_time_s) * 1e3
+            values["period_jitter_p99_ms"] = f"{np.percentile(jitter_ms, 99):.3f}"
+        trouble = c.missing + c.late + c.timeout_samples + sum(c.rejected.values())
+        self._diag_pub.publish(diagnostic_array(
+            self.samples.stamp_ns(self.plant.step_index), "heli_plant: plant", trouble > 0,
+            "commands missing, late, rejected or timed out" if trouble else "ok", values))
 
     def _warn_once(self, key: str, text: str) -> None:
         if key not in self._warned:
@@ -177,12 +205,17 @@ class PlantNode(Node):
         self.counters.commands_applied += 1
         return np.asarray(last[1])
 
+    def _step(self, command: np.ndarray) -> None:
+        applied = self.plant.step(command)
+        if np.any(applied != command):
+            self.counters.saturated_samples += 1
+
     def run(self) -> None:
         """The whole run, then a summary line."""
         executor = make_executor()
         executor.add_node(self)
         self.wait_for_graph(executor)
-        start = time.monotonic()
+        start = self._run_start = time.monotonic()
         if self.mode == "lockstep":
             self._run_lockstep(executor)
         else:
@@ -225,7 +258,7 @@ class PlantNode(Node):
             else:
                 last = (k, volts)
             age = (k - last[0]) * self.samples.sample_time_s if last is not None else np.inf
-            self.plant.step(self._command_for(k, last, age))
+            self._step(self._command_for(k, last, age))
 
     def _run_realtime(self, executor: Executor) -> None:
         period = self.samples.sample_time_s
@@ -247,7 +280,7 @@ class PlantNode(Node):
             self._commands.clear()
             age = time.monotonic() - latest[2] if latest is not None else np.inf
             last = (latest[0], latest[1]) if latest is not None else None
-            self.plant.step(self._command_for(k, last, age))
+            self._step(self._command_for(k, last, age))
 
 
 def main() -> int:

@@ -9,7 +9,10 @@ is validated by redesigning, and an accepted one swaps the gains while the law k
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -21,6 +24,7 @@ from heli_core.design import Design, design
 from heli_core.scenario import LoadedScenario
 from heli_core.simulate import Controller, ControllerKind, rng_streams
 from heli_sil.graph import (
+    DIAGNOSTICS,
     JOINT_NAMES,
     JOINT_STATES,
     MOTOR_NAMES,
@@ -33,8 +37,10 @@ from heli_sil.graph import (
     by_name,
 )
 from heli_sil.ros_common import (
+    DIAGNOSTICS_PERIOD_S,
     MatchedPublisher,
     declare_min_subscribers,
+    diagnostic_array,
     graph_qos,
     joint_state,
     stamp_ns,
@@ -65,6 +71,11 @@ class ControllerNode(Node):
         self._pending: tuple[int, np.ndarray] | None = None
         self._references: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.answered = 0
+        self._compute_s: list[float] = []
+        self._saturated = 0
+        self._last_stamp = 0
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, graph_qos())
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         min_subscribers = declare_min_subscribers(self)
         self._pub = MatchedPublisher(self, JointState, VOLTAGES, min_subscribers)
         # only the recorder listens to the NN's part
@@ -106,6 +117,24 @@ class ControllerNode(Node):
         finally:
             self._setting_gain = False
         self.get_logger().info("parameters changed: gains redesigned")
+
+    def _publish_diagnostics(self) -> None:
+        dt = self.loaded.scenario.sample_time_s
+        values: dict[str, object] = {"answered": self.answered,
+                                     "saturation_time_s": f"{self._saturated * dt:.2f}"}
+        if self._compute_s:
+            recent = np.asarray(self._compute_s[-1000:]) * 1e6
+            values["compute_mean_us"] = f"{recent.mean():.1f}"
+            values["compute_max_us"] = f"{recent.max():.1f}"
+            self._compute_s = self._compute_s[-1000:]
+        c = self._controller
+        if c is not None and self.kind is ControllerKind.NNPD:
+            w_norm = float(np.linalg.norm(c.nnpd_state.w))
+            v_norm = float(np.linalg.norm(c.nnpd_state.v))
+            values.update(nn_w_norm=f"{w_norm:.4f}", nn_v_norm=f"{v_norm:.4f}",
+                          nn_z_norm=f"{np.hypot(w_norm, v_norm):.4f}")
+        self._diag_pub.publish(diagnostic_array(self._last_stamp, f"{self.get_name()}: law",
+                                                False, "ok", values))
 
     @property
     def loaded(self) -> LoadedScenario:
@@ -151,7 +180,12 @@ class ControllerNode(Node):
         self._pending = None
         for old in [s for s in self._references if s <= stamp]:
             del self._references[old]
+        start = time.perf_counter()
         volts = self._controller.step(angles, *ref)
+        self._compute_s.append(time.perf_counter() - start)
+        self._last_stamp = stamp
+        if np.any(np.abs(volts) >= self.loaded.scenario.saturation_volts):
+            self._saturated += 1
         self._pub.publish(joint_state(stamp, MOTOR_NAMES, effort=volts))
         if self._nn_pub is not None:
             half = 0.5 * self._controller.nn_volts

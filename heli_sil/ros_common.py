@@ -8,6 +8,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from numpy.typing import NDArray
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException
@@ -96,6 +97,20 @@ def declare_min_subscribers(node: Node) -> int:
                     "(the orchestrator sets 2: the consumer and the recorder)", read_only=True,
         integer_range=[IntegerRange(from_value=0, to_value=100, step=1)])).value
     return int(value)
+
+
+DIAGNOSTICS_PERIOD_S = 1.0
+
+
+def diagnostic_array(stamp: int, name: str, warn: bool, message: str,
+                     values: dict[str, object]) -> DiagnosticArray:
+    """One DiagnosticStatus (OK or WARN) with key/value pairs, in a stamped array."""
+    status = DiagnosticStatus(level=DiagnosticStatus.WARN if warn else DiagnosticStatus.OK,
+                              name=name, message=message, hardware_id="heli-sil")
+    status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = to_time(stamp)
+    return array
 
 
 def make_executor() -> Executor:

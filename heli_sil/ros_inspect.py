@@ -189,6 +189,35 @@ def cmd_topic_hz(s: Session, args: argparse.Namespace) -> int:
     return 0 if printed else 1
 
 
+LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
+
+
+def format_status(stamp_s: float, status: Any) -> str:
+    """One diagnostic status as a line."""
+    level = status.level if isinstance(status.level, int) else int.from_bytes(status.level)
+    pairs = " ".join(f"{kv.key}={kv.value}" for kv in status.values)
+    return f"[t={stamp_s:8.2f} s] {status.name} {LEVELS.get(level, level)} ({status.message}): " \
+           f"{pairs}"
+
+
+def cmd_diagnostics(s: Session, args: argparse.Namespace) -> int:
+    """Print /diagnostics live, one line per status."""
+    received: deque[Any] = deque()
+    if not _subscribe(s, "/diagnostics", lambda m: received.append(m)):
+        return 1
+    end = None if args.duration is None else time.monotonic() + args.duration
+    shown = 0
+    while end is None or time.monotonic() < end:
+        s.executor.spin_once(timeout_sec=0.05)
+        while received:
+            msg = received.popleft()
+            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            for status in msg.status:
+                print(format_status(stamp, status), flush=True)
+                shown += 1
+    return 0 if shown else 1
+
+
 def cmd_node_list(s: Session, args: argparse.Namespace) -> int:
     """ros2 node list."""
     own = s.node.get_name()
@@ -302,6 +331,12 @@ def add_parsers(sub: Any, domain_arg: Any) -> None:
                    help="stop after S seconds (default: until Ctrl-C)")
     common(p)
     p.set_defaults(func=run_inspect, inspect=cmd_topic_hz)
+
+    p = sub.add_parser("diagnostics", help="print /diagnostics live (plant and controllers)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="stop after S seconds (default: until Ctrl-C)")
+    common(p)
+    p.set_defaults(func=run_inspect, inspect=cmd_diagnostics)
 
     node = sub.add_parser("node", help="like ros2 node: list")
     nsub = node.add_subparsers(dest="node_command", required=True, metavar="VERB")

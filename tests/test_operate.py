@@ -161,3 +161,16 @@ def test_run_needs_exactly_one_controller(tmp_path):
     res = subprocess.run([str(BIN / "heli-sil"), "run", "--duration", "1", "--bag",
                           str(tmp_path / "x")], capture_output=True, text=True, timeout=60)
     assert res.returncode == 2 and "exactly one of --controller and --controller-cmd" in res.stderr
+
+
+def test_diagnostics_are_published_and_printed_live(live_graph):
+    res = cli(live_graph, "diagnostics", "--duration", "3")
+    assert res.returncode == 0, res.stderr
+    plant = [ln for ln in res.stdout.splitlines() if "heli_plant: plant" in ln]
+    law = [ln for ln in res.stdout.splitlines() if "nnpd_controller: law" in ln]
+    assert plant and law, res.stdout
+    for key in ("mode=realtime", "missing=", "late=", "timeout_samples=", "rejected=",
+                "saturation_time_s=", "period_jitter_p99_ms="):
+        assert key in plant[-1], plant[-1]
+    for key in ("answered=", "compute_mean_us=", "nn_w_norm=", "nn_v_norm="):
+        assert key in law[-1], law[-1]
