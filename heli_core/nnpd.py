@@ -163,3 +163,34 @@ def nnpd_step(g: NnpdGains, s: NnpdState, angles_rad: Array, ref_pos: Array, ref
     dw, dv = weight_rates(g, s.w, s.v, x, r)
     new_state = NnpdState(rates_state, s.w + dt_s * dw, s.v + dt_s * dv)
     return new_state, NnpdOutput(volts, f_hat, nn_volts, r)
+
+
+def nnpd_bumpless_state(g: NnpdGains, s: NnpdState, angles_rad: Array, ref_pos: Array,
+                        ref_vel: Array, ref_acc: Array, volts_now: Array) -> NnpdState:
+    """State from which the next nnpd_step continues the sum voltage of ``volts_now``.
+
+    The NN's output bias weights (the row of W on the bias unit) play the integrator's part:
+    they are set so that V_s = T_bar^+ tau_bar equals V_front + V_rear of ``volts_now``
+    (adding T_bar * dV to f_hat moves V_s by dV). V_d comes from the roll PD and follows its
+    own law. Iterating absorbs the small change of ||Z||_F in the robust term.
+    """
+    target_sum = float(np.sum(volts_now))
+    theta, phi = angles_rad[0], angles_rad[1]
+    kf_la = g.thrust_per_volt_n_per_v * g.arm_body_m
+    t_bar = np.array([kf_la * np.cos(phi), -kf_la * np.sin(phi) * np.cos(theta)])
+    w = s.w.copy()
+    for _ in range(20):  # a contraction: ||Z||_F moves little with the bias row
+        now = _sum_voltage(g, NnpdState(s.rates, w, s.v), angles_rad, ref_pos, ref_vel, ref_acc)
+        if abs(target_sum - now) < 1e-12:
+            break
+        w[0] = w[0] + t_bar * (target_sum - now)
+    return NnpdState(s.rates, w, s.v)
+
+
+def _sum_voltage(g: NnpdGains, s: NnpdState, angles_rad: Array, ref_pos: Array, ref_vel: Array,
+                 ref_acc: Array) -> float:
+    """V_s of eq. (10) before saturation, for the measurement the next step will see."""
+    from dataclasses import replace
+    _, out = nnpd_step(replace(g, saturation_volts=1e9), s, angles_rad, ref_pos, ref_vel,
+                       ref_acc, 0.0)
+    return float(np.sum(out.volts))

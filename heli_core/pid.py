@@ -76,3 +76,22 @@ def pid_step(g: PidGains, s: PidState, angles_rad: Array, ref_pos: Array, ref_ve
     limit = g.integrator_limit_rad_s
     integrals = np.clip(s.integrals_rad_s + dt_s * position_error, -limit, limit)
     return PidState(rates_state, integrals), volts
+
+
+def pid_bumpless_state(g: PidGains, s: PidState, angles_rad: Array, ref_pos: Array,
+                       ref_vel: Array, volts_now: Array) -> PidState:
+    """State from which ``pid_step(g, state, angles_rad, ...)`` gives ``volts_now``.
+
+    Bumpless transfer by back-calculation: the two integrals are chosen so that the law's
+    output for the measurement it is about to answer equals ``volts_now`` (K's integral
+    columns form an invertible 2x2 block), then clamped to the anti-windup limits. The rate
+    filter, which has followed the earlier measurements, is kept.
+    """
+    ff = 1.0 if g.feed_reference_rates else 0.0
+    _, rates = derivative_step(g.derivative, s.rates, angles_rad)  # what the step will see
+    err6 = np.array([angles_rad[0] - ref_pos[0], angles_rad[1], angles_rad[2] - ref_pos[1],
+                     rates[0] - ff * ref_vel[0], rates[1], rates[2] - ff * ref_vel[1]])
+    rhs = g.trim_volts - g.k[:, :6] @ err6 - np.asarray(volts_now, dtype=float)
+    integrals = np.linalg.solve(g.k[:, 6:8], rhs)
+    limit = g.integrator_limit_rad_s
+    return PidState(s.rates, np.clip(integrals, -limit, limit))

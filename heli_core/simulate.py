@@ -17,10 +17,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from heli_core.design import Design, design
+from heli_core.filters import derivative_step
 from heli_core.metrics import mean_absolute_error_deg
 from heli_core.model import Rig
-from heli_core.nnpd import N_INPUTS, NnpdState, nnpd_step
-from heli_core.pid import PidState, pid_step
+from heli_core.nnpd import N_INPUTS, NnpdState, nnpd_bumpless_state, nnpd_step
+from heli_core.pid import PidState, pid_bumpless_state, pid_step
 from heli_core.plant import Plant, draw_disturbance, saturate, step_state
 from heli_core.scenario import LoadedScenario
 
@@ -61,6 +62,39 @@ class Controller:
                 v0 = (np.stack([r.uniform(-s, s, shape) for r in rng]) if isinstance(rng, list)
                       else rng.uniform(-s, s, shape))
             self.nnpd_state = NnpdState.initial(g, first_angles_rad, v0)
+
+    def observe(self, angles_rad: Array) -> None:
+        """Follow the measurements without acting.
+
+        An inactive controller keeps its rate estimate warm, so it takes over without a
+        derivative kick.
+        """
+        if self.kind is ControllerKind.PID:
+            rates, _ = derivative_step(self.design.pid.derivative, self.pid_state.rates,
+                                       angles_rad)
+            self.pid_state = PidState(rates, self.pid_state.integrals_rad_s)
+        else:
+            rates, _ = derivative_step(self.design.nnpd.derivative, self.nnpd_state.rates,
+                                       angles_rad)
+            self.nnpd_state = NnpdState(rates, self.nnpd_state.w, self.nnpd_state.v)
+
+    def take_over(self, angles_rad: Array, ref_pos: Array, ref_vel: Array, ref_acc: Array,
+                  volts_now: Array | None) -> None:
+        """Prepare to act from the live state.
+
+        The PID aligns its integrals so its output continues ``volts_now``; the NNPD aligns
+        its NN output bias so its sum voltage does (bumpless transfer, both by
+        back-calculation).
+        """
+        if volts_now is None:
+            return
+        if self.kind is ControllerKind.PID:
+            self.pid_state = pid_bumpless_state(self.design.pid, self.pid_state, angles_rad,
+                                                ref_pos, ref_vel, volts_now)
+        else:
+            self.nnpd_state = nnpd_bumpless_state(self.design.nnpd, self.nnpd_state,
+                                                  angles_rad, ref_pos, ref_vel, ref_acc,
+                                                  volts_now)
 
     def step(self, angles_rad: Array, ref_pos: Array, ref_vel: Array, ref_acc: Array) -> Array:
         """Command [V_front, V_rear] answering the measured angles."""

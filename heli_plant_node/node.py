@@ -19,6 +19,7 @@ from __future__ import annotations
 import time
 from collections import Counter
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -89,6 +90,12 @@ class PlantNode(Node):
         self.startup_timeout_s = float(self._declare(
             "startup_timeout_s", 30.0, "bound on waiting for the graph [unit: s]"))
         self.min_subscribers = declare_min_subscribers(self)
+        self.swap_at_s = float(self._declare(
+            "swap_at_s", -1.0, "swap controllers before the first state at or after this "
+            "simulated time (negative: no swap) [unit: s]"))
+        self.swap_to = str(self._declare("swap_to", "", "controller node to activate"))
+        self.swap_from = str(self._declare("swap_from", "", "controller node to deactivate"))
+        self._swapped = False
         self.min_command_publishers = int(self._declare(
             "min_command_publishers", 1, "matched /voltages publishers to wait for at start"))
         for name, value in (("command_timeout_s", self.command_timeout_s),
@@ -157,6 +164,29 @@ class PlantNode(Node):
         self._commands[k] = volts
         if self._latest is None or k >= self._latest[0]:
             self._latest = (k, volts, time.monotonic())
+
+    def _maybe_swap(self, k: int, executor: Executor) -> None:
+        """The scheduled swap, at a sample boundary: deterministic in lockstep."""
+        if self._swapped or self.swap_at_s < 0 or self.samples.time_s(k) < self.swap_at_s - 1e-9:
+            return
+        from heli_sil.swap import SwapError, swap
+        self._swapped = True
+
+        class _Session:
+            node = self
+
+            @staticmethod
+            def wait(future: Any, timeout_s: float) -> Any:
+                end = time.monotonic() + timeout_s
+                while (future is None or not future.done()) and time.monotonic() < end:
+                    executor.spin_once(timeout_sec=0.01)
+                return future.result() if future is not None and future.done() else None
+
+        try:
+            done = swap(_Session(), self.swap_to, self.swap_from or None)
+            self.get_logger().info(f"swapped {done} at t = {self.samples.time_s(k):.2f} s")
+        except SwapError as err:
+            self.get_logger().error(f"swap at t = {self.samples.time_s(k):.2f} s failed: {err}")
 
     def _publish_state(self, k: int) -> None:
         stamp = to_time(self.samples.stamp_ns(k))
@@ -237,6 +267,7 @@ class PlantNode(Node):
     def _run_lockstep(self, executor: Executor) -> None:
         last: tuple[int, tuple[float, float]] | None = None
         for k in range(self.n_samples):
+            self._maybe_swap(k, executor)
             self._publish_state(k)
             if k == 0:
                 patience = self.startup_timeout_s  # first answer: the graph's warm-up
@@ -265,6 +296,7 @@ class PlantNode(Node):
         t0 = time.monotonic()
         previous_publish = None
         for k in range(self.n_samples):
+            self._maybe_swap(k, executor)
             now = time.monotonic()
             if previous_publish is not None:
                 self.counters.periods_s.append(now - previous_publish)

@@ -48,6 +48,7 @@ class BagTrajectory:
     reference_rad: Array  # (N, 2)
     volts: Array  # (N, 2), NaN where a state has no valid command in the bag
     nn_volts: Array  # (N,) NN part of each motor's command; NaN where not recorded
+    source: tuple[str, ...] = ()  # (N,) frame_id of the command: which controller acted
 
     @property
     def time_s(self) -> Array:
@@ -72,6 +73,7 @@ class BagReport:
     warnings: list[str] = field(default_factory=list)
     error: str | None = None
     run_info: dict[str, Any] | None = None
+    segments: list[dict[str, Any]] = field(default_factory=list)  # per active controller
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -99,6 +101,7 @@ class _Collected:
     states: dict[int, Array] = field(default_factory=dict)
     refs: dict[int, Array] = field(default_factory=dict)
     cmds: dict[int, Array] = field(default_factory=dict)
+    sources: dict[int, str] = field(default_factory=dict)
     nn: dict[int, float] = field(default_factory=dict)
     topics: set[str] = field(default_factory=set)
     truncated_after_ns: int | None = None
@@ -129,8 +132,10 @@ def _collect(path: Path) -> _Collected:
                         out.refs.setdefault(_ns(msg.header.stamp), r)
                 elif channel.topic == VOLTAGES:
                     volts, _ = parse_command(list(msg.name), list(msg.effort))
-                    if volts is not None:  # what the plant would have applied
-                        out.cmds.setdefault(_ns(msg.header.stamp), np.array(volts))
+                    stamp = _ns(msg.header.stamp)
+                    if volts is not None and stamp not in out.cmds:  # what the plant applied
+                        out.cmds[stamp] = np.array(volts)
+                        out.sources[stamp] = str(msg.header.frame_id)
                 elif channel.topic == NN_VOLTAGES and len(msg.effort) >= 1:
                     out.nn.setdefault(_ns(msg.header.stamp), float(msg.effort[0]))
         except (McapError, EOFError, struct.error, ValueError):
@@ -158,7 +163,8 @@ def _pair(bag: Path, c: _Collected) -> BagTrajectory:
         angles_rad=np.array([c.states[s] for s in stamps]),
         reference_rad=np.array([c.refs[s] for s in stamps]),
         volts=np.array([c.cmds.get(s, nan2) for s in stamps]),
-        nn_volts=np.array([c.nn.get(s, np.nan) for s in stamps]))
+        nn_volts=np.array([c.nn.get(s, np.nan) for s in stamps]),
+        source=tuple(c.sources.get(s, "") for s in stamps))
 
 
 def _run_info(bag: Path) -> dict[str, Any] | None:
@@ -225,10 +231,28 @@ def analyze_bag(bag: Path) -> BagReport:
             first = traj.stamp_ns[np.isnan(traj.volts[:, 0])][0] * 1e-9
             report.warnings.append(f"{unanswered} states have no valid {VOLTAGES} command "
                                    f"(first at t = {first:.3f} s)")
+    report.segments = segments(traj)
     report.samples = len(traj.stamp_ns)
     report.duration_s = float((traj.stamp_ns[-1] - traj.stamp_ns[0]) * 1e-9)
     report.mae_theta_deg, report.mae_psi_deg = traj.mae_deg()
     return report
+
+
+def segments(traj: BagTrajectory) -> list[dict[str, Any]]:
+    """Runs of samples answered by the same controller, with their MAE (a swap splits them)."""
+    if not any(traj.source):
+        return []
+    out, start = [], 0
+    for k in range(1, len(traj.source) + 1):
+        if k == len(traj.source) or traj.source[k] != traj.source[start]:
+            err = np.abs(traj.reference_rad[start:k] - traj.angles_rad[start:k][:, [0, 2]])
+            th, ps = np.rad2deg(err.mean(axis=0))
+            out.append({"controller": traj.source[start] or "(no command)",
+                        "from_s": float(traj.stamp_ns[start] * 1e-9),
+                        "to_s": float(traj.stamp_ns[k - 1] * 1e-9), "samples": k - start,
+                        "mae_theta_deg": float(th), "mae_psi_deg": float(ps)})
+            start = k
+    return out
 
 
 def format_table(reports: list[BagReport]) -> str:
@@ -241,5 +265,10 @@ def format_table(reports: list[BagReport]) -> str:
             continue
         lines.append(f"{r.path:<50} {r.samples:>8d} {r.duration_s:>7.2f} "
                      f"{r.mae_theta_deg:>14.6f} {r.mae_psi_deg:>12.6f}")
+        if len(r.segments) > 1:
+            for seg in r.segments:
+                lines.append(f"    {seg['controller']:<20} t = {seg['from_s']:7.2f} .. "
+                             f"{seg['to_s']:7.2f} s {seg['samples']:>6d} samples  MAE theta "
+                             f"{seg['mae_theta_deg']:.6f}  psi {seg['mae_psi_deg']:.6f}")
         lines.extend(f"    warning: {w}" for w in r.warnings)
     return "\n".join(lines)

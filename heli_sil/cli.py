@@ -242,6 +242,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     if external is not None and not external:
         raise ConfigError("--controller-cmd is empty")
     controller = args.controller or "external"
+    if (args.swap_at is None) != (args.swap_to is None):
+        raise ConfigError("--swap-at and --swap-to go together")
+    if args.swap_to is not None and args.swap_to == args.controller:
+        raise ConfigError(f"--swap-to {args.swap_to} is the controller already running")
+    if args.swap_to is not None and external is not None:
+        raise ConfigError("--swap-to needs one of our controllers (--controller)")
     bag = args.bag if args.bag is not None else default_bag_dir(controller, seed)
     if bag.exists():
         raise ConfigError(f"bag directory {bag} exists already, not overwriting")
@@ -254,7 +260,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                      duration_s=args.duration, domain_id=args.domain_id,
                      run_info=run_info(loaded, seed, controller=controller, mode=args.mode,
                                        controller_cmd=args.controller_cmd),
-                     controller_cmd=external)
+                     controller_cmd=external, swap_to=args.swap_to, swap_at_s=args.swap_at)
     code = run_graph(req)
     if not (bag / "metadata.yaml").exists():
         print(f"heli-sil: no complete bag at {bag}", file=sys.stderr)
@@ -371,6 +377,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--controller-cmd", default=None, metavar="COMMAND",
                      help="run this command as the controller instead of ours (any language; "
                           "contract: docs/controller_contract.md)")
+    run.add_argument("--swap-at", type=_positive_float, default=None, metavar="S",
+                     help="swap to --swap-to at this simulated time (lifecycle services)")
+    run.add_argument("--swap-to", choices=[k.value for k in ControllerKind], default=None)
     run.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
                      help="lockstep: deterministic, as fast as the graph allows (default); "
                           "realtime: 100 Hz on the wall clock")

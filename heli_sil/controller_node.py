@@ -1,10 +1,15 @@
 """ControllerNode: one shell for both laws (pid_controller_node, nnpd_controller_node).
 
-It answers every /joint_states sample with one /voltages command carrying the state's stamp,
-as soon as it holds the reference for that stamp. Parameters carry the LQR weights, the
-derived gain (``lqr.gain``, read it with a parameter get) and the law's settings; a live set
-is validated by redesigning, and an accepted one swaps the gains while the law keeps its state
-(filters, integrals, NN weights).
+A lifecycle node (rclpy.lifecycle), so exactly one controller acts at a time and swapping is
+done through the standard lifecycle services (``ros2 lifecycle set`` does the same). While
+active it answers every /joint_states sample with one /voltages command carrying the state's
+stamp (and its own name in ``header.frame_id``, so a bag shows who acted when), as soon as it
+holds the reference for that stamp. While inactive it follows the measurements (its rate
+estimate stays warm) and watches /voltages; on activation it takes over bumplessly and
+answers a state nobody has answered yet, so in lockstep no sample goes without a command.
+Parameters carry the LQR weights, the derived gain (``lqr.gain``, read it with a parameter
+get) and the law's settings; a live set is validated by redesigning, and an accepted one
+swaps the gains while the law keeps its state (filters, integrals, NN weights).
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -35,6 +40,7 @@ from heli_sil.graph import (
     REFERENCE_JOINTS,
     VOLTAGES,
     by_name,
+    parse_command,
 )
 from heli_sil.ros_common import (
     DIAGNOSTICS_PERIOD_S,
@@ -50,7 +56,7 @@ from heli_sil.ros_params import ScenarioParameters
 GAIN_PARAMETER = "lqr.gain"
 
 
-class ControllerNode(Node):
+class ControllerNode(LifecycleNode):
     """A controller of ``kind`` wired to the graph."""
 
     def __init__(self, kind: ControllerKind) -> None:
@@ -76,17 +82,67 @@ class ControllerNode(Node):
         self._last_stamp = 0
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, graph_qos())
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
-        min_subscribers = declare_min_subscribers(self)
-        self._pub = MatchedPublisher(self, JointState, VOLTAGES, min_subscribers)
-        # only the recorder listens to the NN's part
-        self._nn_pub = (MatchedPublisher(self, JointState, NN_VOLTAGES, min(min_subscribers - 1,
-                                                                             1))
-                        if kind is ControllerKind.NNPD else None)
-        self.create_subscription(JointState, JOINT_STATES, self._on_state, graph_qos())
-        self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, graph_qos())
+        self._min_subscribers = declare_min_subscribers(self)
+        autostart = self.declare_parameter("autostart", "active", ParameterDescriptor(
+            description="lifecycle state to reach at start: active, inactive or unconfigured",
+            read_only=True)).value
+        if autostart not in ("active", "inactive", "unconfigured"):
+            raise ConfigError(f"autostart must be active, inactive or unconfigured, "
+                              f"got {autostart!r}")
+        self._active = False
+        self._taking_over = False  # the first answer after activation starts bumplessly
+        self._last_answered = -1  # newest stamp any controller answered (seen on /voltages)
+        self._last_command: np.ndarray | None = None
         k = self._design.lqr.k
         self.get_logger().info(f"{kind.value} controller ready; LQR gain rows "
                                f"{np.round(k, 4).tolist()}")
+        if autostart != "unconfigured":
+            self.trigger_configure()
+        if autostart == "active":
+            self.trigger_activate()
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Create the endpoints (publishers stay silent until activated)."""
+        # +1: our own /voltages subscription (below) is matched to our publisher too
+        self._pub = MatchedPublisher(
+            self, self.create_lifecycle_publisher(JointState, VOLTAGES, graph_qos()),
+            self._min_subscribers + 1)
+        # only the recorder listens to the NN's part
+        self._nn_pub = (MatchedPublisher(
+            self, self.create_lifecycle_publisher(JointState, NN_VOLTAGES, graph_qos()),
+            min(self._min_subscribers - 1, 1)) if self.kind is ControllerKind.NNPD else None)
+        self.create_subscription(JointState, JOINT_STATES, self._on_state, graph_qos())
+        self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, graph_qos())
+        self.create_subscription(JointState, VOLTAGES, self._on_command_seen, graph_qos(100))
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Take over from the live state and answer a state nobody has answered."""
+        result = super().on_activate(state)
+        self._active = True
+        self._taking_over = True
+        if self._pending is not None and self._controller is not None:
+            stamp, angles = self._pending
+            if stamp <= self._last_answered:
+                self._controller.observe(angles)  # the other controller answered it
+                self._pending = None
+            else:
+                self._try_answer()
+        self.get_logger().info("active: answering /joint_states")
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop acting; keep following the measurements."""
+        self._active = False
+        self.get_logger().info("inactive: following the measurements only")
+        return super().on_deactivate(state)
+
+    def _on_command_seen(self, msg: JointState) -> None:
+        volts, _ = parse_command(list(msg.name), list(msg.effort))
+        stamp = stamp_ns(msg.header.stamp)
+        if volts is not None and stamp > self._last_answered:
+            self._last_answered = stamp
+            self._last_command = np.array(volts)
 
     def _gain_list(self) -> list[float]:
         return [float(v) for v in self._design.lqr.k.reshape(-1)]
@@ -120,7 +176,8 @@ class ControllerNode(Node):
 
     def _publish_diagnostics(self) -> None:
         dt = self.loaded.scenario.sample_time_s
-        values: dict[str, object] = {"answered": self.answered,
+        values: dict[str, object] = {"state": "active" if self._active else "inactive",
+                                     "answered": self.answered,
                                      "saturation_time_s": f"{self._saturated * dt:.2f}"}
         if self._compute_s:
             recent = np.asarray(self._compute_s[-1000:]) * 1e6
@@ -152,6 +209,8 @@ class ControllerNode(Node):
             _, controller_rng = rng_streams(s.seed)
             self._controller = Controller(self.kind, self._design, s.sample_time_s, angles,
                                           controller_rng, s.nnpd.initial_input_weight_scale)
+        if not self._active and self._pending is not None:
+            self._controller.observe(self._pending[1])  # each state is filtered once
         self._pending = (stamp_ns(msg.header.stamp), angles)
         self._try_answer()
 
@@ -171,7 +230,7 @@ class ControllerNode(Node):
         self._try_answer()
 
     def _try_answer(self) -> None:
-        if self._pending is None or self._controller is None:
+        if not self._active or self._pending is None or self._controller is None:
             return
         stamp, angles = self._pending
         ref = self._references.get(stamp)
@@ -181,13 +240,18 @@ class ControllerNode(Node):
         for old in [s for s in self._references if s <= stamp]:
             del self._references[old]
         start = time.perf_counter()
+        if self._taking_over:
+            self._taking_over = False
+            self._controller.take_over(angles, ref[0], ref[1], ref[2], self._last_command)
         volts = self._controller.step(angles, *ref)
         self._compute_s.append(time.perf_counter() - start)
         self._last_stamp = stamp
         if np.any(np.abs(volts) >= self.loaded.scenario.saturation_volts):
             self._saturated += 1
-        self._pub.publish(joint_state(stamp, MOTOR_NAMES, effort=volts))
+        name = self.get_name()
+        self._pub.publish(joint_state(stamp, MOTOR_NAMES, effort=volts, frame_id=name))
         if self._nn_pub is not None:
             half = 0.5 * self._controller.nn_volts
-            self._nn_pub.publish(joint_state(stamp, MOTOR_NAMES, effort=np.array([half, half])))
+            self._nn_pub.publish(joint_state(stamp, MOTOR_NAMES, effort=np.array([half, half]),
+                                             frame_id=name))
         self.answered += 1

@@ -173,6 +173,8 @@ class RunRequest:
     run_info: str
     controller_cmd: list[str] | None = None
     overrides: dict[str, object] = field(default_factory=dict)  # node parameters
+    swap_to: str | None = None  # "pid" or "nnpd": started inactive, activated at swap_at_s
+    swap_at_s: float | None = None
     failure_grace_s: float = 2.0
 
 
@@ -199,7 +201,7 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
     with tempfile.TemporaryDirectory(prefix="heli-sil-") as tmp:
         params = Path(tmp) / "params.yaml"
         topics = ["/clock", "/joint_states", "/reference", "/voltages", "/diagnostics"]
-        if req.controller == "nnpd":
+        if "nnpd" in (req.controller, req.swap_to):
             topics.append("/nnpd/nn_voltages")
         # One file for all nodes; each declares what it uses (undeclared values are ignored).
         values: dict[str, object] = {
@@ -213,11 +215,19 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
         # matched: the plant's /joint_states and /clock (controller or reference, recorder),
         # our controller's /voltages (plant, recorder), the reference's /reference (our
         # controller and the recorder; an external controller may not listen to it).
+        # With a swap, each controller's /voltages also has the other controller listening.
+        swapping = req.swap_to is not None
         per_node: dict[str, dict[str, object]] = {
             "heli_plant": {"min_subscribers": 2},
-            controller_name: {"min_subscribers": 2},
+            controller_name: {"min_subscribers": 3 if swapping else 2},
             "reference": {"min_subscribers": 1 if req.controller_cmd is not None else 2},
         }
+        incoming = f"{req.swap_to}_controller" if swapping else None
+        if incoming is not None:
+            per_node[incoming] = {"min_subscribers": 3, "autostart": "inactive"}
+            per_node["heli_plant"].update(swap_at_s=req.swap_at_s, swap_to=incoming,
+                                          swap_from=controller_name,
+                                          min_command_publishers=2)
         write_params_file(params, values, per_node)
         ros_args = ["--ros-args", "--params-file", str(params)]
         controller_argv = (req.controller_cmd if req.controller_cmd is not None
@@ -230,6 +240,9 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
             NodeProcess(controller_name, controller_argv),
             NodeProcess("heli_plant", [str(bindir / "heli_plant_node"), *ros_args]),
         ]
+        if incoming is not None:
+            nodes.insert(3, NodeProcess(incoming, [str(bindir / f"{req.swap_to}_controller_node"),
+                                                   *ros_args]))
         graph = Graph(nodes, env, out)
         graph.say(f"domain {lease.domain_id}; bag {req.bag_dir}; controller {req.controller}; "
                   f"mode {req.mode}; seed {req.seed}")
@@ -262,7 +275,8 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                 time.sleep(req.failure_grace_s)  # let the plant's safety reaction be recorded
             elif interrupted["flag"]:
                 graph.say("interrupted: stopping the graph")
-            graph.stop_all(["heli_plant", controller_name, "reference", "recorder"])
+            graph.stop_all(["heli_plant", controller_name, *([incoming] if incoming else []),
+                            "reference", "recorder"])
         finally:
             if in_main:
                 signal.signal(signal.SIGINT, previous)

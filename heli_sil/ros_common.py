@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -41,10 +42,11 @@ def stamp_ns(t: Time) -> int:
 
 
 def joint_state(stamp: int, names: Sequence[str], position: Array | None = None,
-                effort: Array | None = None) -> JointState:
+                effort: Array | None = None, frame_id: str = "") -> JointState:
     """A JointState with the given stamp (ns), names and values."""
     msg = JointState()
     msg.header.stamp = to_time(stamp)
+    msg.header.frame_id = frame_id
     msg.name = list(names)
     if position is not None:
         msg.position = [float(v) for v in position]
@@ -61,8 +63,8 @@ class MatchedPublisher:
     Messages are kept in order and flushed as soon as the match count is reached.
     """
 
-    def __init__(self, node: Node, msg_type: type, topic: str, min_subscribers: int) -> None:
-        self.publisher = node.create_publisher(msg_type, topic, graph_qos())
+    def __init__(self, node: Node, publisher: Any, min_subscribers: int) -> None:
+        self.publisher = publisher
         self.min_subscribers = min_subscribers
         self._node = node
         self._held: list[object] = []

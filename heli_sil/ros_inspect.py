@@ -65,11 +65,11 @@ class Session:
             self.executor.spin_once(timeout_sec=min(remaining, 0.05))
 
     def wait(self, future: Any, timeout_s: float) -> Any:
-        """Spin until ``future`` is done (or the timeout)."""
+        """Spin until ``future`` is done (or the timeout); with None, just spin that long."""
         end = time.monotonic() + timeout_s
-        while not future.done() and time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.05)
-        return future.result() if future.done() else None
+        while (future is None or not future.done()) and time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=min(0.05, max(end - time.monotonic(), 0.0)))
+        return future.result() if future is not None and future.done() else None
 
     def close(self) -> None:
         """Leave the domain."""
@@ -218,6 +218,18 @@ def cmd_diagnostics(s: Session, args: argparse.Namespace) -> int:
     return 0 if shown else 1
 
 
+def cmd_swap(s: Session, args: argparse.Namespace) -> int:
+    """Deactivate the active controller, activate --to."""
+    from heli_sil.swap import SwapError, swap
+    s.stable(s.node.get_node_names_and_namespaces)
+    try:
+        print(swap(s, f"{args.to}_controller"))
+    except SwapError as err:
+        print(f"swap failed: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def cmd_node_list(s: Session, args: argparse.Namespace) -> int:
     """ros2 node list."""
     own = s.node.get_name()
@@ -337,6 +349,11 @@ def add_parsers(sub: Any, domain_arg: Any) -> None:
                    help="stop after S seconds (default: until Ctrl-C)")
     common(p)
     p.set_defaults(func=run_inspect, inspect=cmd_diagnostics)
+
+    p = sub.add_parser("swap", help="swap the active controller (lifecycle services)")
+    p.add_argument("--to", required=True, choices=["pid", "nnpd"])
+    common(p)
+    p.set_defaults(func=run_inspect, inspect=cmd_swap)
 
     node = sub.add_parser("node", help="like ros2 node: list")
     nsub = node.add_subparsers(dest="node_command", required=True, metavar="VERB")

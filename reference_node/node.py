@@ -44,8 +44,9 @@ class ReferenceNode(Node):
                                           read_only=NODE_READ_ONLY["reference"])
         self._apply(self._params.loaded)
         self._next_index = 0
-        self._pub = MatchedPublisher(self, JointTrajectory, REFERENCE,
-                                     declare_min_subscribers(self))
+        self._pub = MatchedPublisher(
+            self, self.create_publisher(JointTrajectory, REFERENCE, graph_qos()),
+            declare_min_subscribers(self))
         # deep queue: with a controller that ignores /reference nothing holds the plant back
         self.create_subscription(Clock, CLOCK, self._on_clock, graph_qos(RECORDER_QOS_DEPTH))
 

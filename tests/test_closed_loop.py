@@ -55,3 +55,37 @@ def test_fixed_step_rk4_agrees_with_an_adaptive_solver(paper):
     ours = simulate(short, ControllerKind.NNPD, seed=7).mae_deg()
     reference = solve_ivp_run(short, ControllerKind.NNPD, seed=7)
     np.testing.assert_allclose(ours, reference, atol=1e-6)
+
+
+def test_bumpless_pid_takes_over_the_last_command(paper, rng):
+    """Observed while inactive, then take_over: the first command equals the last applied."""
+    from heli_core.design import design
+    from heli_core.simulate import Controller
+    gains = design(paper)
+    angles = np.deg2rad([-5.0, 3.0, 10.0])
+    pid = Controller(ControllerKind.PID, gains, 0.01, angles, rng)
+    ref_pos, ref_vel, ref_acc = np.deg2rad([0.0, 12.0]), np.deg2rad([1.0, 2.0]), np.zeros(2)
+    for k in range(30):  # inactive: only observe
+        pid.observe(angles + 1e-3 * k)
+    applied = np.array([-1.7, -3.1])
+    measured = angles + 0.03
+    pid.take_over(measured, ref_pos, ref_vel, ref_acc, applied)
+    np.testing.assert_allclose(pid.step(measured, ref_pos, ref_vel, ref_acc), applied,
+                               atol=1e-9)
+    assert np.all(np.abs(pid.pid_state.integrals_rad_s) <= gains.pid.integrator_limit_rad_s)
+
+
+def test_bumpless_nnpd_continues_the_sum_voltage(paper, rng):
+    from heli_core.design import design
+    from heli_core.simulate import Controller
+    gains = design(paper)
+    angles = np.deg2rad([-5.0, 0.2, 10.0])  # mild roll: no motor saturates
+    nnpd = Controller(ControllerKind.NNPD, gains, 0.01, angles, rng)
+    ref_pos, ref_vel, ref_acc = np.deg2rad([0.0, 10.2]), np.zeros(2), np.zeros(2)
+    for _ in range(30):
+        nnpd.observe(angles)
+    applied = np.array([-1.7, -2.1])
+    nnpd.take_over(angles, ref_pos, ref_vel, ref_acc, applied)
+    volts = nnpd.step(angles, ref_pos, ref_vel, ref_acc)
+    assert np.all(np.abs(volts) < 5.0)
+    assert volts.sum() == pytest.approx(applied.sum(), abs=1e-6)

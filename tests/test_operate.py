@@ -174,3 +174,88 @@ def test_diagnostics_are_published_and_printed_live(live_graph):
         assert key in plant[-1], plant[-1]
     for key in ("answered=", "compute_mean_us=", "nn_w_norm=", "nn_v_norm="):
         assert key in law[-1], law[-1]
+
+
+def test_a_scheduled_swap_in_lockstep_is_bumpless_and_recorded(tmp_path):
+    import numpy as np
+
+    from heli_sil.analysis import analyze_bag, read_trajectory
+    bag = tmp_path / "swap"
+    res = subprocess.run([str(BIN / "heli-sil"), "run", "--controller", "pid", "--swap-at", "3",
+                          "--swap-to", "nnpd", "--duration", "6", "--bag", str(bag)],
+                         capture_output=True, text=True, timeout=180)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "swapped pid_controller -> nnpd_controller at t = 3.00 s" in res.stdout
+    done = [ln for ln in res.stdout.splitlines() if "done:" in ln]
+    assert done and "600 commands applied, 0 missing" in done[0], res.stdout
+    for name in ("pid_controller", "nnpd_controller"):
+        assert f"[heli-sil] {name}: exit 0" in res.stdout
+    traj = read_trajectory(bag)
+    assert len(traj.stamp_ns) == 600 and not np.isnan(traj.volts).any()
+    k = int(np.searchsorted(traj.stamp_ns, 3_000_000_000))
+    assert set(traj.source[:k]) == {"pid_controller"}
+    assert set(traj.source[k:]) == {"nnpd_controller"}
+    # bumpless: the NNPD's first sum voltage continues the PID's last one
+    assert traj.volts[k].sum() == pytest.approx(traj.volts[k - 1].sum(), abs=1e-6)
+    report = analyze_bag(bag)
+    assert [s["controller"] for s in report.segments] == ["pid_controller", "nnpd_controller"]
+    assert report.segments[1]["from_s"] == pytest.approx(3.0)
+
+
+def test_a_swap_through_the_lifecycle_services_on_a_running_graph(tmp_path):
+    import numpy as np
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    from heli_sil.analysis import read_trajectory
+    lease = DomainLease()
+    domain = lease.domain_id
+    lease.release()
+    bag = tmp_path / "live_swap"
+    # both controllers up; the scheduled swap lies beyond the run, so only the test swaps
+    proc = subprocess.Popen([str(BIN / "heli-sil"), "run", "--controller", "pid", "--swap-at",
+                             "1000", "--swap-to", "nnpd", "--duration", "150", "--domain-id",
+                             str(domain), "--bag", str(bag)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        lines.append(line)
+        if "graph ready" in line:
+            break
+    drain = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+    drain.start()
+    time.sleep(2.0)
+    import rclpy
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node("swap_test", context=context)
+    from rclpy.executors import SingleThreadedExecutor
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        for target, transition in (("pid_controller", Transition.TRANSITION_DEACTIVATE),
+                                   ("nnpd_controller", Transition.TRANSITION_ACTIVATE)):
+            client = node.create_client(ChangeState, f"/{target}/change_state")
+            assert client.wait_for_service(timeout_sec=10)
+            request = ChangeState.Request()
+            request.transition.id = transition
+            future = client.call_async(request)
+            executor.spin_until_future_complete(future, timeout_sec=10)
+            assert future.result().success
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    time.sleep(2.0)
+    back = subprocess.run([str(BIN / "heli-sil"), "swap", "--to", "pid", "--domain-id",
+                           str(domain)], capture_output=True, text=True, timeout=60)
+    assert back.returncode == 0 and "nnpd_controller -> pid_controller" in back.stdout
+    proc.wait(timeout=120)
+    drain.join(timeout=10)
+    out = "".join(lines)
+    assert proc.returncode == 0, out
+    traj = read_trajectory(bag)
+    sources = [s for i, s in enumerate(traj.source) if i == 0 or s != traj.source[i - 1]]
+    assert sources[:3] == ["pid_controller", "nnpd_controller", "pid_controller"], sources
+    assert not np.isnan(traj.volts[:-1]).any()  # every state got a command

@@ -1,0 +1,87 @@
+"""Swapping controllers through the standard lifecycle services (as ``ros2 lifecycle set``).
+
+The active controller is deactivated, then the target activated (ros2_control's model: one
+controller claims the command interface at a time). In lockstep no sample goes without a
+command: the plant waits, and the incoming controller answers the pending state on
+activation (heli_sil.controller_node).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+
+CONTROLLERS = ("pid_controller", "nnpd_controller")
+SERVICE_TIMEOUT_S = 10.0
+PRESENCE_TIMEOUT_S = 5.0  # how long a controller's get_state may take to appear
+
+
+class SwapError(RuntimeError):
+    """A swap could not be done; the message says why."""
+
+
+def _call(session: Any, srv_type: Any, name: str, request: Any,
+          timeout_s: float = SERVICE_TIMEOUT_S) -> Any:
+    """``session`` has ``node`` and ``wait(future, timeout_s)`` (spinning its executor)."""
+    client = session.node.create_client(srv_type, name)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while not client.service_is_ready():
+            if time.monotonic() > deadline:
+                raise SwapError(f"service {name} not available (is the node running on this "
+                                "domain?)")
+            session.wait(None, 0.02)
+        result = session.wait(client.call_async(request), SERVICE_TIMEOUT_S)
+        if result is None:
+            raise SwapError(f"no answer from {name}")
+        return result
+    finally:
+        session.node.destroy_client(client)
+
+
+def lifecycle_state(session: Any, node: str) -> str:
+    """The lifecycle state label of ``node`` (e.g. 'active')."""
+    return str(_call(session, GetState, f"/{node}/get_state", GetState.Request())
+               .current_state.label)
+
+
+def change_state(session: Any, node: str, transition_id: int) -> None:
+    """Trigger one lifecycle transition or raise SwapError."""
+    request = ChangeState.Request()
+    request.transition.id = transition_id
+    if not _call(session, ChangeState, f"/{node}/change_state", request).success:
+        raise SwapError(f"{node} refused the transition {transition_id}")
+
+
+def swap(session: Any, to: str, current: str | None = None) -> str:
+    """Deactivate the active controller and activate ``to``; returns what was done."""
+    if to not in CONTROLLERS:
+        raise SwapError(f"unknown controller {to!r}; choose from {', '.join(CONTROLLERS)}")
+    if current is None:
+        active = [c for c in CONTROLLERS if c != to and _state_or_none(session, c) == "active"]
+        current = active[0] if active else None
+    target_state = lifecycle_state(session, to)
+    if target_state == "active":
+        return f"{to} is already active"
+    if current is not None:
+        change_state(session, current, Transition.TRANSITION_DEACTIVATE)
+    if target_state == "unconfigured":
+        change_state(session, to, Transition.TRANSITION_CONFIGURE)
+    change_state(session, to, Transition.TRANSITION_ACTIVATE)
+    return f"{current or 'no controller'} -> {to}"
+
+
+def _state_or_none(session: Any, node: str) -> str | None:
+    """The node's state from its get_state service, or None if that never appears.
+
+    Asked directly rather than read from the node list: discovery may not list a running
+    controller yet, and activating the target next to an active one would be wrong.
+    """
+    try:
+        return str(_call(session, GetState, f"/{node}/get_state", GetState.Request(),
+                         timeout_s=PRESENCE_TIMEOUT_S).current_state.label)
+    except SwapError:
+        return None
