@@ -260,7 +260,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                      duration_s=args.duration, domain_id=args.domain_id,
                      run_info=run_info(loaded, seed, controller=controller, mode=args.mode,
                                        controller_cmd=args.controller_cmd),
-                     controller_cmd=external, swap_to=args.swap_to, swap_at_s=args.swap_at)
+                     controller_cmd=external, swap_to=args.swap_to, swap_at_s=args.swap_at,
+                     foxglove_port=args.foxglove)
     code = run_graph(req)
     if not (bag / "metadata.yaml").exists():
         print(f"heli-sil: no complete bag at {bag}", file=sys.stderr)
@@ -380,6 +381,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--swap-at", type=_positive_float, default=None, metavar="S",
                      help="swap to --swap-to at this simulated time (lifecycle services)")
     run.add_argument("--swap-to", choices=[k.value for k in ControllerKind], default=None)
+    run.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None,
+                     metavar="PORT", help="stream the topics live to Foxglove "
+                     "(ws://127.0.0.1:PORT, default 8765)")
     run.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
                      help="lockstep: deterministic, as fast as the graph allows (default); "
                           "realtime: 100 Hz on the wall clock")

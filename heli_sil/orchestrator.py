@@ -175,6 +175,7 @@ class RunRequest:
     overrides: dict[str, object] = field(default_factory=dict)  # node parameters
     swap_to: str | None = None  # "pid" or "nnpd": started inactive, activated at swap_at_s
     swap_at_s: float | None = None
+    foxglove_port: int | None = None  # stream the topics to Foxglove on this port
     failure_grace_s: float = 2.0
 
 
@@ -215,16 +216,21 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
         # matched: the plant's /joint_states and /clock (controller or reference, recorder),
         # our controller's /voltages (plant, recorder), the reference's /reference (our
         # controller and the recorder; an external controller may not listen to it).
-        # With a swap, each controller's /voltages also has the other controller listening.
+        # With a swap, each controller's /voltages also has the other controller listening;
+        # the Foxglove bridge listens to every topic.
         swapping = req.swap_to is not None
+        extra = 1 if req.foxglove_port is not None else 0
         per_node: dict[str, dict[str, object]] = {
-            "heli_plant": {"min_subscribers": 2},
-            controller_name: {"min_subscribers": 3 if swapping else 2},
-            "reference": {"min_subscribers": 1 if req.controller_cmd is not None else 2},
+            "heli_plant": {"min_subscribers": 2 + extra},
+            controller_name: {"min_subscribers": (3 if swapping else 2) + extra},
+            "reference": {"min_subscribers": (1 if req.controller_cmd is not None else 2)
+                          + extra},
         }
+        if req.foxglove_port is not None:
+            per_node["foxglove_bridge"] = {"port": req.foxglove_port}
         incoming = f"{req.swap_to}_controller" if swapping else None
         if incoming is not None:
-            per_node[incoming] = {"min_subscribers": 3, "autostart": "inactive"}
+            per_node[incoming] = {"min_subscribers": 3 + extra, "autostart": "inactive"}
             per_node["heli_plant"].update(swap_at_s=req.swap_at_s, swap_to=incoming,
                                           swap_from=controller_name,
                                           min_command_publishers=2)
@@ -243,6 +249,9 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
         if incoming is not None:
             nodes.insert(3, NodeProcess(incoming, [str(bindir / f"{req.swap_to}_controller_node"),
                                                    *ros_args]))
+        if req.foxglove_port is not None:
+            nodes.insert(1, NodeProcess("foxglove_bridge", [str(bindir / "heli_foxglove_bridge"),
+                                                            *ros_args]))
         graph = Graph(nodes, env, out)
         graph.say(f"domain {lease.domain_id}; bag {req.bag_dir}; controller {req.controller}; "
                   f"mode {req.mode}; seed {req.seed}")
@@ -276,7 +285,8 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
             elif interrupted["flag"]:
                 graph.say("interrupted: stopping the graph")
             graph.stop_all(["heli_plant", controller_name, *([incoming] if incoming else []),
-                            "reference", "recorder"])
+                            "reference", *(["foxglove_bridge"] if req.foxglove_port else []),
+                            "recorder"])
         finally:
             if in_main:
                 signal.signal(signal.SIGINT, previous)
