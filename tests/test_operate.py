@@ -314,3 +314,45 @@ def test_the_foxglove_live_view_streams_the_topics(tmp_path):
     stamps = [s.header.stamp.sec * 10**9 + s.header.stamp.nanosec for s in states]
     assert stamps == sorted(stamps) and len(set(stamps)) == 5
 
+
+
+def test_colcon_builds_the_node_packages_where_ros2_run_finds_them(tmp_path):
+    import os
+    root = Path(__file__).resolve().parents[1]
+    res = subprocess.run([str(BIN / "colcon"), "build", "--base-paths",
+                          str(root / "ros_ws" / "src")], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=600)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "4 packages finished" in res.stdout
+    install = tmp_path / "install"
+    prefixes = os.pathsep.join(str(install / p) for p in
+                               ("heli_plant_node", "reference_node", "pid_controller_node",
+                                "nnpd_controller_node"))
+    # what `ros2 run <package> <executable>` does: the package's prefix from the ament index,
+    # then <prefix>/lib/<package>/<executable>
+    lookup = subprocess.run(
+        [sys.executable, "-c", "import sys; from ament_index_python.packages import "
+         "get_package_prefix as p; print('\\n'.join(p(n) for n in sys.argv[1:]))",
+         "heli_plant_node", "reference_node", "pid_controller_node", "nnpd_controller_node"],
+        env=dict(os.environ, AMENT_PREFIX_PATH=prefixes), capture_output=True, text=True)
+    assert lookup.returncode == 0, lookup.stderr
+    for prefix, pkg in zip(lookup.stdout.split(), ("heli_plant_node", "reference_node",
+                                                   "pid_controller_node",
+                                                   "nnpd_controller_node"), strict=True):
+        exe = Path(prefix) / "lib" / pkg / pkg
+        assert exe.is_file() and os.access(exe, os.X_OK), exe
+        installed = list((Path(prefix) / "lib").glob(f"python3*/site-packages/{pkg}/*.py"))
+        assert {p.name for p in installed} == {"__init__.py", "__main__.py", "node.py"}
+    lease = DomainLease()
+    domain = lease.domain_id
+    lease.release()
+    exe = install / "reference_node" / "lib" / "reference_node" / "reference_node"
+    # as a user runs it: source the workspace, then the executable ros2 run would start
+    node = subprocess.Popen(["bash", "-c", f"source {install}/setup.bash && exec {exe}"],
+                            env=dict(os.environ, ROS_DOMAIN_ID=str(domain)),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    names = cli(str(domain), "node", "list")
+    node.send_signal(signal.SIGINT)
+    out = node.communicate(timeout=30)[0]
+    assert "/reference" in names.stdout.split(), out
+    assert node.returncode == 0, out
