@@ -40,7 +40,7 @@ class Session:
         self.executor.add_node(self.node)
         self.spin_time_s = spin_time_s
 
-    def stable(self, probe: Any, quiet_s: float = 1.0) -> Any:
+    def stable(self, probe: Any, quiet_s: float = 1.5) -> Any:
         """``probe()`` once discovery has settled.
 
         That is after at least spin_time and ``quiet_s`` without change (at most

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from graph_run import GraphRun
 
 from heli_core.scenario import load_scenario
 from heli_core.simulate import ControllerKind, simulate
@@ -114,26 +115,12 @@ def test_realtime_mode_runs_and_reports_jitter(tmp_path):
 
 
 def test_killing_the_controller_triggers_the_timeout_and_a_clear_report(tmp_path):
-    proc = subprocess.Popen([str(BIN / "heli-sil"), "run", "--controller", "pid",
-                             "--duration", "60", "--bag", str(tmp_path / "killed")],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    lines: list[str] = []
-    controller_pid = None
-    deadline = time.monotonic() + 60
-    assert proc.stdout is not None
-    for line in proc.stdout:
-        lines.append(line)
-        m = re.search(r"started pid_controller \(pid (\d+)\)", line)
-        if m:
-            controller_pid = int(m.group(1))
-        if "graph ready" in line:
-            break
-        assert time.monotonic() < deadline
+    run = GraphRun("--controller", "pid", "--duration", "60", "--bag", str(tmp_path / "killed"))
+    pid = int(re.search(r"started pid_controller \(pid (\d+)\)", "".join(run.lines)).group(1))
     time.sleep(1.0)
-    os.kill(controller_pid, signal.SIGKILL)
-    rest, _ = proc.communicate(timeout=60)
-    out = "".join(lines) + rest
-    assert proc.returncode == 1, out
+    os.kill(pid, signal.SIGKILL)
+    out = run.wait(60)
+    assert run.proc.returncode == 1, out
     assert "pid_controller died (killed by SIGKILL)" in out
     assert "command timeout: no valid command" in out and "applying 0 V" in out
     assert "pid_controller: killed by SIGKILL  <-- failed" in out
@@ -254,19 +241,11 @@ def test_bad_commands_are_rejected_and_counted_while_the_run_continues(tmp_path)
 
 
 def test_ctrl_c_stops_the_whole_graph_cleanly(tmp_path):
-    proc = subprocess.Popen([str(BIN / "heli-sil"), "run", "--controller", "nnpd",
-                             "--duration", "120", "--bag", str(tmp_path / "intr")],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    lines = []
-    assert proc.stdout is not None
-    for line in proc.stdout:
-        lines.append(line)
-        if "graph ready" in line:
-            break
+    run = GraphRun("--controller", "nnpd", "--duration", "120", "--bag", str(tmp_path / "intr"))
     time.sleep(0.5)
-    proc.send_signal(signal.SIGINT)  # what a terminal's Ctrl-C sends
-    out = "".join(lines) + proc.communicate(timeout=60)[0]
-    assert proc.returncode == 130, out
+    run.interrupt()
+    out = run.wait(60)
+    assert run.proc.returncode == 130, out
     assert "interrupted: stopping the graph" in out
     for name in ("recorder", "reference", "nnpd_controller", "heli_plant"):
         assert f"[heli-sil] {name}: exit 0" in out, out

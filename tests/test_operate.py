@@ -4,11 +4,11 @@ import re
 import signal
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import pytest
+from graph_run import GraphRun
 
 from heli_sil.orchestrator import DomainLease
 
@@ -22,26 +22,16 @@ def live_graph(tmp_path_factory):
     lease.release()
     bag = tmp_path_factory.mktemp("live") / "bag"
     # real time: what an operator watches, and light on the machine while the tests inspect it
-    proc = subprocess.Popen([str(BIN / "heli-sil"), "run", "--controller", "nnpd", "--mode",
-                             "realtime", "--duration", "600", "--domain-id", str(domain),
-                             "--bag", str(bag)],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    assert proc.stdout is not None
-    deadline = time.monotonic() + 60
-    for line in proc.stdout:
-        if "graph ready" in line:
-            break
-        assert time.monotonic() < deadline
-    # keep reading: a full pipe would block the orchestrator's output and stall the graph
-    threading.Thread(target=lambda: [None for _ in proc.stdout], daemon=True).start()
+    run = GraphRun("--controller", "nnpd", "--mode", "realtime", "--duration", "600",
+                   "--domain-id", str(domain), "--bag", str(bag))
     yield str(domain)
-    proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=60)
+    run.interrupt()
+    run.wait(60)
 
 
 def cli(domain, *args, timeout=60):
     return subprocess.run([str(BIN / "heli-sil"), *args, "--domain-id", domain, "--spin-time",
-                           "2"], capture_output=True, text=True, timeout=timeout)
+                           "3"], capture_output=True, text=True, timeout=timeout)
 
 
 def test_node_list(live_graph):
@@ -213,18 +203,8 @@ def test_a_swap_through_the_lifecycle_services_on_a_running_graph(tmp_path):
     lease.release()
     bag = tmp_path / "live_swap"
     # both controllers up; the scheduled swap lies beyond the run, so only the test swaps
-    proc = subprocess.Popen([str(BIN / "heli-sil"), "run", "--controller", "pid", "--swap-at",
-                             "1000", "--swap-to", "nnpd", "--duration", "150", "--domain-id",
-                             str(domain), "--bag", str(bag)],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    lines = []
-    assert proc.stdout is not None
-    for line in proc.stdout:
-        lines.append(line)
-        if "graph ready" in line:
-            break
-    drain = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
-    drain.start()
+    run = GraphRun("--controller", "pid", "--swap-at", "1000", "--swap-to", "nnpd",
+                   "--duration", "150", "--domain-id", str(domain), "--bag", str(bag))
     time.sleep(2.0)
     import rclpy
     context = rclpy.Context()
@@ -251,10 +231,8 @@ def test_a_swap_through_the_lifecycle_services_on_a_running_graph(tmp_path):
     back = subprocess.run([str(BIN / "heli-sil"), "swap", "--to", "pid", "--domain-id",
                            str(domain)], capture_output=True, text=True, timeout=60)
     assert back.returncode == 0 and "nnpd_controller -> pid_controller" in back.stdout
-    proc.wait(timeout=120)
-    drain.join(timeout=10)
-    out = "".join(lines)
-    assert proc.returncode == 0, out
+    out = run.wait(120)
+    assert run.proc.returncode == 0, out
     traj = read_trajectory(bag)
     sources = [s for i, s in enumerate(traj.source) if i == 0 or s != traj.source[i - 1]]
     assert sources[:3] == ["pid_controller", "nnpd_controller", "pid_controller"], sources
@@ -272,18 +250,8 @@ def test_the_foxglove_live_view_streams_the_topics(tmp_path):
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
-    proc = subprocess.Popen([str(BIN / "heli-sil"), "run", "--controller", "pid", "--mode",
-                             "realtime", "--duration", "15", "--foxglove", str(port), "--bag",
-                             str(tmp_path / "fx")],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    lines = []
-    assert proc.stdout is not None
-    for line in proc.stdout:
-        lines.append(line)
-        if "graph ready" in line:
-            break
-    drain = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
-    drain.start()
+    run = GraphRun("--controller", "pid", "--mode", "realtime", "--duration", "15",
+                   "--foxglove", str(port), "--bag", str(tmp_path / "fx"))
 
     async def receive() -> list[bytes]:
         async with websockets.connect(f"ws://127.0.0.1:{port}",
@@ -305,10 +273,9 @@ def test_the_foxglove_live_view_streams_the_topics(tmp_path):
             return payloads
 
     payloads = asyncio.run(receive())
-    proc.wait(timeout=60)
-    drain.join(timeout=10)
-    assert proc.returncode == 0, "".join(lines)
-    assert "[heli-sil] foxglove_bridge: exit 0" in "".join(lines)
+    out = run.wait(60)
+    assert run.proc.returncode == 0, out
+    assert "[heli-sil] foxglove_bridge: exit 0" in out
     states = [deserialize_message(p, JointState) for p in payloads]
     assert all(list(s.name) == ["pitch", "roll", "yaw"] for s in states)
     stamps = [s.header.stamp.sec * 10**9 + s.header.stamp.nanosec for s in states]

@@ -1,0 +1,44 @@
+"""A `heli-sil run` in the background, as the graph tests drive it."""
+
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+BIN = Path(sys.executable).parent
+
+
+class GraphRun:
+    """Starts ``heli-sil run ARGS``, returns once the plant says "graph ready", and keeps
+    reading the output (a full pipe would block the orchestrator and stall the graph)."""
+
+    def __init__(self, *args: str, timeout_s: float = 60.0) -> None:
+        self.proc = subprocess.Popen([str(BIN / "heli-sil"), "run", *args],
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.lines: list[str] = []
+        assert self.proc.stdout is not None
+        deadline = time.monotonic() + timeout_s
+        for line in self.proc.stdout:
+            self.lines.append(line)
+            if "graph ready" in line:
+                break
+            assert time.monotonic() < deadline, "".join(self.lines)
+        self._drain = threading.Thread(target=self._read, daemon=True)
+        self._drain.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line)
+
+    def interrupt(self) -> None:
+        """What a terminal's Ctrl-C sends."""
+        self.proc.send_signal(signal.SIGINT)
+
+    def wait(self, timeout_s: float = 120.0) -> str:
+        """Wait for the end; the whole output."""
+        self.proc.wait(timeout=timeout_s)
+        self._drain.join(timeout=10)
+        return "".join(self.lines)
