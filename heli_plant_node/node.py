@@ -50,6 +50,7 @@ from heli_sil.ros_common import (
     graph_qos,
     joint_state,
     make_executor,
+    publish_unless_shut_down,
     run_node,
     stamp_ns,
     to_time,
@@ -142,7 +143,7 @@ class PlantNode(Node):
             jitter_ms = np.abs(np.asarray(c.periods_s[-1000:]) - self.samples.sample_time_s) * 1e3
             values["period_jitter_p99_ms"] = f"{np.percentile(jitter_ms, 99):.3f}"
         trouble = c.missing + c.late + c.timeout_samples + sum(c.rejected.values())
-        self._diag_pub.publish(diagnostic_array(
+        publish_unless_shut_down(self, self._diag_pub, diagnostic_array(
             self.samples.stamp_ns(self.plant.step_index), "heli_plant: plant", trouble > 0,
             "commands missing, late, rejected or timed out" if trouble else "ok", values))
 
@@ -235,6 +236,13 @@ class PlantNode(Node):
         self.counters.commands_applied += 1
         return np.asarray(last[1])
 
+    def _interrupted(self, k: int) -> bool:
+        """SIGINT shuts the context down: end the run where it is (the summary follows)."""
+        if self.context.ok():
+            return False
+        print(f"interrupted at t = {self.samples.time_s(k):.2f} s", flush=True)
+        return True
+
     def _step(self, command: np.ndarray) -> None:
         applied = self.plant.step(command)
         if np.any(applied != command):
@@ -252,7 +260,7 @@ class PlantNode(Node):
             self._run_realtime(executor)
         wall = time.monotonic() - start
         c = self.counters
-        sim = self.n_samples * self.samples.sample_time_s
+        sim = self.plant.time_s  # the whole run, or up to an interruption
         text = (f"done: {c.states} states, {c.commands_applied} commands applied, "
                 f"{c.missing} missing, {c.late} late, {c.timeout_samples} samples at 0 V "
                 f"(timeout), rejected {dict(c.rejected) or 0}; {sim:.2f} s simulated in "
@@ -267,6 +275,8 @@ class PlantNode(Node):
     def _run_lockstep(self, executor: Executor) -> None:
         last: tuple[int, tuple[float, float]] | None = None
         for k in range(self.n_samples):
+            if self._interrupted(k):
+                return
             self._maybe_swap(k, executor)
             self._publish_state(k)
             if k == 0:
@@ -276,7 +286,7 @@ class PlantNode(Node):
             else:
                 patience = self.lockstep_wait_s / 20.0
             deadline = time.monotonic() + patience
-            while k not in self._commands:
+            while k not in self._commands and self.context.ok():
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     break
@@ -296,6 +306,8 @@ class PlantNode(Node):
         t0 = time.monotonic()
         previous_publish = None
         for k in range(self.n_samples):
+            if self._interrupted(k):
+                return
             self._maybe_swap(k, executor)
             now = time.monotonic()
             if previous_publish is not None:
@@ -303,7 +315,7 @@ class PlantNode(Node):
             previous_publish = now
             self._publish_state(k)
             step_at = t0 + (k + 1) * period
-            while (remaining := step_at - time.monotonic()) > 0:
+            while (remaining := step_at - time.monotonic()) > 0 and self.context.ok():
                 executor.spin_once(timeout_sec=remaining)
             latest = self._latest
             if latest is None or latest[0] < k:

@@ -49,6 +49,7 @@ from heli_sil.ros_common import (
     diagnostic_array,
     graph_qos,
     joint_state,
+    publish_unless_shut_down,
     stamp_ns,
 )
 from heli_sil.ros_params import ScenarioParameters
@@ -190,8 +191,8 @@ class ControllerNode(LifecycleNode):
             v_norm = float(np.linalg.norm(c.nnpd_state.v))
             values.update(nn_w_norm=f"{w_norm:.4f}", nn_v_norm=f"{v_norm:.4f}",
                           nn_z_norm=f"{np.hypot(w_norm, v_norm):.4f}")
-        self._diag_pub.publish(diagnostic_array(self._last_stamp, f"{self.get_name()}: law",
-                                                False, "ok", values))
+        publish_unless_shut_down(self, self._diag_pub, diagnostic_array(
+            self._last_stamp, f"{self.get_name()}: law", False, "ok", values))
 
     @property
     def loaded(self) -> LoadedScenario:

@@ -11,6 +11,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from numpy.typing import NDArray
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
@@ -130,10 +131,26 @@ def spin_until_shutdown(node: Node) -> None:
     executor = make_executor()
     executor.add_node(node)
     try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+        while node.context.ok():
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except RCLError:
+                if node.context.ok():
+                    raise
+                break  # SIGINT shut the context down while a callback ran: that is the stop
     finally:
         executor.remove_node(node)
+
+
+def publish_unless_shut_down(node: Node, publisher: Any, msg: object) -> None:
+    """Publish from a timer; after SIGINT the context may already be gone: then skip."""
+    if not node.context.ok():
+        return
+    try:
+        publisher.publish(msg)
+    except RCLError:
+        if node.context.ok():
+            raise
 
 
 def wait_until_acknowledged(node: Node, timeout_s: float = 2.0) -> None:
