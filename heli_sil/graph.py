@@ -10,9 +10,12 @@ This is the contract any controller node must meet (docs/graph.md):
 | /voltages | sensor_msgs/JointState | controller | effort [front, rear] V, stamp of the state |
 | /nnpd/nn_voltages | sensor_msgs/JointState | NNPD | NN's part of each motor's command |
 
-All topics are reliable, volatile, keep-last: a reliable publisher serves reliable and
-best-effort subscribers alike, and in lockstep one message is in flight per topic, so a depth
-of 10 loses nothing; the recorder asks for a deeper queue.
+All topics are reliable, volatile, keep-last 1000: a reliable publisher serves reliable and
+best-effort subscribers alike. A reliable keep-last writer overwrites samples a slow reader has
+not acknowledged, so the depth is the slack the slowest reader (the recorder) has: 1000 samples,
+10 s in real time, about 1.4 s of a lockstep run (a loaded 2-core machine was seen to put the
+recorder about 300 samples behind). Waiting for acknowledgements instead is no option: Fast DDS
+readers acknowledge on heartbeats, every few seconds. A bag with gaps says so when analysed.
 """
 
 from __future__ import annotations
@@ -62,7 +65,7 @@ NODE_READ_ONLY: dict[str, tuple[str, ...]] = {
                         "nnpd.initial_input_weight_scale"),
 }
 
-QOS_DEPTH = 10
+QOS_DEPTH = 1000
 RECORDER_QOS_DEPTH = 1000
 
 
