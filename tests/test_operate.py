@@ -48,7 +48,8 @@ def test_topic_list_and_info(live_graph):
     info = cli(live_graph, "topic", "info", "/voltages", "-v")
     assert info.returncode == 0, info.stderr
     assert "Type: sensor_msgs/msg/JointState" in info.stdout
-    assert "Publisher count: 1" in info.stdout and "Subscription count: 2" in info.stdout
+    # plant, recorder and the controller's own watch of /voltages (it tracks answered states)
+    assert "Publisher count: 1" in info.stdout and "Subscription count: 3" in info.stdout
     assert "Node name: nnpd_controller" in info.stdout and "Reliability: RELIABLE" in info.stdout
     missing = cli(live_graph, "topic", "info", "/nope")
     assert missing.returncode == 1 and "Unknown topic '/nope'" in missing.stderr
