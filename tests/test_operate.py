@@ -206,7 +206,15 @@ def test_a_swap_through_the_lifecycle_services_on_a_running_graph(tmp_path):
     # both controllers up; the scheduled swap lies beyond the run, so only the test swaps
     run = GraphRun("--controller", "pid", "--swap-at", "1000", "--swap-to", "nnpd",
                    "--duration", "150", "--domain-id", str(domain), "--bag", str(bag))
-    time.sleep(2.0)
+    # swap only once the PID is acting (it holds its first commands until every expected
+    # subscriber is matched, which can take a moment on a loaded machine)
+    deadline = time.monotonic() + 60
+    while True:
+        diag = cli(str(domain), "diagnostics", "--duration", "1.5").stdout
+        answered = re.findall(r"pid_controller: law OK \(ok\): state=active answered=(\d+)", diag)
+        if answered and int(answered[-1]) > 0:
+            break
+        assert time.monotonic() < deadline, diag
     import rclpy
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
