@@ -133,7 +133,15 @@ def _graph_worker(loaded: LoadedScenario, settings: MonteCarloSettings, controll
         if stop.is_set():
             return None
         raise RuntimeError(f"graph run {controller} #{run} (seed {seed}) failed, see {log}")
-    th, ps = read_trajectory(bag).mae_deg()
+    traj = read_trajectory(bag)
+    s = loaded.scenario
+    expected = int(round((settings.duration_s or s.duration_s) / s.sample_time_s))
+    if len(traj.stamp_ns) != expected:  # a run counts only with every sample in its bag
+        if stop.is_set():
+            return None
+        raise RuntimeError(f"graph run {controller} #{run}: bag {bag} holds "
+                           f"{len(traj.stamp_ns)} of {expected} samples, see {log}")
+    th, ps = traj.mae_deg()
     return {"controller": controller, "run": run, "seed": seed, "mae_theta_deg": repr(th),
             "mae_psi_deg": repr(ps)}
 

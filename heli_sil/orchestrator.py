@@ -216,13 +216,13 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
         # matched: the plant's /joint_states and /clock (controller or reference, recorder),
         # our controller's /voltages (plant, recorder), the reference's /reference (our
         # controller and the recorder; an external controller may not listen to it).
-        # With a swap, each controller's /voltages also has the other controller listening;
-        # the Foxglove bridge listens to every topic.
+        # The Foxglove bridge listens to every topic. With a swap the other controller also
+        # watches /voltages, but a first command must not wait for that match.
         swapping = req.swap_to is not None
         extra = 1 if req.foxglove_port is not None else 0
         per_node: dict[str, dict[str, object]] = {
             "heli_plant": {"min_subscribers": 2 + extra},
-            controller_name: {"min_subscribers": (3 if swapping else 2) + extra},
+            controller_name: {"min_subscribers": 2 + extra},
             "reference": {"min_subscribers": (1 if req.controller_cmd is not None else 2)
                           + extra},
         }
@@ -230,7 +230,7 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
             per_node["foxglove_bridge"] = {"port": req.foxglove_port}
         incoming = f"{req.swap_to}_controller" if swapping else None
         if incoming is not None:
-            per_node[incoming] = {"min_subscribers": 3 + extra, "autostart": "inactive"}
+            per_node[incoming] = {"min_subscribers": 2 + extra, "autostart": "inactive"}
             per_node["heli_plant"].update(swap_at_s=req.swap_at_s, swap_to=incoming,
                                           swap_from=controller_name,
                                           min_command_publishers=2)
