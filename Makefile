@@ -29,7 +29,7 @@ typecheck: env
 	$(VENV)/bin/mypy heli_core
 
 unit: env
-	$(VENV)/bin/pytest -q --reruns 2  # graph tests are timing-sensitive on 2 shared cores
+	$(VENV)/bin/pytest -q -rR --reruns 2  # graph tests are timing-sensitive on 2 shared cores
 
 # Regenerate the pins from requirements.in in a scratch environment.
 lock:

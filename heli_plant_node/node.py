@@ -91,6 +91,10 @@ class PlantNode(Node):
         self.startup_timeout_s = float(self._declare(
             "startup_timeout_s", 30.0, "bound on waiting for the graph [unit: s]"))
         self.min_subscribers = declare_min_subscribers(self)
+        # /clock has other readers than /joint_states (the reference, not the controllers)
+        self.min_clock_subscribers = int(self._declare(
+            "min_clock_subscribers", 1, "matched /clock subscriptions to wait for at start "
+            "(min_subscribers counts those of /joint_states)"))
         self.swap_at_s = float(self._declare(
             "swap_at_s", -1.0, "swap controllers before the first state at or after this "
             "simulated time (negative: no swap) [unit: s]"))
@@ -199,9 +203,10 @@ class PlantNode(Node):
     def wait_for_graph(self, executor: Executor) -> None:
         """Block until the plant's own endpoints are matched (bounded by startup_timeout_s).
 
-        /joint_states and /clock need ``min_subscribers`` matched subscriptions each and
-        /voltages a matched publisher; the other nodes hold their own first messages until
-        their subscribers are matched (MatchedPublisher), so no sample is lost at the start.
+        /joint_states needs ``min_subscribers`` matched subscriptions, /clock
+        ``min_clock_subscribers`` and /voltages ``min_command_publishers`` matched
+        publishers; the other nodes hold their own first messages until their subscribers
+        are matched (MatchedPublisher), so no sample is lost at the start.
         """
         deadline = time.monotonic() + self.startup_timeout_s
         while True:
@@ -209,7 +214,7 @@ class PlantNode(Node):
                 ("/joint_states subscribers", self._state_pub.get_subscription_count(),
                  self.min_subscribers),
                 ("/clock subscribers", self._clock_pub.get_subscription_count(),
-                 self.min_subscribers),
+                 self.min_clock_subscribers),
                 ("/voltages publishers", self._command_sub.get_publisher_count(),
                  self.min_command_publishers))
                 if have < want}

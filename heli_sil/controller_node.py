@@ -90,6 +90,15 @@ class ControllerNode(LifecycleNode):
         if autostart not in ("active", "inactive", "unconfigured"):
             raise ConfigError(f"autostart must be active, inactive or unconfigured, "
                               f"got {autostart!r}")
+        self.activation_timeout_s = float(self.declare_parameter(
+            "activation_timeout_s", 5.0, ParameterDescriptor(
+                description="activation through the lifecycle service waits this long for "
+                            "min_subscribers matched /voltages subscriptions, else the "
+                            "transition fails [unit: s]", read_only=True)).value)
+        if not np.isfinite(self.activation_timeout_s) or self.activation_timeout_s <= 0:
+            raise ConfigError(f"activation_timeout_s must be a finite number > 0, "
+                              f"got {self.activation_timeout_s}")
+        self._starting = True  # autostart: the MatchedPublisher holds, nothing waits
         self._active = False
         self._taking_over = False  # the first answer after activation starts bumplessly
         self._last_answered = -1  # newest stamp any controller answered (seen on /voltages)
@@ -101,6 +110,7 @@ class ControllerNode(LifecycleNode):
             self.trigger_configure()
         if autostart == "active":
             self.trigger_activate()
+        self._starting = False
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Create the endpoints (publishers stay silent until activated)."""
@@ -118,7 +128,15 @@ class ControllerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Take over from the live state and answer a state nobody has answered."""
+        """Take over from the live state and answer a state nobody has answered.
+
+        Activated through the service (a swap), the transition completes only once every
+        expected subscriber of /voltages is matched: the plant steps on as soon as the swap
+        returns, and a command held for a late match would leave samples without one. Sleeping
+        here is safe: matching runs on the middleware's threads, not this executor.
+        """
+        if not self._starting and not self._wait_until_heard():
+            return TransitionCallbackReturn.FAILURE
         result = super().on_activate(state)
         self._active = True
         self._taking_over = True
@@ -131,6 +149,20 @@ class ControllerNode(LifecycleNode):
                 self._try_answer()
         self.get_logger().info("active: answering /joint_states")
         return result
+
+    def _wait_until_heard(self) -> bool:
+        publishers = [p for p in (self._pub, self._nn_pub) if p is not None]
+        deadline = time.monotonic() + self.activation_timeout_s
+        while not all(p.flush() for p in publishers):
+            if time.monotonic() > deadline:
+                counts = {p.publisher.topic_name: (p.publisher.get_subscription_count(),
+                                                   p.min_subscribers) for p in publishers}
+                self.get_logger().error(
+                    f"activation refused: after {self.activation_timeout_s} s the matched "
+                    f"subscriptions (have, want) are {counts}; commands would not be heard")
+                return False
+            time.sleep(0.005)
+        return True
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop acting; keep following the measurements."""

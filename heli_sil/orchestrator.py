@@ -212,25 +212,28 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
             values["duration_s"] = req.duration_s
         values.update(req.overrides)
         controller_name = f"{req.controller}_controller"
-        # Each publisher holds its first messages until its consumers and the recorder are
-        # matched: the plant's /joint_states and /clock (controller or reference, recorder),
-        # our controller's /voltages (plant, recorder), the reference's /reference (our
-        # controller and the recorder; an external controller may not listen to it).
-        # The Foxglove bridge listens to every topic. With a swap the other controller also
-        # watches /voltages, but a first command must not wait for that match.
-        swapping = req.swap_to is not None
+        # Each publisher holds its first messages until all its readers are matched: the
+        # plant's /joint_states (the controllers, recorder) and /clock (reference, recorder),
+        # a controller's /voltages (plant, recorder, the other controller's watch), the
+        # reference's /reference (the controllers and the recorder; an external controller
+        # may not listen to it). The Foxglove bridge listens to every topic. A count short of
+        # all readers would let a first message miss one (a controller without state 0 or
+        # reference 0 leaves the plant waiting). An activated controller waits for its
+        # matches before the activation completes.
+        swapping = 1 if req.swap_to is not None else 0
         extra = 1 if req.foxglove_port is not None else 0
         per_node: dict[str, dict[str, object]] = {
-            "heli_plant": {"min_subscribers": 2 + extra},
-            controller_name: {"min_subscribers": 2 + extra},
+            "heli_plant": {"min_subscribers": 2 + swapping + extra,
+                           "min_clock_subscribers": 2 + extra},
+            controller_name: {"min_subscribers": 2 + swapping + extra},
             "reference": {"min_subscribers": (1 if req.controller_cmd is not None else 2)
-                          + extra},
+                          + swapping + extra},
         }
         if req.foxglove_port is not None:
             per_node["foxglove_bridge"] = {"port": req.foxglove_port}
-        incoming = f"{req.swap_to}_controller" if swapping else None
+        incoming = f"{req.swap_to}_controller" if req.swap_to is not None else None
         if incoming is not None:
-            per_node[incoming] = {"min_subscribers": 2 + extra, "autostart": "inactive"}
+            per_node[incoming] = {"min_subscribers": 3 + extra, "autostart": "inactive"}
             per_node["heli_plant"].update(swap_at_s=req.swap_at_s, swap_to=incoming,
                                           swap_from=controller_name,
                                           min_command_publishers=2)

@@ -66,11 +66,18 @@ def swap(session: Any, to: str, current: str | None = None) -> str:
     target_state = lifecycle_state(session, to)
     if target_state == "active":
         return f"{to} is already active"
-    if current is not None:
-        change_state(session, current, Transition.TRANSITION_DEACTIVATE)
     if target_state == "unconfigured":
         change_state(session, to, Transition.TRANSITION_CONFIGURE)
-    change_state(session, to, Transition.TRANSITION_ACTIVATE)
+    if current is not None:
+        change_state(session, current, Transition.TRANSITION_DEACTIVATE)
+    try:
+        change_state(session, to, Transition.TRANSITION_ACTIVATE)
+    except SwapError as err:
+        if current is None:
+            raise
+        # never leave the plant without a controller: the one we stopped takes over again
+        change_state(session, current, Transition.TRANSITION_ACTIVATE)
+        raise SwapError(f"{err}; {current} is active again") from err
     return f"{current or 'no controller'} -> {to}"
 
 
