@@ -1,5 +1,6 @@
 """Operating a running graph with heli-sil's ros2cli-like commands."""
 
+import os
 import re
 import signal
 import subprocess
@@ -246,6 +247,33 @@ def test_a_swap_through_the_lifecycle_services_on_a_running_graph(tmp_path):
     sources = [s for i, s in enumerate(traj.source) if i == 0 or s != traj.source[i - 1]]
     assert sources[:3] == ["pid_controller", "nnpd_controller", "pid_controller"], sources
     assert not np.isnan(traj.volts[:-1]).any()  # every state got a command
+
+
+def test_a_swap_to_a_controller_nobody_hears_is_refused_and_undone():
+    """The target waits for 50 matched /voltages readers that never come: its activation
+    fails, and the swap leaves the controller it stopped active again."""
+    lease = DomainLease()
+    domain = str(lease.domain_id)
+    lease.release()
+    env = {**os.environ, "ROS_DOMAIN_ID": domain}
+    nodes = [subprocess.Popen([str(BIN / "nnpd_controller_node"), "--ros-args", "-p",
+                               "min_subscribers:=0"], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True),
+             subprocess.Popen([str(BIN / "pid_controller_node"), "--ros-args",
+                               "-p", "autostart:=inactive", "-p", "min_subscribers:=50",
+                               "-p", "activation_timeout_s:=0.5"], env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)]
+    try:
+        res = cli(domain, "swap", "--to", "pid")
+        assert res.returncode != 0, res.stdout + res.stderr
+        assert "nnpd_controller is active again" in res.stdout + res.stderr
+        again = cli(domain, "swap", "--to", "nnpd")  # it is the active one
+        assert again.returncode == 0 and "already active" in again.stdout, again.stdout
+    finally:
+        for proc in nodes:
+            proc.send_signal(signal.SIGINT)
+        logs = [proc.communicate(timeout=30)[0] for proc in nodes]
+    assert "activation refused" in logs[1] and re.search(r"\(\d, 51\)", logs[1]), logs[1]
 
 
 def test_the_foxglove_live_view_streams_the_topics(tmp_path):
