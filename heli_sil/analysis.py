@@ -10,6 +10,7 @@ rosbag2 and by ``rosbags`` with the same topics.
 from __future__ import annotations
 
 import json
+import os
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,8 +81,9 @@ class BagReport:
         return dict(self.__dict__)
 
 
-def mcap_file(bag: Path) -> Path:
+def mcap_file(bag: str | os.PathLike[str]) -> Path:
     """The .mcap file of a bag directory (or the file itself)."""
+    bag = Path(bag)
     if bag.is_file():
         return bag
     if not bag.exists():
@@ -143,8 +145,9 @@ def _collect(path: Path) -> _Collected:
     return out
 
 
-def read_trajectory(bag: Path) -> BagTrajectory:
+def read_trajectory(bag: str | os.PathLike[str]) -> BagTrajectory:
     """Pair each /joint_states sample with the /reference and /voltages of the same stamp."""
+    bag = Path(bag)
     c = _collect(mcap_file(bag))
     return _pair(bag, c)
 
@@ -187,8 +190,9 @@ def _runs(sorted_stamps: list[int], period_ns: int) -> list[tuple[int, int, int]
     return gaps
 
 
-def analyze_bag(bag: Path) -> BagReport:
+def analyze_bag(bag: str | os.PathLike[str]) -> BagReport:
     """Read one bag and report its MAE and everything that is missing or wrong in it."""
+    bag = Path(bag)
     report = BagReport(path=str(bag))
     try:
         path = mcap_file(bag)
