@@ -128,13 +128,24 @@ def cmd_topic_info(s: Session, args: argparse.Namespace) -> int:
     return 0
 
 
-def _subscribe(s: Session, topic: str, callback: Any) -> bool:
+def _subscribe(s: Session, topic: str, callback: Any, wait_s: float | None) -> bool:
+    """Subscribe once the topic has a publisher.
+
+    Like ros2 topic echo, wait for one to appear (``wait_s`` at most, or for ever), saying
+    so once.
+    """
     from heli_sil.ros_common import graph_qos
+    end = None if wait_s is None else time.monotonic() + wait_s
     types = _types(s).get(topic)
     if not types:
-        print(f"Unknown topic '{topic}' (no publisher seen; is --domain-id right?)",
-              file=sys.stderr)
-        return False
+        print(f"WARNING: topic [{topic}] does not appear to be published yet (is --domain-id "
+              "right?); waiting for it", file=sys.stderr, flush=True)
+    while not types:
+        if end is not None and time.monotonic() > end:
+            print(f"Unknown topic '{topic}': no publisher seen", file=sys.stderr)
+            return False
+        s.spin_for(0.1)
+        types = dict(s.node.get_topic_names_and_types()).get(topic)
     s.node.create_subscription(message_class(types[0]), topic, callback, graph_qos(100))
     return True
 
@@ -142,7 +153,7 @@ def _subscribe(s: Session, topic: str, callback: Any) -> bool:
 def cmd_topic_echo(s: Session, args: argparse.Namespace) -> int:
     """ros2 topic echo TOPIC [--once] [--field F] [--times N]: YAML documents split by ---."""
     received: deque[Any] = deque()
-    if not _subscribe(s, args.topic, lambda m: received.append(m)):
+    if not _subscribe(s, args.topic, lambda m: received.append(m), args.timeout):
         return 1
     shown = 0
     end = None if args.timeout is None else time.monotonic() + args.timeout
@@ -174,7 +185,8 @@ def hz_summary(arrivals_s: list[float]) -> str:
 def cmd_topic_hz(s: Session, args: argparse.Namespace) -> int:
     """ros2 topic hz TOPIC [--window N]: rate, min/max/std of the period, once a second."""
     arrivals: deque[float] = deque(maxlen=args.window)
-    if not _subscribe(s, args.topic, lambda _m: arrivals.append(time.monotonic())):
+    if not _subscribe(s, args.topic, lambda _m: arrivals.append(time.monotonic()),
+                      args.duration):
         return 1
     end = None if args.duration is None else time.monotonic() + args.duration
     next_print = time.monotonic() + 1.0
@@ -203,7 +215,7 @@ def format_status(stamp_s: float, status: Any) -> str:
 def cmd_diagnostics(s: Session, args: argparse.Namespace) -> int:
     """Print /diagnostics live, one line per status."""
     received: deque[Any] = deque()
-    if not _subscribe(s, "/diagnostics", lambda m: received.append(m)):
+    if not _subscribe(s, "/diagnostics", lambda m: received.append(m), args.duration):
         return 1
     end = None if args.duration is None else time.monotonic() + args.duration
     shown = 0
