@@ -8,9 +8,13 @@ Modes (parameter ``mode``):
   the graph is ready when its first sample is answered. Deterministic, as fast as the graph
   allows.
 - ``realtime``: a 100 Hz wall-clock loop applies the latest command; commands that do not
-  answer the previous state in time are counted late, missing ones missing.
-Safety: with no valid command for ``command_timeout_s`` (simulated time in lockstep, wall time
-in real time) the plant applies 0 V and says so once; commands with wrong names, wrong length
+  answer the previous state in time are counted late, missing ones missing. When the plant
+  itself falls more than a period behind (descheduled on a busy machine, or a swap's service
+  calls), it slips its schedule instead of publishing the missed states back to back, which
+  would leave the controller no time to answer any of them; overruns are counted.
+Safety: when the newest valid command answers a state more than ``command_timeout_s`` older
+than the current one (in the plant's samples: simulated time, which in real time follows the
+wall clock) the plant applies 0 V and says so once; commands with wrong names, wrong length
 or non-finite values are rejected and counted, never applied; saturation always holds.
 """
 
@@ -69,6 +73,8 @@ class PlantCounters:
     timeout_samples: int = 0
     rejected: Counter[str] = field(default_factory=Counter)
     periods_s: list[float] = field(default_factory=list)
+    overruns: int = 0  # realtime: the plant itself fell more than a period behind and slipped
+    slipped_s: float = 0.0  # realtime: wall time lost to those overruns
     saturated_samples: int = 0  # samples where saturation cut the command
 
 
@@ -83,8 +89,9 @@ class PlantNode(Node):
         if self.mode not in ("lockstep", "realtime"):
             raise ConfigError(f"mode must be 'lockstep' or 'realtime', got {self.mode!r}")
         self.command_timeout_s = float(self._declare(
-            "command_timeout_s", 0.05, "no valid command for this long: apply 0 V "
-            "(simulated time in lockstep, wall time in realtime) [unit: s]"))
+            "command_timeout_s", 0.05, "the newest valid command answers a state this much "
+            "older than the current one: apply 0 V (simulated time; in realtime it follows "
+            "the wall clock) [unit: s]"))
         self.lockstep_wait_s = float(self._declare(
             "lockstep_wait_s", 1.0, "lockstep: wall time to wait for the command answering a "
             "state before the sample counts as missing [unit: s]"))
@@ -116,7 +123,7 @@ class PlantNode(Node):
         self.plant = Plant(loaded.plant_config(), np.deg2rad(s.initial_posture_deg), plant_rng)
         self.counters = PlantCounters()
         self._commands: dict[int, tuple[float, float]] = {}
-        self._latest: tuple[int, tuple[float, float], float] | None = None  # (k, volts, wall)
+        self._latest: tuple[int, tuple[float, float]] | None = None  # newest answer (k, volts)
         self._warned: set[str] = set()
         self._deadline_passed = -1  # realtime: last sample whose command deadline has passed
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, graph_qos())
@@ -146,6 +153,8 @@ class PlantNode(Node):
         if c.periods_s:
             jitter_ms = np.abs(np.asarray(c.periods_s[-1000:]) - self.samples.sample_time_s) * 1e3
             values["period_jitter_p99_ms"] = f"{np.percentile(jitter_ms, 99):.3f}"
+            values["overruns"] = c.overruns
+            values["slipped_s"] = f"{c.slipped_s:.3f}"
         trouble = c.missing + c.late + c.timeout_samples + sum(c.rejected.values())
         publish_unless_shut_down(self, self._diag_pub, diagnostic_array(
             self.samples.stamp_ns(self.plant.step_index), "heli_plant: plant", trouble > 0,
@@ -168,7 +177,7 @@ class PlantNode(Node):
             self.counters.late += 1  # realtime: arrived after the sample it answers was stepped
         self._commands[k] = volts
         if self._latest is None or k >= self._latest[0]:
-            self._latest = (k, volts, time.monotonic())
+            self._latest = (k, volts)
 
     def _maybe_swap(self, k: int, executor: Executor) -> None:
         """The scheduled swap, at a sample boundary: deterministic in lockstep."""
@@ -273,7 +282,8 @@ class PlantNode(Node):
         if c.periods_s:
             jitter_ms = np.abs(np.asarray(c.periods_s) - self.samples.sample_time_s) * 1e3
             text += (f"; loop period jitter p50 {np.percentile(jitter_ms, 50):.3f} ms, "
-                     f"p99 {np.percentile(jitter_ms, 99):.3f} ms, max {jitter_ms.max():.3f} ms")
+                     f"p99 {np.percentile(jitter_ms, 99):.3f} ms, max {jitter_ms.max():.3f} ms"
+                     f"; {c.overruns} overruns ({c.slipped_s:.3f} s slipped)")
         self.get_logger().info(text)
         executor.remove_node(self)
 
@@ -315,11 +325,22 @@ class PlantNode(Node):
                 return
             self._maybe_swap(k, executor)
             now = time.monotonic()
+            behind_s = now - (t0 + k * period)
+            if behind_s > period:
+                # Slip rather than catch up: states published back to back could not be
+                # answered, and a 0.1 s stall would become 0.3 s of missing commands.
+                self.counters.overruns += 1
+                self.counters.slipped_s += behind_s
+                t0 += behind_s
+                self._warn_once("overrun", f"the plant fell {behind_s * 1e3:.0f} ms behind "
+                                f"at t = {self.samples.time_s(k):.2f} s and slipped its "
+                                "schedule (overruns are counted in /diagnostics)")
             if previous_publish is not None:
                 self.counters.periods_s.append(now - previous_publish)
             previous_publish = now
             self._publish_state(k)
             step_at = t0 + (k + 1) * period
+            executor.spin_once(timeout_sec=0.0)  # take in what arrived, even when late
             while (remaining := step_at - time.monotonic()) > 0 and self.context.ok():
                 executor.spin_once(timeout_sec=remaining)
             latest = self._latest
@@ -327,9 +348,8 @@ class PlantNode(Node):
                 self.counters.missing += 1  # nothing answered state k before its deadline
             self._deadline_passed = k
             self._commands.clear()
-            age = time.monotonic() - latest[2] if latest is not None else np.inf
-            last = (latest[0], latest[1]) if latest is not None else None
-            self._step(self._command_for(k, last, age))
+            age = (k - latest[0]) * period if latest is not None else np.inf
+            self._step(self._command_for(k, latest, age))
 
 
 def main() -> int:
