@@ -79,6 +79,12 @@ class ControllerNode(LifecycleNode):
         self._references: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.answered = 0
         self._compute_s: list[float] = []
+        # loop timing as this node sees it (wall time): gaps between /joint_states arrivals and
+        # the wait from a state's arrival to its answer (the reference may come after it)
+        self._state_gaps_s: list[float] = []
+        self._answer_waits_s: list[float] = []
+        self._state_arrival: tuple[int, float] | None = None
+        self._superseded = 0  # states replaced by a newer one before they could be answered
         self._saturated = 0
         self._last_stamp = 0
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, graph_qos())
@@ -217,6 +223,14 @@ class ControllerNode(LifecycleNode):
             values["compute_mean_us"] = f"{recent.mean():.1f}"
             values["compute_max_us"] = f"{recent.max():.1f}"
             self._compute_s = self._compute_s[-1000:]
+        # the last second's worst cases: which side of a late command was slow
+        if self._state_gaps_s:
+            values["state_gap_max_ms"] = f"{max(self._state_gaps_s) * 1e3:.1f}"
+            self._state_gaps_s.clear()
+        if self._answer_waits_s:
+            values["answer_wait_max_ms"] = f"{max(self._answer_waits_s) * 1e3:.1f}"
+            self._answer_waits_s.clear()
+        values["superseded_states"] = self._superseded
         c = self._controller
         if c is not None and self.kind is ControllerKind.NNPD:
             w_norm = float(np.linalg.norm(c.nnpd_state.w))
@@ -242,9 +256,17 @@ class ControllerNode(LifecycleNode):
             _, controller_rng = rng_streams(s.seed)
             self._controller = Controller(self.kind, self._design, s.sample_time_s, angles,
                                           controller_rng, s.nnpd.initial_input_weight_scale)
-        if not self._active and self._pending is not None:
-            self._controller.observe(self._pending[1])  # each state is filtered once
+        now = time.monotonic()
+        if self._state_arrival is not None:
+            self._state_gaps_s.append(now - self._state_arrival[1])
+        if self._pending is not None:
+            # each state is filtered once: an unanswered one too (realtime, the reference
+            # came late), so the rate estimate sees every sample
+            self._controller.observe(self._pending[1])
+            if self._active:
+                self._superseded += 1
         self._pending = (stamp_ns(msg.header.stamp), angles)
+        self._state_arrival = (self._pending[0], now)
         self._try_answer()
 
     def _on_reference(self, msg: JointTrajectory) -> None:
@@ -278,6 +300,8 @@ class ControllerNode(LifecycleNode):
             self._controller.take_over(angles, ref[0], ref[1], ref[2], self._last_command)
         volts = self._controller.step(angles, *ref)
         self._compute_s.append(time.perf_counter() - start)
+        if self._state_arrival is not None and self._state_arrival[0] == stamp:
+            self._answer_waits_s.append(time.monotonic() - self._state_arrival[1])
         self._last_stamp = stamp
         if np.any(np.abs(volts) >= self.loaded.scenario.saturation_volts):
             self._saturated += 1

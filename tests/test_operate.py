@@ -66,6 +66,33 @@ def test_topic_echo(live_graph):
     assert field.stdout.startswith("- front_motor\n- rear_motor\n---")
 
 
+def test_topic_echo_waits_for_a_topic_that_is_not_published_yet():
+    import rclpy
+    from std_msgs.msg import String
+    lease = DomainLease()
+    domain = str(lease.domain_id)
+    lease.release()
+    gone = cli(domain, "topic", "echo", "/later", "--once", "--timeout", "2")
+    assert gone.returncode == 1 and "does not appear to be published yet" in gone.stderr
+    assert "Unknown topic '/later'" in gone.stderr
+    echo = subprocess.Popen([str(BIN / "heli-sil"), "topic", "echo", "/later", "--once",
+                             "--timeout", "60", "--domain-id", domain, "--spin-time", "1"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(domain))
+    try:
+        node = rclpy.create_node("late_talker", context=context)
+        time.sleep(4.0)  # the echo has looked and found nothing by now
+        pub = node.create_publisher(String, "/later", 10)
+        while echo.poll() is None:
+            pub.publish(String(data="here at last"))
+            time.sleep(0.1)
+        out, err = echo.communicate()
+    finally:
+        rclpy.shutdown(context=context)
+    assert echo.returncode == 0 and "data: here at last" in out, out + err
+
+
 def test_topic_hz(live_graph):
     res = cli(live_graph, "topic", "hz", "/clock", "--duration", "3")
     assert res.returncode == 0, res.stderr
@@ -164,7 +191,8 @@ def test_diagnostics_are_published_and_printed_live(live_graph):
     for key in ("mode=realtime", "missing=", "late=", "timeout_samples=", "rejected=",
                 "saturation_time_s=", "period_jitter_p99_ms="):
         assert key in plant[-1], plant[-1]
-    for key in ("answered=", "compute_mean_us=", "nn_w_norm=", "nn_v_norm="):
+    for key in ("answered=", "compute_mean_us=", "state_gap_max_ms=", "answer_wait_max_ms=",
+                "superseded_states=", "nn_w_norm=", "nn_v_norm="):
         assert key in law[-1], law[-1]
 
 
