@@ -115,9 +115,20 @@ def test_realtime_mode_runs_and_reports_jitter(tmp_path):
 
 
 def test_killing_the_controller_triggers_the_timeout_and_a_clear_report(tmp_path):
-    run = GraphRun("--controller", "pid", "--duration", "60", "--bag", str(tmp_path / "killed"))
+    domain = str(free_domain())
+    run = GraphRun("--controller", "pid", "--duration", "600", "--domain-id", domain,
+                   "--bag", str(tmp_path / "killed"))
     pid = int(re.search(r"started pid_controller \(pid (\d+)\)", "".join(run.lines)).group(1))
-    time.sleep(1.0)
+    # kill it once it is acting (a fixed wait raced a slow start on a loaded machine)
+    deadline = time.monotonic() + 60
+    while True:
+        diag = subprocess.run([str(BIN / "heli-sil"), "diagnostics", "--duration", "1.5",
+                               "--domain-id", domain], capture_output=True, text=True).stdout
+        answered = re.findall(r"pid_controller: law OK \(ok\): state=active answered=(\d+)",
+                              diag)
+        if answered and int(answered[-1]) >= 100:
+            break
+        assert time.monotonic() < deadline, diag
     os.kill(pid, signal.SIGKILL)
     out = run.wait(60)
     assert run.proc.returncode == 1, out
@@ -125,7 +136,7 @@ def test_killing_the_controller_triggers_the_timeout_and_a_clear_report(tmp_path
     assert "command timeout: no valid command" in out and "applying 0 V" in out
     assert "pid_controller: killed by SIGKILL  <-- failed" in out
     traj = read_trajectory(tmp_path / "killed")  # the bag is finished and readable
-    assert 50 < len(traj.stamp_ns) < 6000
+    assert 100 <= len(traj.stamp_ns) < 60000
     assert np.isnan(traj.volts[-1]).all()  # the last states got no command
 
 
