@@ -267,6 +267,7 @@ class ControllerNode(LifecycleNode):
                 self._superseded += 1
         self._pending = (stamp_ns(msg.header.stamp), angles)
         self._state_arrival = (self._pending[0], now)
+        self._last_stamp = self._pending[0]  # diagnostics carry the newest state's time
         self._try_answer()
 
     def _on_reference(self, msg: JointTrajectory) -> None:
@@ -302,7 +303,6 @@ class ControllerNode(LifecycleNode):
         self._compute_s.append(time.perf_counter() - start)
         if self._state_arrival is not None and self._state_arrival[0] == stamp:
             self._answer_waits_s.append(time.monotonic() - self._state_arrival[1])
-        self._last_stamp = stamp
         if np.any(np.abs(volts) >= self.loaded.scenario.saturation_volts):
             self._saturated += 1
         name = self.get_name()

@@ -23,21 +23,36 @@ class SwapError(RuntimeError):
     """A swap could not be done; the message says why."""
 
 
+def _ready_client(session: Any, srv_type: Any, name: str,
+                  timeout_s: float = SERVICE_TIMEOUT_S) -> Any:
+    """A client of ``name`` whose service is discovered (SwapError if it does not appear).
+
+    ``session`` has ``node`` and ``wait(future, timeout_s)`` (spinning its executor).
+    """
+    client = session.node.create_client(srv_type, name)
+    deadline = time.monotonic() + timeout_s
+    while not client.service_is_ready():
+        if time.monotonic() > deadline:
+            session.node.destroy_client(client)
+            raise SwapError(f"service {name} not available (is the node running on this "
+                            "domain?)")
+        session.wait(None, 0.02)
+    return client
+
+
+def _request(session: Any, client: Any, request: Any) -> Any:
+    result = session.wait(client.call_async(request), SERVICE_TIMEOUT_S)
+    if result is None:
+        raise SwapError(f"no answer from {client.service_name}")
+    return result
+
+
 def _call(session: Any, srv_type: Any, name: str, request: Any,
           timeout_s: float = SERVICE_TIMEOUT_S) -> Any:
-    """``session`` has ``node`` and ``wait(future, timeout_s)`` (spinning its executor)."""
-    client = session.node.create_client(srv_type, name)
+    """One service call through a client made for it."""
+    client = _ready_client(session, srv_type, name, timeout_s)
     try:
-        deadline = time.monotonic() + timeout_s
-        while not client.service_is_ready():
-            if time.monotonic() > deadline:
-                raise SwapError(f"service {name} not available (is the node running on this "
-                                "domain?)")
-            session.wait(None, 0.02)
-        result = session.wait(client.call_async(request), SERVICE_TIMEOUT_S)
-        if result is None:
-            raise SwapError(f"no answer from {name}")
-        return result
+        return _request(session, client, request)
     finally:
         session.node.destroy_client(client)
 
@@ -48,11 +63,14 @@ def lifecycle_state(session: Any, node: str) -> str:
                .current_state.label)
 
 
-def change_state(session: Any, node: str, transition_id: int) -> None:
+def change_state(session: Any, node: str, transition_id: int, client: Any = None) -> None:
     """Trigger one lifecycle transition or raise SwapError."""
     request = ChangeState.Request()
     request.transition.id = transition_id
-    if not _call(session, ChangeState, f"/{node}/change_state", request).success:
+    name = f"/{node}/change_state"
+    result = (_call(session, ChangeState, name, request) if client is None
+              else _request(session, client, request))
+    if not result.success:
         raise SwapError(f"{node} refused the transition {transition_id}")
 
 
@@ -68,16 +86,24 @@ def swap(session: Any, to: str, current: str | None = None) -> str:
         return f"{to} is already active"
     if target_state == "unconfigured":
         change_state(session, to, Transition.TRANSITION_CONFIGURE)
-    if current is not None:
-        change_state(session, current, Transition.TRANSITION_DEACTIVATE)
+    # Discover both services first: between the deactivation and the activation no
+    # controller acts, and in real time that gap must be two round trips, not a discovery.
+    clients = {node: _ready_client(session, ChangeState, f"/{node}/change_state")
+               for node in (current, to) if node is not None}
     try:
-        change_state(session, to, Transition.TRANSITION_ACTIVATE)
-    except SwapError as err:
-        if current is None:
-            raise
-        # never leave the plant without a controller: the one we stopped takes over again
-        change_state(session, current, Transition.TRANSITION_ACTIVATE)
-        raise SwapError(f"{err}; {current} is active again") from err
+        if current is not None:
+            change_state(session, current, Transition.TRANSITION_DEACTIVATE, clients[current])
+        try:
+            change_state(session, to, Transition.TRANSITION_ACTIVATE, clients[to])
+        except SwapError as err:
+            if current is None:
+                raise
+            # never leave the plant without a controller: the one we stopped takes over again
+            change_state(session, current, Transition.TRANSITION_ACTIVATE, clients[current])
+            raise SwapError(f"{err}; {current} is active again") from err
+    finally:
+        for client in clients.values():
+            session.node.destroy_client(client)
     return f"{current or 'no controller'} -> {to}"
 
 
