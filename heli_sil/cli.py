@@ -180,6 +180,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
             traj = simulate(loaded, kind, seed=seed, gains=gains)
             wall = time.perf_counter() - start
             print(f"{kind.value:<5} (in-process, {wall:.1f} s wall) {mae_line(*traj.mae_deg())}")
+        print(mae_line(*traj.mae_deg()))  # the runners' last line: the paper's NNPD
         return 0
     from heli_sil.analysis import read_trajectory
     from heli_sil.orchestrator import RunRequest, run_graph, run_info
@@ -218,8 +219,9 @@ def cmd_paper(args: argparse.Namespace) -> int:
         lines.append(line)
     report = _report(loaded, out_dir, args.runs, seed, os.cpu_count() or 1, series, sources,
                      not args.no_sensitivity, args.sensitivity_runs, not args.no_progress)
-    print("\n".join(lines))
     print(f"report written under {report.parent} (report.md, table1.md, figures/)")
+    print("\n".join(lines))
+    print(mae_line(*series[ControllerKind.NNPD.value].mae_deg()))  # runners' last line: NNPD
     return 0
 
 

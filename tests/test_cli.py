@@ -25,6 +25,14 @@ def test_simulate_prints_the_mae_line_last_and_writes_the_trajectory(tmp_path):
     assert len(lines) == 101
 
 
+def test_the_main_job_ends_with_the_nnpd_mae_line():
+    res = run_cli("paper", "--in-process")
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.strip().splitlines()
+    assert MAE_LINE.match(lines[-1]), lines
+    assert lines[-2].startswith("nnpd ") and lines[-2].endswith(lines[-1])
+
+
 def test_every_subcommand_has_help(capsys):
     for argv in (["--help"], ["simulate", "--help"], ["scenario", "--help"],
                  ["scenario", "show", "--help"], ["paper", "--help"]):
