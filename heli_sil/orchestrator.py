@@ -233,7 +233,8 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
             per_node["foxglove_bridge"] = {"port": req.foxglove_port}
         incoming = f"{req.swap_to}_controller" if req.swap_to is not None else None
         if incoming is not None:
-            per_node[incoming] = {"min_subscribers": 3 + extra, "autostart": "inactive"}
+            per_node[incoming] = {"min_subscribers": 2 + swapping + extra,
+                                  "autostart": "inactive"}
             per_node["heli_plant"].update(swap_at_s=req.swap_at_s, swap_to=incoming,
                                           swap_from=controller_name,
                                           min_command_publishers=2)

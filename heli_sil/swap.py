@@ -1,7 +1,8 @@
 """Swapping controllers through the standard lifecycle services (as ``ros2 lifecycle set``).
 
 The active controller is deactivated, then the target activated (ros2_control's model: one
-controller claims the command interface at a time). In lockstep no sample goes without a
+controller claims the command interface at a time); if the target refuses, the controller
+that was stopped is activated again. In lockstep no sample goes without a
 command: the plant waits, and the incoming controller answers the pending state on
 activation (heli_sil.controller_node).
 """
