@@ -25,3 +25,11 @@ def paper():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+def pytest_runtest_logreport(report):
+    """A rerun test passed in the end, but why it failed first must not be lost: print it."""
+    if report.outcome == "rerun" and report.longrepr is not None:
+        lines = report.longreprtext.splitlines()
+        print(f"\n--- {report.nodeid} failed before its rerun (last 40 lines) ---\n"
+              + "\n".join(lines[-40:]), flush=True)
