@@ -1,5 +1,6 @@
 """A `heli-sil run` in the background, as the graph tests drive it."""
 
+import re
 import signal
 import subprocess
 import sys
@@ -42,3 +43,19 @@ class GraphRun:
         self.proc.wait(timeout=timeout_s)
         self._drain.join(timeout=10)
         return "".join(self.lines)
+
+
+def wait_until_answering(domain: str, controller: str, at_least: int,
+                         timeout_s: float = 60.0) -> None:
+    """Block until ``controller``'s diagnostics say it is active and has answered at least
+    ``at_least`` states (a fixed wait races a slow start on a loaded machine)."""
+    pattern = re.compile(rf"{controller}: law OK \(ok\): state=active answered=(\d+)")
+    deadline = time.monotonic() + timeout_s
+    while True:
+        diag = subprocess.run([str(BIN / "heli-sil"), "diagnostics", "--duration", "1.5",
+                               "--domain-id", domain], capture_output=True, text=True,
+                              timeout=60).stdout
+        answered = pattern.findall(diag)
+        if answered and int(answered[-1]) >= at_least:
+            return
+        assert time.monotonic() < deadline, diag

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from graph_run import GraphRun
+from graph_run import GraphRun, wait_until_answering
 
 from heli_core.scenario import load_scenario
 from heli_core.simulate import ControllerKind, simulate
@@ -119,16 +119,7 @@ def test_killing_the_controller_triggers_the_timeout_and_a_clear_report(tmp_path
     run = GraphRun("--controller", "pid", "--duration", "600", "--domain-id", domain,
                    "--bag", str(tmp_path / "killed"))
     pid = int(re.search(r"started pid_controller \(pid (\d+)\)", "".join(run.lines)).group(1))
-    # kill it once it is acting (a fixed wait raced a slow start on a loaded machine)
-    deadline = time.monotonic() + 60
-    while True:
-        diag = subprocess.run([str(BIN / "heli-sil"), "diagnostics", "--duration", "1.5",
-                               "--domain-id", domain], capture_output=True, text=True).stdout
-        answered = re.findall(r"pid_controller: law OK \(ok\): state=active answered=(\d+)",
-                              diag)
-        if answered and int(answered[-1]) >= 100:
-            break
-        assert time.monotonic() < deadline, diag
+    wait_until_answering(domain, "pid_controller", 100)  # kill it once it is acting
     os.kill(pid, signal.SIGKILL)
     out = run.wait(60)
     assert run.proc.returncode == 1, out

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
-from graph_run import GraphRun
+from graph_run import GraphRun, wait_until_answering
 
 from heli_sil.orchestrator import DomainLease
 
@@ -237,13 +237,7 @@ def test_a_swap_through_the_lifecycle_services_on_a_running_graph(tmp_path):
                    "--duration", "150", "--domain-id", str(domain), "--bag", str(bag))
     # swap only once the PID is acting (it holds its first commands until every expected
     # subscriber is matched, which can take a moment on a loaded machine)
-    deadline = time.monotonic() + 60
-    while True:
-        diag = cli(str(domain), "diagnostics", "--duration", "1.5").stdout
-        answered = re.findall(r"pid_controller: law OK \(ok\): state=active answered=(\d+)", diag)
-        if answered and int(answered[-1]) > 0:
-            break
-        assert time.monotonic() < deadline, diag
+    wait_until_answering(str(domain), "pid_controller", 1)
     import rclpy
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
