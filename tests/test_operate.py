@@ -246,10 +246,14 @@ def test_a_swap_through_the_lifecycle_services_on_a_running_graph(tmp_path):
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     try:
+        # both services discovered before the deactivation, as `heli-sil swap` does: a
+        # discovery between the two calls can outlast the plant's 1 s lockstep wait
+        clients = {target: node.create_client(ChangeState, f"/{target}/change_state")
+                   for target in ("pid_controller", "nnpd_controller")}
+        assert all(c.wait_for_service(timeout_sec=10) for c in clients.values())
         for target, transition in (("pid_controller", Transition.TRANSITION_DEACTIVATE),
                                    ("nnpd_controller", Transition.TRANSITION_ACTIVATE)):
-            client = node.create_client(ChangeState, f"/{target}/change_state")
-            assert client.wait_for_service(timeout_sec=10)
+            client = clients[target]
             request = ChangeState.Request()
             request.transition.id = transition
             future = client.call_async(request)
