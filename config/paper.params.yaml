@@ -25,7 +25,7 @@ heli_plant:
       interpretation: imbalance_fraction
       time_s: 15.0
       value: 0.178
-    parameter_set: quanser_2007
+    parameter_set: quanser_body_heavy
     sample_time_s: 0.01
     saturation_volts: 5.0
     seed: 0
@@ -64,7 +64,7 @@ nnpd_controller:
       n_hidden: 10
       robust_gain: 0.05
       weight_bound: 10.0
-    parameter_set: quanser_2007
+    parameter_set: quanser_body_heavy
     sample_time_s: 0.01
     saturation_volts: 5.0
     seed: 0
@@ -93,7 +93,7 @@ pid_controller:
       r_weights:
       - 5.0
       - 5.0
-    parameter_set: quanser_2007
+    parameter_set: quanser_body_heavy
     pid:
       derivative_cutoff_rad_s: 50.0
       feed_reference_rates: true
@@ -112,5 +112,6 @@ reference:
       direction: 1
       lead_in_s: 5.0
       period_s: 20.0
-      radius_deg: 20.0
+      radius_pitch_deg: 20.0
+      radius_yaw_deg: 20.0
     sample_time_s: 0.01

@@ -22,12 +22,6 @@ Array = NDArray[np.float64]
 STATE_NAMES = ("theta", "phi", "psi", "dtheta", "dphi", "dpsi", "int_theta", "int_psi")
 
 
-def hover_volts(rig: Rig, elevation_rad: float = 0.0) -> float:
-    """Voltage per motor that holds the arm at ``elevation_rad`` with zero roll."""
-    return float(rig.gravity_moment_n_m * np.cos(elevation_rad)
-                 / (2.0 * rig.thrust_per_volt_n_per_v * rig.arm_body_m))
-
-
 def linearize(rig: Rig, friction: Friction, elevation_rad: float = 0.0
               ) -> tuple[Array, Array, Array]:
     """(A, B, u_trim) of eq. (1) at the hover trim q = [elevation, 0, 0], q' = 0.
@@ -38,7 +32,7 @@ def linearize(rig: Rig, friction: Friction, elevation_rad: float = 0.0
     left out (viscous friction enters as -M^-1 Fv).
     """
     q0 = np.array([elevation_rad, 0.0, 0.0])
-    v0 = hover_volts(rig, elevation_rad)
+    v0 = rig.hover_volts(elevation_rad)
     u0 = np.array([v0, v0])
     residual = accelerations(rig, Friction(), q0, np.zeros(3), u0)
     if np.max(np.abs(residual)) > 1e-9:

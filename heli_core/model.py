@@ -59,6 +59,15 @@ class Rig:
             arm_motor_m=p.arm_motor_m,
         )
 
+    def hover_volts(self, elevation_rad: float = 0.0) -> float:
+        """Voltage per motor holding the arm at ``elevation_rad`` with zero roll.
+
+        The elevation row of eq. (1) at rest: G_theta = g((2m + m_d) La - m_w Lw) cos(theta)
+        = 2 Kf La cos(0) V.
+        """
+        return (self.gravity_moment_n_m * math.cos(elevation_rad)
+                / (2.0 * self.thrust_per_volt_n_per_v * self.arm_body_m))
+
 
 @dataclass(frozen=True)
 class Friction:
@@ -200,11 +209,10 @@ def coriolis_vector(rig: Rig, q: Array, dq: Array) -> Array:
     return np.stack(np.broadcast_arrays(*h), axis=-1)
 
 
-def _accelerations(xp: Any, rig: Rig, friction: Friction, th: Any, ph: Any, dth: Any,
-                   dph: Any, dps: Any, v_front: Any, v_rear: Any, d1: Any, d2: Any, d3: Any
-                   ) -> tuple[Any, Any, Any]:
-    """Eq. (1) solved for q'' entry by entry; xp is math (floats) or numpy (arrays)."""
-    s_th, c_th, s_ph, c_ph = xp.sin(th), xp.cos(th), xp.sin(ph), xp.cos(ph)
+def _forces(xp: Any, rig: Rig, friction: Friction, s_th: Any, c_th: Any, s_ph: Any, c_ph: Any,
+            dth: Any, dph: Any, dps: Any, v_front: Any, v_rear: Any, d1: Any, d2: Any, d3: Any
+            ) -> tuple[Any, Any, Any]:
+    """R = T(q) Kf V - C q' - G - F - tau_d entry by entry: eq. (1) reads M q'' = R."""
     la, lh, kf = rig.arm_body_m, rig.arm_motor_m, rig.thrust_per_volt_n_per_v
     v_sum, v_diff = v_front + v_rear, v_front - v_rear
     h1, h2, h3 = _coriolis_entries(rig, s_th, c_th, s_ph, c_ph, dth, dph, dps)
@@ -215,10 +223,27 @@ def _accelerations(xp: Any, rig: Rig, friction: Friction, th: Any, ph: Any, dth:
     r2 = kf * lh * v_diff - h2 - fv[1] * dph - fc[1] * xp.tanh(dph / vs) - d2
     r3 = (kf * (-la * s_ph * c_th * v_sum + lh * s_th * v_diff) - h3
           - fv[2] * dps - fc[2] * xp.tanh(dps / vs) - d3)
+    return r1, r2, r3
+
+
+def _accelerations(xp: Any, rig: Rig, friction: Friction, th: Any, ph: Any, dth: Any,
+                   dph: Any, dps: Any, v_front: Any, v_rear: Any, d1: Any, d2: Any, d3: Any
+                   ) -> tuple[Any, Any, Any]:
+    """Eq. (1) solved for q'' entry by entry; xp is math (floats) or numpy (arrays)."""
+    s_th, c_th, s_ph, c_ph = xp.sin(th), xp.cos(th), xp.sin(ph), xp.cos(ph)
+    r1, r2, r3 = _forces(xp, rig, friction, s_th, c_th, s_ph, c_ph, dth, dph, dps, v_front,
+                         v_rear, d1, d2, d3)
     # M = [[m11, 0, m13], [0, m22, m23], [m13, m23, m33]]: eliminate with the Schur complement
     m11, m22, m33, m13, m23 = _mass_entries(xp, rig, s_th, c_th, s_ph, c_ph)
     a3 = (r3 - m13 * r1 / m11 - m23 * r2 / m22) / (m33 - m13 * m13 / m11 - m23 * m23 / m22)
     return (r1 - m13 * a3) / m11, (r2 - m23 * a3) / m22, a3
+
+
+def _batch_inputs(q: Array, dq: Array, volts: Array, disturbance_n_m: Array | None
+                  ) -> tuple[Any, ...]:
+    dist = np.zeros(3) if disturbance_n_m is None else np.asarray(disturbance_n_m)
+    return (q[..., THETA], q[..., PHI], dq[..., 0], dq[..., 1], dq[..., 2], volts[..., 0],
+            volts[..., 1], dist[..., 0], dist[..., 1], dist[..., 2])
 
 
 def accelerations(rig: Rig, friction: Friction, q: Array, dq: Array, volts: Array,
@@ -234,11 +259,71 @@ def accelerations(rig: Rig, friction: Friction, q: Array, dq: Array, volts: Arra
         return np.array(_accelerations(math, rig, friction, *np.asarray(q, float)[:2].tolist(),
                                        *np.asarray(dq, float).tolist(),
                                        *np.asarray(volts, float).tolist(), *d))
-    dist = np.zeros(3) if disturbance_n_m is None else np.asarray(disturbance_n_m)
-    out = _accelerations(np, rig, friction, q[..., THETA], q[..., PHI], dq[..., 0], dq[..., 1],
-                         dq[..., 2], volts[..., 0], volts[..., 1], dist[..., 0], dist[..., 1],
-                         dist[..., 2])
+    out = _accelerations(np, rig, friction, *_batch_inputs(q, dq, volts, disturbance_n_m))
     return np.stack(np.broadcast_arrays(*out), axis=-1)
+
+
+def _locked(xp: Any, rig: Rig, friction: Friction, th: Any, ph: Any, dth: Any, dph: Any,
+            dps: Any, v_front: Any, v_rear: Any, d1: Any, d2: Any, d3: Any, lock_th: Any,
+            lock_ph: Any) -> tuple[Any, ...]:
+    """(theta'', phi'', psi'', lambda_theta, lambda_phi) with the locked joints held.
+
+    ``xp`` is math (floats, the locks Python bools) or numpy (arrays, the locks bool arrays).
+    """
+    s_th, c_th, s_ph, c_ph = xp.sin(th), xp.cos(th), xp.sin(ph), xp.cos(ph)
+    r1, r2, r3 = _forces(xp, rig, friction, s_th, c_th, s_ph, c_ph, dth, dph, dps, v_front,
+                         v_rear, d1, d2, d3)
+    m11, m22, m33, m13, m23 = _mass_entries(xp, rig, s_th, c_th, s_ph, c_ph)
+    # the rows of the free joints with q_i'' = 0 for the held ones (Schur complements)
+    k1 = 0.0 if xp is math and lock_th else m13 * m13 / m11
+    k2 = 0.0 if xp is math and lock_ph else m23 * m23 / m22
+    if xp is not math:
+        k1, k2 = np.where(lock_th, 0.0, k1), np.where(lock_ph, 0.0, k2)
+    f1 = 0.0 if xp is math and lock_th else m13 * r1 / m11
+    f2 = 0.0 if xp is math and lock_ph else m23 * r2 / m22
+    if xp is not math:
+        f1, f2 = np.where(lock_th, 0.0, f1), np.where(lock_ph, 0.0, f2)
+    a3 = (r3 - f1 - f2) / (m33 - k1 - k2)
+    a1 = (r1 - m13 * a3) / m11
+    a2 = (r2 - m23 * a3) / m22
+    if xp is math:
+        a1, a2 = (0.0 if lock_th else a1), (0.0 if lock_ph else a2)
+        lam1 = m11 * a1 + m13 * a3 - r1 if lock_th else 0.0
+        lam2 = m22 * a2 + m23 * a3 - r2 if lock_ph else 0.0
+    else:
+        a1, a2 = np.where(lock_th, 0.0, a1), np.where(lock_ph, 0.0, a2)
+        lam1 = np.where(lock_th, m11 * a1 + m13 * a3 - r1, 0.0)
+        lam2 = np.where(lock_ph, m22 * a2 + m23 * a3 - r2, 0.0)
+    return a1, a2, a3, lam1, lam2
+
+
+def locked_accelerations(rig: Rig, friction: Friction, q: Array, dq: Array, volts: Array,
+                         disturbance_n_m: Array | None, locked: NDArray[np.bool_]
+                         ) -> tuple[Array, Array]:
+    """(q'', contact torque) with the ``locked`` coordinates held by a stop.
+
+    A joint resting on a stop is a constraint q_i'' = 0 while it lasts: M q'' = R + e_i
+    lambda_i, so the free coordinates solve their rows of M with q_i'' = 0, and
+    lambda_i = (M q'')_i - R_i is the torque the stop exerts (positive pushes q_i up). Only
+    theta and phi have stops (``locked[..., PSI]`` is ignored). Shapes (..., 3).
+    """
+    if np.ndim(q) == 1 and np.ndim(dq) == 1 and np.ndim(volts) == 1:
+        d = (0.0, 0.0, 0.0) if disturbance_n_m is None else tuple(
+            np.asarray(disturbance_n_m, dtype=float).tolist())
+        th, ph = np.asarray(q, float)[:2].tolist()
+        dth, dph, dps = np.asarray(dq, float).tolist()
+        vf, vr = np.asarray(volts, float).tolist()
+        out = _locked(math, rig, friction, th, ph, dth, dph, dps, vf, vr, d[0], d[1], d[2],
+                      bool(locked[THETA]), bool(locked[PHI]))
+        return np.array(out[:3]), np.array([out[3], out[4], 0.0])
+    th, ph, dth, dph, dps, vf, vr, d1, d2, d3 = _batch_inputs(
+        np.asarray(q, float), np.asarray(dq, float), np.asarray(volts, float), disturbance_n_m)
+    out = _locked(np, rig, friction, th, ph, dth, dph, dps, vf, vr, d1, d2, d3,
+                  locked[..., THETA], locked[..., PHI])
+    ddq = np.stack(np.broadcast_arrays(*out[:3]), axis=-1)
+    zero = np.zeros(np.shape(ddq)[:-1])
+    reaction = np.stack(np.broadcast_arrays(out[3], out[4], zero), axis=-1)
+    return ddq, reaction
 
 
 def energy(rig: Rig, q: Array, dq: Array) -> Array:

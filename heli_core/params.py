@@ -1,7 +1,8 @@
 """Physical parameters of the 3-DOF helicopter, loaded from data files with provenance.
 
 Only measured or configured quantities are stored; everything derived from them (motor mass,
-inertias, hover voltage, actuation authority) is computed, so it cannot go stale.
+inertias, stops in rad, actuation authority) is computed, so it cannot go stale; the hover
+voltage is the model's (``heli_core.model.Rig.hover_volts``).
 Model and sources: ``docs/model.md`` and MODEL_NOTES §3.
 """
 
@@ -26,7 +27,9 @@ class HeliParams:
     arm_counterweight_m: float  # Lw, elevation pivot to the counterweight
     arm_motor_m: float  # Lh, roll axis to each motor
     gravity_m_s2: float = 9.81
-    elevation_rest_deg: float = -27.5  # the arm rests on the table here (lower stop)
+    elevation_rest_deg: float = -27.5  # lower elevation stop: the body rests on the table here
+    elevation_upper_stop_deg: float = 36.0  # upper elevation stop
+    roll_stop_deg: float = 32.0  # roll stops at +-this
 
     def __post_init__(self) -> None:
         for name in ("thrust_per_volt_n_per_v", "body_mass_kg", "counterweight_mass_kg",
@@ -36,6 +39,12 @@ class HeliParams:
                     f"{name} must be a finite number > 0, got {value!r}")
         require(math.isfinite(self.elevation_rest_deg) and -90.0 < self.elevation_rest_deg < 0.0,
                 f"elevation_rest_deg must lie in (-90, 0), got {self.elevation_rest_deg!r}")
+        require(math.isfinite(self.elevation_upper_stop_deg)
+                and 0.0 < self.elevation_upper_stop_deg < 90.0,
+                "elevation_upper_stop_deg must lie in (0, 90), "
+                f"got {self.elevation_upper_stop_deg!r}")
+        require(math.isfinite(self.roll_stop_deg) and 0.0 < self.roll_stop_deg < 90.0,
+                f"roll_stop_deg must lie in (0, 90), got {self.roll_stop_deg!r}")
 
     @property
     def motor_mass_kg(self) -> float:
@@ -48,10 +57,27 @@ class HeliParams:
         return (self.body_mass_kg * self.arm_body_m
                 - self.counterweight_mass_kg * self.arm_counterweight_m)
 
-    def hover_volts(self, added_mass_at_body_kg: float = 0.0) -> float:
-        """Voltage per motor holding the arm level: g(m_h La - m_w Lw + m_d La) / (2 Kf La)."""
-        moment = self.imbalance_kg_m + added_mass_at_body_kg * self.arm_body_m
-        return self.gravity_m_s2 * moment / (2.0 * self.thrust_per_volt_n_per_v * self.arm_body_m)
+    @property
+    def stops_rad(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """(lower, upper) limits of q = [theta, phi, psi] in rad; travel has none (slip ring)."""
+        th_lo, th_hi = math.radians(self.elevation_rest_deg), math.radians(
+            self.elevation_upper_stop_deg)
+        roll = math.radians(self.roll_stop_deg)
+        return (th_lo, -roll, -math.inf), (th_hi, roll, math.inf)
+
+    def rest_problem(self) -> str | None:
+        """Why this rig would not rest on its table with the motors off (None: it does).
+
+        The body must be heavier than its counterweight (m_h La > m_w Lw): then gravity turns
+        the arm down at every elevation inside the stops and, at 0 V, it falls onto the table.
+        """
+        if self.imbalance_kg_m > 0.0:
+            return None
+        from heli_core.model import Rig  # the model's own hover voltage (model imports us)
+        return (f"does not rest on its table with the motors off: it is counterweight-heavy "
+                f"(m_h La - m_w Lw = {self.imbalance_kg_m:+.4f} kg m), so at 0 V the body "
+                f"lifts off the table (hover voltage {Rig.from_params(self).hover_volts():+.2f} V "
+                "per motor)")
 
     def authority_n_m(self, saturation_volts: float) -> float:
         """Largest elevation torque of both motors at saturation, 2 V_sat Kf La."""
@@ -90,7 +116,10 @@ def builtin_parameter_sets() -> list[str]:
 
 
 def load_parameter_set(name_or_path: str | Path) -> ParameterSet:
-    """Load a shipped set by name (e.g. ``quanser_2007``) or any file by path."""
+    """Load a shipped set by name (e.g. ``quanser_body_heavy``) or any file by path.
+
+    A set that breaks a physical rule (``rest_problem``) is refused with the rule named.
+    """
     path = Path(name_or_path)
     if path.suffix != ".yaml":
         if str(name_or_path) not in builtin_parameter_sets():
@@ -102,9 +131,17 @@ def load_parameter_set(name_or_path: str | Path) -> ParameterSet:
         data = build(_ParameterFile, load_yaml(path), "", notes)
     except ConfigError as err:
         raise ConfigError(f"{path}: {err}") from err
-    missing = [f"values.{k}" for k in ("thrust_per_volt_n_per_v", "body_mass_kg",
-               "counterweight_mass_kg", "arm_body_m", "arm_counterweight_m", "arm_motor_m")
-               if f"values.{k}" not in notes]
+    missing = [f"values.{k}" for k in MEASURED if f"values.{k}" not in notes]
     if missing:
         raise ConfigError(f"{path}: every measured value needs a source; none for {missing}")
+    problem = data.values.rest_problem()
+    if problem is not None:
+        raise ConfigError(f"{path}: parameter set {data.name!r} refused (rule: rests on its "
+                          f"table at 0 V): {problem}")
     return ParameterSet(data.name, data.description, data.values, notes)
+
+
+# Values a parameter file must give, each with its source.
+MEASURED = ("thrust_per_volt_n_per_v", "body_mass_kg", "counterweight_mass_kg", "arm_body_m",
+            "arm_counterweight_m", "arm_motor_m", "elevation_rest_deg",
+            "elevation_upper_stop_deg", "roll_stop_deg")

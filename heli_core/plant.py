@@ -2,9 +2,10 @@
 
 Per sample k: the controller's command is saturated and held (zero-order hold) over
 [t_k, t_k + T]; the disturbance tau_d,k is drawn once per sample and held too; the model is
-integrated with ``substeps`` RK4 steps; the elevation stop is enforced after each sub-step.
-The disturbance mass is added at the mass-step time. Randomness comes only from the
-``numpy.random.Generator`` passed in.
+integrated with ``substeps`` RK4 steps, each stopping at the mechanical stops' contacts
+(``heli_core.stops``: inelastic impacts through M, resting contact). The disturbance mass is
+added at the mass-step time. Randomness comes only from the ``numpy.random.Generator`` passed
+in. A state that is not finite or lies beyond a stop is never returned: ``PlantFault``.
 """
 
 from __future__ import annotations
@@ -16,8 +17,9 @@ from numpy.typing import NDArray
 
 from heli_core.config import require
 from heli_core.integrate import rk4_step
-from heli_core.model import Friction, Rig, accelerations
+from heli_core.model import Friction, Rig
 from heli_core.params import HeliParams
+from heli_core.stops import Integrator, Stops, substep
 
 Array = NDArray[np.float64]
 
@@ -35,7 +37,6 @@ class PlantConfig:
     disturbance_bound_n_m: float  # Property 2: |tau_d,i| <= bound (draws are clipped)
     mass_step_time_s: float
     mass_step_added_kg: float  # at point C; 0 means no step
-    elevation_stop: bool = True
 
     def __post_init__(self) -> None:
         require(self.saturation_volts > 0.0, "saturation_volts must be > 0")
@@ -51,9 +52,14 @@ class PlantConfig:
         return time_s >= self.mass_step_time_s - 0.5 * self.sample_time_s / self.substeps
 
     @property
-    def elevation_stop_rad(self) -> float:
-        """Lower elevation stop (the table)."""
-        return float(np.deg2rad(self.params.elevation_rest_deg))
+    def stops(self) -> Stops:
+        """The mechanical stops of the rig."""
+        return Stops.of(self.params)
+
+    def rig_at(self, time_s: float) -> Rig:
+        """The rig's constants at ``time_s``: with the disturbance mass from the step on."""
+        return Rig.from_params(self.params, self.mass_step_added_kg
+                               if self.mass_step_active(time_s) else 0.0)
 
 
 def saturate(volts: Array, limit_volts: float) -> Array:
@@ -68,26 +74,43 @@ def draw_disturbance(cfg: PlantConfig, rng: np.random.Generator, shape: tuple[in
     return np.clip(draw, -cfg.disturbance_bound_n_m, cfg.disturbance_bound_n_m)
 
 
-def step_state(cfg: PlantConfig, rig: Rig, x: Array, volts_applied: Array,
-               disturbance_n_m: Array) -> Array:
-    """Advance x = [q, q'] (..., 6) by one sample with held inputs."""
-    def f(xx: Array) -> Array:
-        q, dq = xx[..., :3], xx[..., 3:]
-        ddq = accelerations(rig, cfg.friction, q, dq, volts_applied, disturbance_n_m)
-        return np.concatenate([dq, ddq], axis=-1)
+class PlantFault(RuntimeError):
+    """The plant would produce a non-finite state or one beyond its stops; it stops there."""
 
+    def __init__(self, time_s: float, state: Array, reason: str) -> None:
+        self.time_s, self.state, self.reason = time_s, np.asarray(state), reason
+        super().__init__(f"plant fault at t = {time_s:.2f} s: {reason}")
+
+
+def step_state(cfg: PlantConfig, rig: Rig, x: Array, volts_applied: Array,
+               disturbance_n_m: Array, stops: Stops | None = None,
+               integrator: Integrator = rk4_step) -> Array:
+    """Advance x = [q, q'] (..., 6) by one sample with held inputs and the stops.
+
+    The one plant step: Plant, the batch runner and the benchmark's solve_ivp baseline
+    (which passes its own ``integrator``) all come through here.
+    """
+    stops = cfg.stops if stops is None else stops
     h = cfg.sample_time_s / cfg.substeps
-    stop = cfg.elevation_stop_rad
     for _ in range(cfg.substeps):
-        x = rk4_step(f, x, h)
-        if cfg.elevation_stop:
-            # Inelastic stop: the body cannot pass through the table.
-            below = x[..., 0] < stop
-            if np.any(below):
-                x = x.copy()
-                x[..., 0] = np.where(below, stop, x[..., 0])
-                x[..., 3] = np.where(below, np.maximum(x[..., 3], 0.0), x[..., 3])
+        x = substep(rig, cfg.friction, x, volts_applied, disturbance_n_m, h, stops, integrator)
     return x
+
+
+def check_state(x: Array, stops: Stops, time_s: float) -> None:
+    """Raise PlantFault unless every state in ``x`` (..., 6) is finite and inside the stops."""
+    x = np.asarray(x)
+    bad = ~np.all(np.isfinite(x), axis=-1) | np.any(stops.outside(x[..., :3]), axis=-1)
+    if not np.any(bad):
+        return
+    if np.ndim(x) > 1:
+        run = int(np.flatnonzero(bad.reshape(-1))[0])
+        state, where = x.reshape(-1, 6)[run], f" (run {run} of the batch)"
+    else:
+        state, where = x, ""
+    kind = "non-finite state" if not np.all(np.isfinite(state)) else "state beyond the stops"
+    raise PlantFault(time_s, state, f"{kind}{where}: q = {state[:3].tolist()} rad, "
+                     f"q' = {state[3:].tolist()} rad/s")
 
 
 class Plant:
@@ -101,6 +124,8 @@ class Plant:
         self.x = np.concatenate([q0, np.zeros_like(q0)], axis=-1)
         self._rig_before = Rig.from_params(cfg.params)
         self._rig_after = Rig.from_params(cfg.params, cfg.mass_step_added_kg)
+        self._stops = cfg.stops
+        check_state(self.x, self._stops, 0.0)
 
     @property
     def time_s(self) -> float:
@@ -112,11 +137,19 @@ class Plant:
         """What the encoders measure: q (..., 3)."""
         return np.asarray(self.x[..., :3].copy())
 
-    def step(self, volts_cmd: Array) -> Array:
-        """Apply a command over one sample; returns the saturated volts actually applied."""
+    def step(self, volts_cmd: Array, disturbance_n_m: Array | None = None) -> Array:
+        """Apply a command over one sample; returns the saturated volts actually applied.
+
+        ``disturbance_n_m`` (..., 3) replaces this sample's draw from the plant's generator
+        (a batch of runs draws each run's stream itself). PlantFault leaves the state as it
+        was before the step.
+        """
         applied = saturate(np.asarray(volts_cmd, dtype=float), self.cfg.saturation_volts)
-        tau_d = draw_disturbance(self.cfg, self.rng, self.x.shape[:-1])
+        tau_d = (draw_disturbance(self.cfg, self.rng, self.x.shape[:-1])
+                 if disturbance_n_m is None else disturbance_n_m)
         rig = self._rig_after if self.cfg.mass_step_active(self.time_s) else self._rig_before
-        self.x = step_state(self.cfg, rig, self.x, applied, tau_d)
+        x = step_state(self.cfg, rig, self.x, applied, tau_d, self._stops)
+        check_state(x, self._stops, self.time_s + self.cfg.sample_time_s)
+        self.x = x
         self.step_index += 1
         return applied

@@ -1,10 +1,11 @@
 """The circular reference for point C (paper §4, figure 4), in the (theta, psi) plane.
 
-The circle is c(t) = (theta_c - R cos(w t), psi_c + R_dir sin(w t)): it starts at its lowest
-point and runs towards positive (or negative) travel. The paper starts reference and plant at
-q_i = [0, -27, 0] deg, off the circle; a quintic blend s(t) over ``lead_in_s`` moves the
-reference from q_i onto the circle with continuous position, velocity and acceleration:
-q_r = q_i + s (c - q_i). Angles in rad, returned as [theta, psi].
+The circle is c(t) = (theta_c - R_theta cos(w t), psi_c + dir R_psi sin(w t)): it starts at its
+lowest point and runs towards positive (or negative) travel. R_theta = R_psi is a circle in the
+angles; the two radii are separate settings because the paper gives neither. The paper starts
+reference and plant at q_i = [0, -27, 0] deg, off the circle; a quintic blend s(t) over
+``lead_in_s`` moves the reference from q_i onto the circle with continuous position, velocity
+and acceleration: q_r = q_i + s (c - q_i). Angles in rad, returned as [theta, psi].
 """
 
 from __future__ import annotations
@@ -21,9 +22,10 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class CircleReference:
-    """Circle of radius ``radius_rad`` and period ``period_s`` with a lead-in from the start."""
+    """Circle (radii in elevation and travel) of period ``period_s``, lead-in from the start."""
 
-    radius_rad: float
+    radius_theta_rad: float
+    radius_psi_rad: float
     period_s: float
     center_theta_rad: float
     center_psi_rad: float
@@ -33,7 +35,8 @@ class CircleReference:
     direction: int = 1  # +1: travel increases first
 
     def __post_init__(self) -> None:
-        require(self.radius_rad > 0.0, f"radius must be > 0, got {self.radius_rad}")
+        require(self.radius_theta_rad > 0.0 and self.radius_psi_rad > 0.0,
+                f"radii must be > 0, got {self.radius_theta_rad}, {self.radius_psi_rad}")
         require(self.period_s > 0.0, f"period_s must be > 0, got {self.period_s}")
         require(self.lead_in_s >= 0.0, f"lead_in_s must be >= 0, got {self.lead_in_s}")
         require(self.direction in (1, -1), f"direction must be +1 or -1, got {self.direction}")
@@ -42,11 +45,11 @@ class CircleReference:
         """(q_r, q_r', q_r'') at ``time_s``, each of shape (..., 2) for [theta, psi]."""
         t = np.asarray(time_s, dtype=float)
         w = 2.0 * np.pi / self.period_s
-        r, d = self.radius_rad, self.direction
-        c = np.stack([self.center_theta_rad - r * np.cos(w * t),
-                      self.center_psi_rad + d * r * np.sin(w * t)], axis=-1)
-        dc = np.stack([r * w * np.sin(w * t), d * r * w * np.cos(w * t)], axis=-1)
-        ddc = np.stack([r * w**2 * np.cos(w * t), -d * r * w**2 * np.sin(w * t)], axis=-1)
+        a, b = self.radius_theta_rad, self.direction * self.radius_psi_rad
+        c = np.stack([self.center_theta_rad - a * np.cos(w * t),
+                      self.center_psi_rad + b * np.sin(w * t)], axis=-1)
+        dc = np.stack([a * w * np.sin(w * t), b * w * np.cos(w * t)], axis=-1)
+        ddc = np.stack([a * w**2 * np.cos(w * t), -b * w**2 * np.sin(w * t)], axis=-1)
         s, ds, dds = _quintic_blend(t, self.lead_in_s)
         start = np.array([self.start_theta_rad, self.start_psi_rad])
         gap = c - start

@@ -13,12 +13,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from heli_core.config import ConfigError, build, flatten, load_yaml, require, unflatten
-from heli_core.model import Friction
+from heli_core.model import Friction, Rig, coriolis_vector, gravity, mass_matrix
 from heli_core.params import ParameterSet, load_parameter_set
 from heli_core.plant import PlantConfig
 from heli_core.reference import CircleReference
+
+Array = NDArray[np.float64]
 
 
 class DisturbanceMeaning(enum.Enum):
@@ -39,9 +42,10 @@ class MassStepMeaning(enum.Enum):
 
 @dataclass(frozen=True)
 class ReferenceSettings:
-    """The circle for point C."""
+    """The circle for point C (an ellipse in angles when the two radii differ)."""
 
-    radius_deg: float
+    radius_pitch_deg: float
+    radius_yaw_deg: float
     period_s: float
     center_pitch_deg: float
     center_yaw_deg: float
@@ -161,7 +165,7 @@ class LoadedScenario:
         if ms.interpretation is MassStepMeaning.NONE:
             return 0.0
         if ms.interpretation is MassStepMeaning.IMBALANCE_FRACTION:
-            return ms.value * abs(p.imbalance_kg_m) / p.arm_body_m
+            return ms.value * max(p.imbalance_kg_m, 0.0) / p.arm_body_m
         if ms.interpretation is MassStepMeaning.BODY_MASS_FRACTION:
             return ms.value * p.body_mass_kg
         return ms.value
@@ -181,26 +185,127 @@ class LoadedScenario:
         """The circle, starting from the initial posture."""
         r, q0 = self.scenario.reference, np.deg2rad(self.scenario.initial_posture_deg)
         return CircleReference(
-            radius_rad=float(np.deg2rad(r.radius_deg)), period_s=r.period_s,
+            radius_theta_rad=float(np.deg2rad(r.radius_pitch_deg)),
+            radius_psi_rad=float(np.deg2rad(r.radius_yaw_deg)), period_s=r.period_s,
             center_theta_rad=float(np.deg2rad(r.center_pitch_deg)),
             center_psi_rad=float(np.deg2rad(r.center_yaw_deg)), lead_in_s=r.lead_in_s,
             start_theta_rad=float(q0[0]), start_psi_rad=float(q0[2]), direction=r.direction)
 
+    def rigs(self) -> tuple[Rig, Rig]:
+        """The rig's model constants before and after the mass step."""
+        p = self.parameters.params
+        return Rig.from_params(p), Rig.from_params(p, self.added_mass_kg())
+
     def hover_volts(self) -> tuple[float, float]:
         """Hover voltage per motor before and after the mass step."""
-        p = self.parameters.params
-        return p.hover_volts(), p.hover_volts(self.added_mass_kg())
+        before, after = self.rigs()
+        return before.hover_volts(), after.hover_volts()
+
+    def tracking_need(self) -> tuple[Array, Array]:
+        """(volts per motor, roll in rad) the reference needs at each sample, quasi-static.
+
+        Eq. (1) along q_r = [theta_r, 0, psi_r] (mass step included from its time on) gives
+        the generalised torque Q the motion needs; the sum voltage must supply its elevation
+        row through Kf La cos(phi) and its travel row through -Kf La sin(phi) cos(theta), so
+        V_s = |(Q_theta, -Q_psi / cos(theta_r))| / (Kf La) and phi = atan2(-Q_psi / cos, Q_th).
+        The roll's own dynamics and V_d are left out (slow circles: a few degrees of roll).
+        """
+        s, p = self.scenario, self.parameters.params
+        times = np.arange(s.n_samples, dtype=np.float64) * s.sample_time_s
+        pos, vel, acc = self.reference().sample(times)
+        zero = np.zeros_like(times)
+        q = np.stack([pos[:, 0], zero, pos[:, 1]], axis=-1)
+        dq = np.stack([vel[:, 0], zero, vel[:, 1]], axis=-1)
+        ddq = np.stack([acc[:, 0], zero, acc[:, 1]], axis=-1)
+        need = np.empty((len(times), 3))
+        for rig, when in zip(self.rigs(), (times < s.mass_step.time_s,
+                                           times >= s.mass_step.time_s), strict=True):
+            torque = (np.einsum("nij,nj->ni", mass_matrix(rig, q), ddq)
+                      + coriolis_vector(rig, q, dq) + gravity(rig, q) + s.friction.torque(dq))
+            need[when] = torque[when]
+        kf_la = p.thrust_per_volt_n_per_v * p.arm_body_m
+        lateral = -need[:, 2] / np.cos(pos[:, 0])
+        return np.hypot(need[:, 0], lateral) / (2.0 * kf_la), np.arctan2(lateral, need[:, 0])
+
+    def rest_angle_deg(self, duration_s: float = 20.0) -> tuple[float, str]:
+        """Where the body comes to rest with the motors off: simulated, not assumed.
+
+        The plant (no disturbance) at 0 V from the initial posture for ``duration_s``;
+        returns the final elevation in degrees and how it was found.
+        """
+        from dataclasses import replace
+
+        from heli_core.plant import Plant
+        cfg = replace(self.plant_config(), disturbance_std_n_m=0.0, disturbance_bound_n_m=0.0)
+        plant = Plant(cfg, np.deg2rad(self.scenario.initial_posture_deg),
+                      np.random.default_rng(0))
+        for _ in range(int(round(duration_s / cfg.sample_time_s))):
+            plant.step(np.zeros(2))
+        moving = float(np.abs(plant.x[3]))
+        return (float(np.rad2deg(plant.x[0])),
+                f"simulated: {duration_s:g} s at 0 V from q_i, elevation rate then "
+                f"{moving:.1e} rad/s")
+
+    def consistency(self) -> list[tuple[str, bool, str]]:
+        """The physical rules a scenario must meet: (rule, holds, what was found)."""
+        s, p = self.scenario, self.parameters.params
+        limit = (1.0 - s.hover_margin_fraction) * s.saturation_volts
+        rules: list[tuple[str, bool, str]] = []
+        # 1. rests on its table at 0 V: body-heavy, and friction cannot hold it in the air
+        problem = p.rest_problem()
+        lower, upper = p.stops_rad
+        before, after = self.rigs()
+        least_pull = before.gravity_moment_n_m * min(np.cos(lower[0]), np.cos(upper[0]))
+        on_table = before.gravity_moment_n_m * np.cos(lower[0])
+        bound = s.disturbance.bound_sigmas * s.disturbance.std_n_m
+        if problem is None and s.friction.coulomb_n_m[0] >= least_pull:
+            problem = (f"Coulomb friction on the elevation ({s.friction.coulomb_n_m[0]} N m) "
+                       f"can hold the body in the air against gravity ({least_pull:.3f} N m "
+                       f"at the upper stop)")
+        if problem is None and bound >= on_table:
+            problem = (f"the disturbance bound ({bound:.3f} N m) can lift the resting body off "
+                       f"its table (weight torque there {on_table:.3f} N m)")
+        rules.append(("rests on its table at 0 V", problem is None, problem or (
+            f"body-heavy by {p.imbalance_kg_m:+.4f} kg m: at 0 V gravity pulls it down at "
+            f"every elevation with at least {least_pull:.3f} N m, more than the elevation "
+            f"Coulomb friction ({s.friction.coulomb_n_m[0]} N m); on the table "
+            f"{on_table:.3f} N m, more than the disturbance bound ({bound:.3f} N m)")))
+        # 2. hover inside the saturation with margin, before and after the step
+        hovers = self.hover_volts()
+        ok = all(0.0 < v <= limit for v in hovers)
+        rules.append(("hover inside the saturation margin", ok,
+                      f"hover voltage per motor {hovers[0]:+.2f} V before and "
+                      f"{hovers[1]:+.2f} V after the mass step; needs to lie in (0, "
+                      f"{limit:.2f}] V ({s.saturation_volts} V saturation less "
+                      f"{s.hover_margin_fraction:.0%} margin)"))
+        # 3. authority left to track: the reference inside the stops, its need inside margins
+        pos, _, _ = self.reference().sample(np.arange(s.n_samples, dtype=np.float64)
+                                            * s.sample_time_s)
+        theta_lo, theta_hi = float(pos[:, 0].min()), float(pos[:, 0].max())
+        volts, roll = self.tracking_need()
+        roll_limit = (1.0 - s.hover_margin_fraction) * p.roll_stop_deg
+        inside = lower[0] <= theta_lo and theta_hi <= upper[0]
+        ok = inside and float(volts.max()) <= limit and float(
+            np.rad2deg(np.abs(roll)).max()) <= roll_limit
+        rules.append(("authority left to track", ok,
+                      f"the reference spans elevation {np.rad2deg(theta_lo):+.1f} to "
+                      f"{np.rad2deg(theta_hi):+.1f} deg (stops {p.elevation_rest_deg:+.1f} to "
+                      f"{p.elevation_upper_stop_deg:+.1f}); following it needs up to "
+                      f"{volts.max():.2f} V per motor (limit {limit:.2f} V) and "
+                      f"{np.rad2deg(np.abs(roll)).max():.1f} deg of roll (limit "
+                      f"{roll_limit:.1f} deg)"))
+        # 4. the start inside the stops
+        q0 = np.deg2rad(s.initial_posture_deg)
+        ok = bool(np.all(q0 >= np.asarray(lower)) and np.all(q0 <= np.asarray(upper)))
+        rules.append(("initial posture inside the stops", ok,
+                      f"q_i = {list(s.initial_posture_deg)} deg"))
+        return rules
 
     def check_feasible(self) -> None:
-        """Reject a scenario whose hover lies outside the saturation with the margin."""
-        limit = (1.0 - self.scenario.hover_margin_fraction) * self.scenario.saturation_volts
-        for label, volts in zip(("before", "after"), self.hover_volts(), strict=True):
-            if abs(volts) > limit:
-                raise ConfigError(
-                    f"{self.path}: infeasible: hover voltage {label} the mass step is "
-                    f"{volts:+.2f} V per motor, outside +-{limit:.2f} V "
-                    f"({self.scenario.saturation_volts} V saturation less "
-                    f"{self.scenario.hover_margin_fraction:.0%} margin)")
+        """Refuse a scenario that breaks a physical rule, naming the rule and the numbers."""
+        broken = [f"{rule}: {text}" for rule, ok, text in self.consistency() if not ok]
+        if broken:
+            raise ConfigError(f"{self.path}: refused: " + "; ".join(broken))
 
 
 def default_scenario_path() -> Path:

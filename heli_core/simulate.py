@@ -19,10 +19,9 @@ from numpy.typing import NDArray
 from heli_core.design import Design, design
 from heli_core.filters import derivative_step
 from heli_core.metrics import mean_absolute_error_deg
-from heli_core.model import Rig
 from heli_core.nnpd import N_INPUTS, NnpdState, nnpd_bumpless_state, nnpd_step
 from heli_core.pid import PidState, pid_bumpless_state, pid_step
-from heli_core.plant import Plant, draw_disturbance, saturate, step_state
+from heli_core.plant import Plant, check_state, draw_disturbance, saturate, step_state
 from heli_core.scenario import LoadedScenario
 
 Array = NDArray[np.float64]
@@ -195,7 +194,8 @@ def simulate_batch(loaded: LoadedScenario, kind: ControllerKind, seeds: list[int
                             [c for _, c in streams], s.nnpd.initial_input_weight_scale)
     ref_pos, ref_vel, ref_acc = loaded.reference().sample(
         np.arange(n, dtype=np.float64) * s.sample_time_s)
-    rigs = (Rig.from_params(cfg.params), Rig.from_params(cfg.params, cfg.mass_step_added_kg))
+    rigs = loaded.rigs()
+    stops = cfg.stops
     abs_error = np.zeros((len(seeds), 2))
     for k in range(n):
         angles = x[:, :3]
@@ -205,5 +205,7 @@ def simulate_batch(loaded: LoadedScenario, kind: ControllerKind, seeds: list[int
                                   np.broadcast_to(ref_vel[k], shape),
                                   np.broadcast_to(ref_acc[k], shape))
         rig = rigs[1] if cfg.mass_step_active(k * s.sample_time_s) else rigs[0]
-        x = step_state(cfg, rig, x, saturate(command, cfg.saturation_volts), disturbance[k])
+        x = step_state(cfg, rig, x, saturate(command, cfg.saturation_volts), disturbance[k],
+                       stops)
+        check_state(x, stops, (k + 1) * s.sample_time_s)
     return np.asarray(np.rad2deg(abs_error / n))

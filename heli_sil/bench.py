@@ -123,17 +123,42 @@ if __name__ == "__main__":
     sys.exit(echo_main() if sys.argv[1:] == ["echo"] else 2)
 
 
-def solve_ivp_run(loaded: Any, kind: Any, seed: int) -> tuple[float, float]:
-    """One closed-loop run the plain way: scipy's solve_ivp per sample, same model and laws."""
+def solve_ivp_step(f: Any, x: Array, dt: Any) -> Array:
+    """The baseline's integrator: scipy's RK45 at rtol 1e-8 over dt, for each state."""
     from scipy.integrate import solve_ivp
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 1:
+        return np.asarray(solve_ivp(lambda _t, y: f(y), (0.0, float(dt)), x, rtol=1e-8,
+                                    atol=1e-10).y[:, -1]) if float(dt) > 0 else x
+    spans = np.broadcast_to(np.asarray(dt, dtype=float), x.shape[:-1] + (1,))[..., 0]
+    out = x.copy()
+    for i in np.ndindex(x.shape[:-1]):
+        if spans[i] <= 0.0:
+            continue
+
+        def g(_t: float, y: Array, i: tuple[int, ...] = i) -> Array:
+            full = x.copy()
+            full[i] = y
+            return np.asarray(f(full)[i])
+        out[i] = solve_ivp(g, (0.0, float(spans[i])), x[i], rtol=1e-8, atol=1e-10).y[:, -1]
+    return out
+
+
+def solve_ivp_run(loaded: Any, kind: Any, seed: int) -> tuple[float, float]:
+    """One closed-loop run the plain way: scipy's solve_ivp per sample, same model and laws.
+
+    The plant step is the project's own (stops, events, impacts); only the integrator
+    differs: one adaptive RK45 solve per sample instead of 4 fixed RK4 sub-steps.
+    """
+    import dataclasses
 
     from heli_core.design import design
-    from heli_core.model import Rig, accelerations
-    from heli_core.plant import draw_disturbance, saturate
+    from heli_core.plant import draw_disturbance, saturate, step_state
     from heli_core.simulate import Controller, rng_streams
 
     s = loaded.scenario
     cfg = loaded.plant_config()
+    one_solve = dataclasses.replace(cfg, substeps=1)
     gains = design(loaded)
     plant_rng, controller_rng = rng_streams(seed)
     x = np.concatenate([np.deg2rad(s.initial_posture_deg), np.zeros(3)])
@@ -141,8 +166,8 @@ def solve_ivp_run(loaded: Any, kind: Any, seed: int) -> tuple[float, float]:
     n = s.n_samples
     times = np.arange(n) * s.sample_time_s
     ref_pos, ref_vel, ref_acc = loaded.reference().sample(times)
-    before, after = Rig.from_params(cfg.params), Rig.from_params(cfg.params,
-                                                                 cfg.mass_step_added_kg)
+    before, after = loaded.rigs()
+    stops = cfg.stops
     err = np.zeros(2)
     for k in range(n):
         err += np.abs(ref_pos[k] - x[[0, 2]])
@@ -150,15 +175,7 @@ def solve_ivp_run(loaded: Any, kind: Any, seed: int) -> tuple[float, float]:
                          cfg.saturation_volts)
         tau_d = draw_disturbance(cfg, plant_rng)
         rig = after if cfg.mass_step_active(times[k]) else before
-
-        def f(_t: float, xx: Array, rig: Any = rig, volts: Array = volts,
-              tau_d: Array = tau_d) -> Array:
-            return np.concatenate([xx[3:], accelerations(rig, cfg.friction, xx[:3], xx[3:],
-                                                         volts, tau_d)])
-        x = solve_ivp(f, (times[k], times[k] + s.sample_time_s), x, rtol=1e-8,
-                      atol=1e-10).y[:, -1]
-        if x[0] < cfg.elevation_stop_rad:  # the table
-            x[0], x[3] = cfg.elevation_stop_rad, max(x[3], 0.0)
+        x = step_state(one_solve, rig, x, volts, tau_d, stops, solve_ivp_step)
     mae = np.rad2deg(err / n)
     return float(mae[0]), float(mae[1])
 

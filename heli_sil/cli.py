@@ -81,23 +81,28 @@ def cmd_scenario_show(args: argparse.Namespace) -> int:
     print("\nderived:")
     print(f"  imbalance m_h La - m_w Lw: {p.imbalance_kg_m:+.5f} kg m "
           f"({'body' if p.imbalance_kg_m > 0 else 'counterweight'}-heavy)")
-    print(f"  mass step: {loaded.added_mass_kg() * 1000:.2f} g at point C at t = "
-          f"{s.mass_step.time_s} s ({s.mass_step.interpretation.value}, {s.mass_step.value})")
+    rest_deg, rest_note = loaded.rest_angle_deg()
+    print(f"  rest angle at 0 V: {rest_deg:+.2f} deg ({rest_note}; lower stop "
+          f"{p.elevation_rest_deg:+.2f} deg)")
+    print(f"  stops: elevation {p.elevation_rest_deg:+.1f} to {p.elevation_upper_stop_deg:+.1f} "
+          f"deg, roll +-{p.roll_stop_deg:.1f} deg, travel none")
+    print(f"  mass step: {loaded.added_mass_kg():.5f} kg ({loaded.added_mass_kg() * 1000:.2f} g) "
+          f"at point C at t = {s.mass_step.time_s} s ({s.mass_step.interpretation.value}, "
+          f"{s.mass_step.value})")
     print(f"  hover voltage per motor: before {before:+.3f} V, after {after:+.3f} V "
           f"(saturation +-{s.saturation_volts} V)")
     print(f"  actuation authority at saturation: {p.authority_n_m(s.saturation_volts):.3f} N m")
-    whole = p.hover_volts(s.mass_step.value * p.body_mass_kg)
-    print(f"  {s.mass_step.value:.1%} of the body mass instead would need a hover of "
-          f"{whole:+.2f} V (a shift of {whole - before:+.2f} V)")
     je, jp, jt = p.inertias_kg_m2
     print(f"  inertias at level: elevation {je:.4f}, roll {jp:.4f}, travel {jt:.4f} kg m^2")
     print(f"  disturbance std: {s.disturbance.std_n_m:.4f} N m per axis, clipped at "
           f"{s.disturbance.bound_sigmas * s.disturbance.std_n_m:.4f}")
-    try:
-        loaded.check_feasible()
-        print("  feasibility: hover inside the saturation with margin: yes")
-    except ConfigError as err:
-        print(f"  feasibility: NO: {err}")
+    print("\nphysical rules:")
+    broken = False
+    for rule, ok, text in loaded.consistency():
+        print(f"  rule '{rule}': {'holds' if ok else 'BROKEN'}: {text}")
+        broken = broken or not ok
+    if broken:
+        print("the scenario is refused")
         return 1
     d = design(loaded)
     with np.printoptions(precision=4, suppress=True, linewidth=120):

@@ -155,8 +155,10 @@ def sensitivity_variations(loaded: LoadedScenario) -> list[Variation]:
     paper_q_order = ["phi", "theta", "psi", "dphi", "dtheta", "dpsi", "int_theta", "int_psi"]
     return [
         Variation("baseline", "the paper scenario as chosen", {}),
-        Variation("circle size", "radius 10 deg", {"reference.radius_deg": 10.0}),
-        Variation("circle size", "radius 25 deg", {"reference.radius_deg": 25.0}),
+        Variation("circle size", "radius 10 deg",
+                  {"reference.radius_pitch_deg": 10.0, "reference.radius_yaw_deg": 10.0}),
+        Variation("circle size", "radius 25 deg",
+                  {"reference.radius_pitch_deg": 25.0, "reference.radius_yaw_deg": 25.0}),
         Variation("circle period", "10 s", {"reference.period_s": 10.0}),
         Variation("circle period", "40 s", {"reference.period_s": 40.0}),
         Variation("tau_d N(0; 0.01)", "0.01 is the std", {"disturbance.meaning": "std"}),

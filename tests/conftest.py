@@ -8,7 +8,7 @@ from heli_core.scenario import load_scenario
 
 @pytest.fixture(scope="session")
 def params():
-    return load_parameter_set("quanser_2007").params
+    return load_parameter_set("quanser_body_heavy").params
 
 
 @pytest.fixture(scope="session")

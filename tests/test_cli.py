@@ -55,5 +55,7 @@ def test_bad_input_gives_a_clear_error(tmp_path, capsys):
 def test_scenario_show_prints_hover_and_gain():
     res = run_cli("scenario", "show")
     assert res.returncode == 0, res.stderr
-    assert "hover voltage per motor: before -2.519 V, after -2.070 V" in res.stdout
+    assert "hover voltage per motor: before +2.353 V, after +2.772 V" in res.stdout
+    assert "rest angle at 0 V: -27.50 deg" in res.stdout
+    assert "rule 'rests on its table at 0 V': holds" in res.stdout
     assert "closed-loop poles" in res.stdout

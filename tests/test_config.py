@@ -4,15 +4,22 @@ import pytest
 import yaml
 
 from heli_core.config import ConfigError
-from heli_core.params import HeliParams, builtin_parameter_sets, load_parameter_set
+from heli_core.params import MEASURED, HeliParams, builtin_parameter_sets, load_parameter_set
 from heli_core.scenario import default_scenario_path, load_scenario
 
 
-def test_shipped_sets_load_with_a_source_for_every_value():
-    assert {"quanser_2007", "jmpc_older"} <= set(builtin_parameter_sets())
-    for name in builtin_parameter_sets():
-        ps = load_parameter_set(name)
-        assert all(ps.sources.get(f"values.{k}") for k in ("body_mass_kg", "arm_body_m"))
+def test_the_shipped_body_heavy_set_loads_with_a_source_for_every_value():
+    assert {"quanser_body_heavy", "quanser_2007", "jmpc_older"} <= set(builtin_parameter_sets())
+    ps = load_parameter_set("quanser_body_heavy")
+    assert ps.params.imbalance_kg_m == pytest.approx(1.426 * 0.6604 - 1.924 * 0.4699)
+    assert all(ps.sources.get(f"values.{k}") for k in MEASURED)
+
+
+@pytest.mark.parametrize("name,hover", [("quanser_2007", "-2.52"), ("jmpc_older", "-7.46")])
+def test_sets_that_would_fly_up_at_zero_volts_are_refused_naming_the_rule(name, hover):
+    with pytest.raises(ConfigError, match=rf"{name}' refused \(rule: rests on its table at 0 V\)"
+                       rf": .*counterweight-heavy.*hover voltage {hover} V"):
+        load_parameter_set(name)
 
 
 @pytest.mark.parametrize("field,value,message", [
@@ -52,22 +59,48 @@ def test_bad_scenarios_are_rejected_with_the_value_named(tmp_path, edit, message
         load_scenario(write_variant(tmp_path, edit))
 
 
-def test_a_whole_body_mass_step_is_infeasible(tmp_path):
+def test_a_whole_body_mass_step_is_refused_by_the_hover_rule(tmp_path):
     path = write_variant(tmp_path, lambda d: d["mass_step"].update(
         interpretation="body_mass_fraction"))
-    with pytest.raises(ConfigError,
-                       match=r"infeasible: hover voltage after the mass step is \+7.09 V"):
+    with pytest.raises(ConfigError, match=r"refused: hover inside the saturation margin: hover "
+                       r"voltage per motor \+2.35 V before and \+12.8\d V after"):
         load_scenario(path)
 
 
-def test_the_older_set_is_infeasible_at_5_volts(tmp_path):
-    path = write_variant(tmp_path, lambda d: d.update(parameter_set="jmpc_older"))
-    with pytest.raises(ConfigError, match="before the mass step is -7.4"):
+def test_a_friction_that_holds_the_body_up_is_refused_by_the_rest_rule(tmp_path):
+    path = write_variant(tmp_path, lambda d: d["friction"]["coulomb_n_m"].update(
+        value=[0.5, 0.002, 0.01]))
+    with pytest.raises(ConfigError, match="refused: rests on its table at 0 V: Coulomb friction"):
         load_scenario(path)
 
 
-def test_paper_scenario_is_feasible(paper):
+def test_a_disturbance_that_lifts_the_resting_body_is_refused_by_the_rest_rule(tmp_path):
+    path = write_variant(tmp_path, lambda d: d["disturbance"]["value"].update(value=0.1))
+    with pytest.raises(ConfigError, match="rests on its table at 0 V: the disturbance bound"):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize("edit,found", [
+    (lambda d: d["reference"]["radius_pitch_deg"].update(value=40.0),
+     "the reference spans elevation -40.0 to"),
+    (lambda d: d["reference"]["period_s"].update(value=3.0), "V per motor"),
+])
+def test_a_reference_beyond_the_rig_is_refused_by_the_authority_rule(tmp_path, edit, found):
+    with pytest.raises(ConfigError, match=rf"refused: authority left to track: .*{found}"):
+        load_scenario(write_variant(tmp_path, edit))
+
+
+def test_a_start_beyond_the_stops_is_refused(tmp_path):
+    path = write_variant(tmp_path, lambda d: d["initial_posture_deg"].update(
+        value=[-30.0, 0.0, 0.0]))
+    with pytest.raises(ConfigError, match="initial posture inside the stops"):
+        load_scenario(path)
+
+
+def test_paper_scenario_meets_every_rule(paper):
     before, after = paper.hover_volts()
-    assert before == pytest.approx(-2.519, abs=1e-3)
-    assert abs(after) < 4.0
-    assert paper.added_mass_kg() == pytest.approx(0.178 * 0.040281 / 0.6604, rel=1e-3)
+    assert before == pytest.approx(2.3534, abs=1e-3)
+    assert after == pytest.approx(before * 1.178, rel=1e-9)  # 17.8 % more weight at point C
+    assert 0.0 < before < after < 4.0
+    assert paper.added_mass_kg() == pytest.approx(0.178 * 0.037637 / 0.6604, rel=1e-3)
+    assert all(ok for _, ok, _ in paper.consistency())

@@ -7,6 +7,7 @@ from heli_core.integrate import rk4_step
 from heli_core.model import (
     NO_FRICTION,
     Friction,
+    Rig,
     accelerations,
     coriolis_matrix,
     energy,
@@ -34,8 +35,6 @@ def test_mdot_minus_2c_is_skew_symmetric(rig, rng):
 
 def test_coriolis_vector_matches_the_derived_closed_form(params, rng):
     """h = C q' against the hand-derived expressions of MODEL_NOTES §2 (symmetric motors)."""
-    from heli_core.model import Rig
-
     rig0 = Rig.from_params(params)
     m, la, lh, mw, lw = (params.motor_mass_kg, params.arm_body_m, params.arm_motor_m,
                          params.counterweight_mass_kg, params.arm_counterweight_m)
@@ -119,25 +118,49 @@ def test_energy_is_conserved_without_input_friction_or_disturbance(rig):
     assert drift < 1e-7 * max(1.0, abs(e0)), drift
 
 
-def test_friction_dissipates_energy(rig):
-    fr = Friction((0.05, 0.01, 0.05), (0.01, 0.002, 0.01))
+def free_motion_energies(rig, friction, n=2000, dt_s=1e-3):
+    """Energy every ms of the free motion (no input, no stop reached) from a moving state."""
     x = np.array([0.2, 0.3, 0.0, 0.5, -1.0, 0.8])
 
     def f(xx):
-        return np.concatenate([xx[3:], accelerations(rig, fr, xx[:3], xx[3:], np.zeros(2))])
-    energies = [float(energy(rig, x[:3], x[3:]))]
-    for _ in range(2000):
-        x = rk4_step(f, x, 1e-3)
+        return np.concatenate([xx[3:], accelerations(rig, friction, xx[:3], xx[3:],
+                                                     np.zeros(2))])
+    energies, rates = [float(energy(rig, x[:3], x[3:]))], [x[3:]]
+    for _ in range(n):
+        x = rk4_step(f, x, dt_s)
         energies.append(float(energy(rig, x[:3], x[3:])))
-    assert np.all(np.diff(energies) <= 1e-12)
+        rates.append(x[3:])
+    return np.array(energies), np.array(rates)
+
+
+def strictly_decreasing(energies):
+    return bool(np.all(np.diff(energies) < -1e-9))
+
+
+def test_friction_makes_the_energy_strictly_decrease_while_the_body_moves(rig):
+    fr = Friction((0.05, 0.01, 0.05), (0.01, 0.002, 0.01))
+    energies, rates = free_motion_energies(rig, fr)
+    assert np.all(np.linalg.norm(rates, axis=1) > 0.1)  # it moves all along
+    assert strictly_decreasing(energies)
+    # and by as much as friction dissipates: dE/dt = -q'^T F(q')
+    power = np.einsum("ni,ni->n", rates, fr.torque(rates))
+    dissipated = np.sum(0.5 * (power[1:] + power[:-1])) * 1e-3
+    assert energies[0] - energies[-1] == pytest.approx(dissipated, rel=1e-3)
+    # the check has teeth: without friction the energy does not decrease
+    frictionless, _ = free_motion_energies(rig, NO_FRICTION)
+    assert not strictly_decreasing(frictionless)
 
 
 def test_hover_voltage_balances_gravity(params, rig):
-    from heli_core.lqr import hover_volts
-    v = hover_volts(rig)
+    v = rig.hover_volts()
     acc = accelerations(rig, NO_FRICTION, np.zeros(3), np.zeros(3), np.array([v, v]))
     np.testing.assert_allclose(acc, 0.0, atol=1e-12)
-    assert params.hover_volts() == pytest.approx(-2.5186, abs=1e-3)  # MODEL_NOTES §3: -2.52 V
+    # the body-heavy set: g (m_h La - m_w Lw) / (2 Kf La) = 9.81 * 0.037637 / 0.156911
+    assert Rig.from_params(params).hover_volts() == pytest.approx(2.3534, abs=1e-3)
+    tilted = rig.hover_volts(0.3)
+    acc = accelerations(rig, NO_FRICTION, np.array([0.3, 0, 0]), np.zeros(3),
+                        np.array([tilted, tilted]))
+    np.testing.assert_allclose(acc, 0.0, atol=1e-12)
 
 
 def test_batch_evaluation_equals_single(rig, rng):
@@ -170,3 +193,28 @@ def test_accelerations_equal_a_dense_solve_of_eq_1(rig, rng):
     for i in range(3):  # the single-state path (Python floats) too
         np.testing.assert_allclose(accelerations(rig, fr, q[i], dq[i], volts[i], dist[i]),
                                    dense[i], atol=1e-10)
+
+
+def test_held_joints_solve_eq_1_with_the_contact_torque(rig, rng):
+    """locked_accelerations: q_i'' = 0 and M q'' = R + e_i lambda_i, for every lock pattern."""
+    from heli_core.model import locked_accelerations
+    fr = Friction((0.02, 0.01, 0.02), (0.01, 0.01, 0.01))
+    q, dq = random_states(rng, 6)
+    volts = rng.uniform(-5, 5, size=(len(q), 2))
+    dist = rng.normal(scale=0.1, size=(len(q), 3))
+    rhs = (np.einsum("nij,nj->ni", input_map(rig, q), volts)
+           - np.einsum("nij,nj->ni", coriolis_matrix(rig, q, dq), dq)
+           - gravity(rig, q) - fr.torque(dq) - dist)
+    m = mass_matrix(rig, q)
+    for lock in ([False, False, False], [True, False, False], [False, True, False],
+                 [True, True, False]):
+        locked = np.broadcast_to(np.array(lock), q.shape)
+        acc, reaction = locked_accelerations(rig, fr, q, dq, volts, dist, locked)
+        assert np.all(acc[:, :2][locked[:, :2]] == 0.0)
+        np.testing.assert_allclose(np.einsum("nij,nj->ni", m, acc), rhs + reaction,
+                                   atol=1e-10)
+        assert np.all(reaction[~locked] == 0.0)
+        for i in range(2):  # the single-state path gives the same
+            a1, r1 = locked_accelerations(rig, fr, q[i], dq[i], volts[i], dist[i], locked[i])
+            np.testing.assert_allclose(a1, acc[i], atol=1e-12)
+            np.testing.assert_allclose(r1, reaction[i], atol=1e-12)

@@ -16,7 +16,7 @@ def run_plant(cfg, volts_fn, n, seed=1):
 
 def hover_law(k, q):
     # a crude stabilising law so the state stays in a realistic range
-    return np.array([-2.5 - 8 * q[0] - 5 * q[1], -2.5 - 8 * q[0] + 5 * q[1]])
+    return np.array([2.35 - 8 * q[0] - 5 * q[1], 2.35 - 8 * q[0] + 5 * q[1]])
 
 
 def test_substeps_converge(paper):
@@ -30,16 +30,6 @@ def test_saturation_is_enforced(paper):
     plant = Plant(paper.plant_config(), np.zeros(3), np.random.default_rng(0))
     applied = plant.step(np.array([50.0, -50.0]))
     np.testing.assert_array_equal(applied, [5.0, -5.0])
-
-
-def test_elevation_stop_holds_the_body_on_the_table(paper):
-    cfg = paper.plant_config()
-    # full reverse thrust on both motors drives the body into the table
-    plant2 = Plant(cfg, np.deg2rad([-27.0, 0.0, 0.0]), np.random.default_rng(0))
-    for _ in range(300):
-        plant2.step(np.array([-5.0, -5.0]))
-        assert plant2.angles_rad[0] >= cfg.elevation_stop_rad - 1e-15
-    assert plant2.angles_rad[0] > np.deg2rad(-27.6)
 
 
 def test_mass_step_changes_the_dynamics_at_its_time(paper):

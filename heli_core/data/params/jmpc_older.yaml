@@ -1,8 +1,8 @@
 name: jmpc_older
 description: >-
   The older Quanser set used by public MPC examples. Counterweight-heavy by much more than the
-  2007 set (hover about -7.46 V per motor): outside a 5 V saturation, so a scenario with it and
-  the paper's saturation is rejected as infeasible.
+  2007 set (hover about -7.46 V per motor): with the motors off it would lift off its table.
+  Kept for provenance; loading it is refused (rule: rests on its table at 0 V).
 values:
   thrust_per_volt_n_per_v:
     value: 0.1188
@@ -28,3 +28,9 @@ values:
   elevation_rest_deg:
     value: -27.5
     source: "MODEL_NOTES §3: rest angle about -27.5 deg"
+  elevation_upper_stop_deg:
+    value: 36.0
+    source: "MODEL_NOTES §3: elevation stops about -27.5 deg to +36 deg"
+  roll_stop_deg:
+    value: 32.0
+    source: "MODEL_NOTES §3: pitch (our roll) +-32 deg"

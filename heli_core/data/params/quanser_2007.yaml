@@ -1,8 +1,10 @@
 name: quanser_2007
 description: >-
-  Quanser's 2007 configuration values for the 3-DOF helicopter (the set the paper cites as
-  "Quanser (2005)" parameters). With point masses the rig is counterweight-heavy: the hover
-  voltage per motor is negative (about -2.52 V), see docs/model.md.
+  Quanser's 2007 configuration values for the 3-DOF helicopter as printed. With point masses the
+  rig is counterweight-heavy (hover about -2.52 V per motor): with the motors off the body would
+  lift off its table, which the real rig does not (the same file adds +2.52 V as feed-forward,
+  which only fits a body-heavy rig). Kept for provenance; loading it is refused (rule: rests on
+  its table at 0 V). quanser_body_heavy is the usable set, see docs/model.md.
 values:
   thrust_per_volt_n_per_v:
     value: 0.1188
@@ -28,3 +30,9 @@ values:
   elevation_rest_deg:
     value: -27.5
     source: "MODEL_NOTES §3: rest angle about -27.5 deg (arm on the table); the paper starts at -27 deg"
+  elevation_upper_stop_deg:
+    value: 36.0
+    source: "MODEL_NOTES §3: elevation stops about -27.5 deg to +36 deg"
+  roll_stop_deg:
+    value: 32.0
+    source: "MODEL_NOTES §3: pitch (our roll) +-32 deg"

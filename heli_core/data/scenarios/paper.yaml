@@ -6,8 +6,8 @@ description: >-
   NNPD vs LQR-based PID on the Quanser 3-DOF helicopter tracking a circle for point C, with a
   disturbance-mass step at t = 15 s (Marconi et al., section 4).
 parameter_set:
-  value: quanser_2007
-  reason: "paper §4 uses 'the 3 DOF helicopter parameters produced by Quanser'; the 2007 configuration file is the public Quanser set, and the only shipped set whose hover lies inside the paper's 5 V saturation"
+  value: quanser_body_heavy
+  reason: "paper §4 uses 'the 3 DOF helicopter parameters produced by Quanser'. Quanser's 2007 configuration values with the body mass of the other Quanser document (1.426 kg): the only combination of Quanser's public values that rests on its table with the motors off and hovers inside the paper's 5 V saturation with margin before and after the step (+2.35 / +2.77 V); the 2007 file's own 1.308 kg makes the rig counterweight-heavy (it flies up at 0 V), see docs/model.md"
 sample_time_s:
   value: 0.01
   reason: "paper §4: sampling time T = 0.01 s"
@@ -30,9 +30,12 @@ seed:
   value: 0
   reason: "default seed of single runs; every random draw (tau_d, NN initial weights) derives from it"
 reference:
-  radius_deg:
+  radius_pitch_deg:
     value: 20.0
-    reason: "open: circle size not stated; 20 deg in elevation and travel keeps point C inside the rig's elevation range (-27.5 to +36 deg) and roll well below its +-32 deg stops"
+    reason: "open: circle size not stated; the paper calls it a circle, so the same radius in elevation and travel; 20 deg keeps point C inside the rig's elevation range (-27.5 to +36 deg) and the roll it needs well below its +-32 deg stops"
+  radius_yaw_deg:
+    value: 20.0
+    reason: "open: a circle: the same radius as in elevation"
   period_s:
     value: 20.0
     reason: "open: period not stated; 20 s (6.3 deg/s along the circle) is a slow lab trajectory whose required roll stays a few degrees"
@@ -57,7 +60,7 @@ mass_step:
     reason: "paper §4: 'mass nominal variation of 17.8 %'"
   interpretation:
     value: imbalance_fraction
-    reason: "open: 17.8 % of the body mass (0.233 kg at point C) would move the hover by +9.6 V per motor, beyond the 5 V saturation; the mass that enters the controllers' model is the net imbalance m_h La - m_w Lw (gravity term G), so the step adds a disturbance mass at point C equal to 17.8 % of that imbalance (docs/scenario.md)"
+    reason: "open: the step adds a disturbance mass at point C (paper Fig. 1). 17.8 % of the body mass (0.254 kg) would move the hover from +2.35 to +12.9 V per motor, far beyond the 5 V saturation: no rig of the paper's could carry it. The mass the elevation loop lifts is the net imbalance (m_h La - m_w Lw)/La = 57.0 g at C, the mass in the model's gravity term G; 17.8 % of it is 10.1 g at point C, which adds 17.8 % to G and to the hover voltage (+2.35 -> +2.77 V). docs/scenario.md"
 disturbance:
   value:
     value: 0.01
