@@ -14,8 +14,13 @@ Modes (parameter ``mode``):
   would leave the controller no time to answer any of them; overruns are counted.
 Safety: when the newest valid command answers a state more than ``command_timeout_s`` older
 than the current one (in the plant's samples: simulated time, which in real time follows the
-wall clock) the plant applies 0 V and says so once; commands with wrong names, wrong length
-or non-finite values are rejected and counted, never applied; saturation always holds.
+wall clock) the plant applies 0 V and says so once; the body-heavy rig then falls onto its
+table, and the plant says once when it rests there (the orchestrator waits for that line
+before it stops a graph whose controller died). Commands with wrong names, wrong length or
+non-finite values are rejected and counted, never applied; saturation always holds.
+Fault: a step that would give a non-finite state or one beyond the stops (heli_core.plant.
+PlantFault) stops the plant: an error log, an ERROR status on /diagnostics, no further state,
+exit code 3. ``fault_injection.nonfinite_state_at_s`` makes one on purpose (fault tests).
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from heli_core.config import ConfigError
-from heli_core.plant import Plant
+from heli_core.plant import Plant, PlantFault
 from heli_core.simulate import rng_streams
 from heli_sil.graph import (
     CLOCK,
@@ -43,6 +48,7 @@ from heli_sil.graph import (
     JOINT_STATES,
     NODE_PARAMETERS,
     NODE_READ_ONLY,
+    RESTING_MARK,
     VOLTAGES,
     SampleClock,
     parse_command,
@@ -78,6 +84,9 @@ class PlantCounters:
     saturated_samples: int = 0  # samples where saturation cut the command
 
 
+EXIT_FAULT = 3  # the plant stopped on a PlantFault
+
+
 class PlantNode(Node):
     """The helicopter as a node."""
 
@@ -110,6 +119,11 @@ class PlantNode(Node):
         self._swapped = False
         self.min_command_publishers = int(self._declare(
             "min_command_publishers", 1, "matched /voltages publishers to wait for at start"))
+        self.fault_at_s = float(self._declare(
+            "fault_injection.nonfinite_state_at_s", -1.0, "fault injection (tests of the fault "
+            "path): corrupt the state with NaN at this simulated time; negative: never "
+            "[unit: s]"))
+        self.fault: PlantFault | None = None
         for name, value in (("command_timeout_s", self.command_timeout_s),
                             ("lockstep_wait_s", self.lockstep_wait_s),
                             ("startup_timeout_s", self.startup_timeout_s)):
@@ -155,10 +169,20 @@ class PlantNode(Node):
             values["period_jitter_p99_ms"] = f"{np.percentile(jitter_ms, 99):.3f}"
             values["overruns"] = c.overruns
             values["slipped_s"] = f"{c.slipped_s:.3f}"
+        values["on_lower_stop"] = str(self._on_table()).lower()
         trouble = c.missing + c.late + c.timeout_samples + sum(c.rejected.values())
+        message = ("commands missing, late, rejected or timed out" if trouble else "ok")
+        if self.fault is not None:
+            message = f"{self.fault}; no further states"
+            values["fault_time_s"] = f"{self.fault.time_s:.2f}"
         publish_unless_shut_down(self, self._diag_pub, diagnostic_array(
             self.samples.stamp_ns(self.plant.step_index), "heli_plant: plant", trouble > 0,
-            "commands missing, late, rejected or timed out" if trouble else "ok", values))
+            message, values, error=self.fault is not None))
+
+    def _on_table(self) -> bool:
+        """On the lower elevation stop and at rest there."""
+        lower = self.plant.cfg.stops.lower_rad[0]
+        return bool(self.plant.x[0] == lower and self.plant.x[3] == 0.0)
 
     def _warn_once(self, key: str, text: str) -> None:
         if key not in self._warned:
@@ -257,13 +281,30 @@ class PlantNode(Node):
         print(f"interrupted at t = {self.samples.time_s(k):.2f} s", flush=True)
         return True
 
-    def _step(self, command: np.ndarray) -> None:
-        applied = self.plant.step(command)
+    def _step(self, command: np.ndarray) -> bool:
+        """Step the plant; False (and the fault reported) when it cannot."""
+        if 0.0 <= self.fault_at_s <= self.plant.time_s:
+            self.fault_at_s = -1.0
+            self.plant.x = np.full_like(self.plant.x, np.nan)  # the injected fault
+        try:
+            applied = self.plant.step(command)
+        except PlantFault as err:
+            self.fault = err
+            self.get_logger().error(f"{err}; the plant stops: no further states are published")
+            self._publish_diagnostics()
+            return False
         if np.any(applied != command):
             self.counters.saturated_samples += 1
+        timed_out = "timeout" in self._warned
+        if timed_out and self._on_table():
+            self._warn_once("resting", f"motors off: {RESTING_MARK} at t = "
+                            f"{self.plant.time_s:.2f} s")
+        elif not self._on_table():
+            self._warned.discard("resting")
+        return True
 
-    def run(self) -> None:
-        """The whole run, then a summary line."""
+    def run(self) -> int:
+        """The whole run, then a summary line; the exit code (EXIT_FAULT after a fault)."""
         executor = make_executor()
         executor.add_node(self)
         self.wait_for_graph(executor)
@@ -284,8 +325,11 @@ class PlantNode(Node):
             text += (f"; loop period jitter p50 {np.percentile(jitter_ms, 50):.3f} ms, "
                      f"p99 {np.percentile(jitter_ms, 99):.3f} ms, max {jitter_ms.max():.3f} ms"
                      f"; {c.overruns} overruns ({c.slipped_s:.3f} s slipped)")
+        if self.fault is not None:
+            text += f"; stopped by a fault at t = {self.fault.time_s:.2f} s"
         self.get_logger().info(text)
         executor.remove_node(self)
+        return EXIT_FAULT if self.fault is not None else 0
 
     def _run_lockstep(self, executor: Executor) -> None:
         last: tuple[int, tuple[float, float]] | None = None
@@ -314,7 +358,8 @@ class PlantNode(Node):
             else:
                 last = (k, volts)
             age = (k - last[0]) * self.samples.sample_time_s if last is not None else np.inf
-            self._step(self._command_for(k, last, age))
+            if not self._step(self._command_for(k, last, age)):
+                return
 
     def _run_realtime(self, executor: Executor) -> None:
         period = self.samples.sample_time_s
@@ -349,7 +394,8 @@ class PlantNode(Node):
             self._deadline_passed = k
             self._commands.clear()
             age = (k - latest[0]) * period if latest is not None else np.inf
-            self._step(self._command_for(k, latest, age))
+            if not self._step(self._command_for(k, latest, age)):
+                return
 
 
 def main() -> int:

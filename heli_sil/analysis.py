@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from heli_core.metrics import mean_absolute_error_deg
 from heli_sil.bag import BagError
 from heli_sil.graph import (
+    DIAGNOSTICS,
     JOINT_NAMES,
     JOINT_STATES,
     NN_VOLTAGES,
@@ -75,6 +76,7 @@ class BagReport:
     error: str | None = None
     run_info: dict[str, Any] | None = None
     segments: list[dict[str, Any]] = field(default_factory=list)  # per active controller
+    faults: list[dict[str, Any]] = field(default_factory=list)  # ERROR statuses in the bag
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -108,11 +110,20 @@ class _Collected:
     topics: set[str] = field(default_factory=set)
     truncated_after_ns: int | None = None
     last_log_ns: int = 0
+    faults: dict[tuple[str, str], int] = field(default_factory=dict)  # first stamp of each
+
+
+ERROR_LEVEL = 2  # diagnostic_msgs/DiagnosticStatus.ERROR
+
+
+def _level(value: Any) -> int:
+    """A DiagnosticStatus level as int (decoders give int or a one-byte bytes)."""
+    return value[0] if isinstance(value, bytes | bytearray) else int(value)
 
 
 def _collect(path: Path) -> _Collected:
     out = _Collected()
-    topics = [JOINT_STATES, REFERENCE, VOLTAGES, NN_VOLTAGES]
+    topics = [JOINT_STATES, REFERENCE, VOLTAGES, NN_VOLTAGES, DIAGNOSTICS]
     with path.open("rb") as fh:
         reader = NonSeekingReader(fh, decoder_factories=[DecoderFactory()])
         try:
@@ -140,6 +151,11 @@ def _collect(path: Path) -> _Collected:
                         out.sources[stamp] = str(msg.header.frame_id)
                 elif channel.topic == NN_VOLTAGES and len(msg.effort) >= 1:
                     out.nn.setdefault(_ns(msg.header.stamp), float(msg.effort[0]))
+                elif channel.topic == DIAGNOSTICS:
+                    for status in msg.status:
+                        if _level(status.level) >= ERROR_LEVEL:
+                            out.faults.setdefault((str(status.name), str(status.message)),
+                                                  _ns(msg.header.stamp))
         except (McapError, EOFError, struct.error, ValueError):
             out.truncated_after_ns = out.last_log_ns
     return out
@@ -210,6 +226,11 @@ def analyze_bag(bag: str | os.PathLike[str]) -> BagReport:
     for topic in (*NEEDED, VOLTAGES):
         if topic not in c.topics:
             report.warnings.append(f"lacks {topic}")
+    last_state = max(c.states) if c.states else None
+    for (name, message), stamp in sorted(c.faults.items(), key=lambda item: item[1]):
+        report.faults.append({"node": name, "time_s": stamp * 1e-9, "message": message,
+                              "last_state_s": None if last_state is None
+                              else last_state * 1e-9})
     try:
         traj = _pair(bag, c)
     except BagError as err:
@@ -275,4 +296,7 @@ def format_table(reports: list[BagReport]) -> str:
                              f"{seg['to_s']:7.2f} s {seg['samples']:>6d} samples  MAE theta "
                              f"{seg['mae_theta_deg']:.6f}  psi {seg['mae_psi_deg']:.6f}")
         lines.extend(f"    warning: {w}" for w in r.warnings)
+        lines.extend(f"    FAULT: {f['node']} at t = {f['time_s']:.3f} s: {f['message']}"
+                     + (f" (the bag's last state: t = {f['last_state_s']:.3f} s)"
+                        if f["last_state_s"] is not None else "") for f in r.faults)
     return "\n".join(lines)

@@ -320,7 +320,10 @@ def cmd_params(args: argparse.Namespace) -> int:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    """MAE of each bag (offline, MCAP readers only); exit 1 if a bag could not be analysed."""
+    """MAE of each bag (offline, MCAP readers only).
+
+    Exit 1 if a bag could not be analysed or its run ended in a fault.
+    """
     import json
 
     from heli_sil.analysis import analyze_bag, format_table
@@ -329,7 +332,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         print(json.dumps([r.as_dict() for r in reports], indent=2))
     else:
         print(format_table(reports))
-    return 1 if any(r.error is not None for r in reports) else 0
+    # a bag that could not be read, or whose run ended in a fault, is not a valid result
+    return 1 if any(r.error is not None or r.faults for r in reports) else 0
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:

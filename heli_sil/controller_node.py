@@ -15,6 +15,7 @@ swaps the gains while the law keeps its state (filters, integrals, NN weights).
 from __future__ import annotations
 
 import time
+from collections import Counter
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -30,7 +31,6 @@ from heli_core.scenario import LoadedScenario
 from heli_core.simulate import Controller, ControllerKind, rng_streams
 from heli_sil.graph import (
     DIAGNOSTICS,
-    JOINT_NAMES,
     JOINT_STATES,
     MOTOR_NAMES,
     NN_VOLTAGES,
@@ -41,6 +41,7 @@ from heli_sil.graph import (
     VOLTAGES,
     by_name,
     parse_command,
+    parse_state,
 )
 from heli_sil.ros_common import (
     DIAGNOSTICS_PERIOD_S,
@@ -78,6 +79,7 @@ class ControllerNode(LifecycleNode):
         self._pending: tuple[int, np.ndarray] | None = None
         self._references: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.answered = 0
+        self.refused_states: Counter[str] = Counter()  # /joint_states refused, per reason
         self._compute_s: list[float] = []
         # loop timing as this node sees it (wall time): gaps between /joint_states arrivals and
         # the wait from a state's arrival to its answer (the reference may come after it)
@@ -231,14 +233,17 @@ class ControllerNode(LifecycleNode):
             values["answer_wait_max_ms"] = f"{max(self._answer_waits_s) * 1e3:.1f}"
             self._answer_waits_s.clear()
         values["superseded_states"] = self._superseded
+        values["refused_states"] = sum(self.refused_states.values())
         c = self._controller
         if c is not None and self.kind is ControllerKind.NNPD:
             w_norm = float(np.linalg.norm(c.nnpd_state.w))
             v_norm = float(np.linalg.norm(c.nnpd_state.v))
             values.update(nn_w_norm=f"{w_norm:.4f}", nn_v_norm=f"{v_norm:.4f}",
                           nn_z_norm=f"{np.hypot(w_norm, v_norm):.4f}")
+        refused = sum(self.refused_states.values())
         publish_unless_shut_down(self, self._diag_pub, diagnostic_array(
-            self._last_stamp, f"{self.get_name()}: law", False, "ok", values))
+            self._last_stamp, f"{self.get_name()}: law", refused > 0,
+            f"refused {dict(self.refused_states)} joint states" if refused else "ok", values))
 
     @property
     def loaded(self) -> LoadedScenario:
@@ -246,10 +251,12 @@ class ControllerNode(LifecycleNode):
         return self._params.loaded
 
     def _on_state(self, msg: JointState) -> None:
-        angles = by_name(list(msg.name), list(msg.position), JOINT_NAMES)
+        angles, reason = parse_state(list(msg.name), list(msg.position))
         if angles is None:
-            self.get_logger().warn(f"ignoring joint state with names {list(msg.name)}",
-                                   throttle_duration_sec=5.0)
+            self.refused_states[reason] += 1
+            self.get_logger().error(f"refused a joint state ({reason}): names {list(msg.name)}, "
+                                    f"position {list(msg.position)}; no command answers it",
+                                    throttle_duration_sec=5.0)
             return
         if self._controller is None:
             s = self.loaded.scenario

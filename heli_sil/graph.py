@@ -65,6 +65,10 @@ NODE_READ_ONLY: dict[str, tuple[str, ...]] = {
                         "nnpd.initial_input_weight_scale"),
 }
 
+# What the plant logs, once per landing, when the motors are off (command timeout) and the
+# body has come to rest on its table: the safe state the orchestrator waits for after a death.
+RESTING_MARK = "the body rests on the lower stop"
+
 QOS_DEPTH = 1000
 RECORDER_QOS_DEPTH = 1000
 
@@ -114,6 +118,20 @@ def parse_command(names: list[str], effort: list[float]
     if not (math.isfinite(front) and math.isfinite(rear)):
         return None, "non_finite"
     return (front, rear), ""
+
+
+def parse_state(names: list[str], position: list[float]) -> tuple[Any, str]:
+    """[theta, phi, psi] from a /joint_states message, or (None, reason) to refuse it.
+
+    Reasons: ``names`` (pitch, roll and yaw not all there, or lengths differ) and
+    ``non_finite`` (NaN or inf: a controller must not turn a broken state into a command).
+    """
+    angles = by_name(names, position, JOINT_NAMES)
+    if angles is None:
+        return None, "names"
+    if not all(math.isfinite(v) for v in angles):
+        return None, "non_finite"
+    return angles, ""
 
 
 def node_parameter_values(flat_scenario: dict[str, object]) -> dict[str, dict[str, object]]:

@@ -27,6 +27,7 @@ import yaml
 
 from heli_core.config import flatten
 from heli_core.scenario import LoadedScenario
+from heli_sil.graph import RESTING_MARK
 
 DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "heli-sil-domains"
 DOMAIN_RANGE = range(1, 101)
@@ -66,6 +67,11 @@ class NodeProcess:
     tail: deque[str] = field(default_factory=lambda: deque(maxlen=20))
     reader: threading.Thread | None = None
     stopped_by_us: bool = False
+    marks: dict[str, threading.Event] = field(default_factory=dict)  # text seen in its output
+
+    def watch(self, text: str) -> threading.Event:
+        """An event set whenever a line of this node's output contains ``text``."""
+        return self.marks.setdefault(text, threading.Event())
 
     def describe_exit(self) -> str:
         """'exit 0', 'exit 2' or 'killed by SIGKILL'."""
@@ -82,6 +88,9 @@ def _pump(stream: IO[str], node: NodeProcess, out: IO[str], lock: threading.Lock
     for line in stream:
         line = line.rstrip("\n")
         node.tail.append(line)
+        for text, event in list(node.marks.items()):
+            if text in line:
+                event.set()
         with lock:
             print(f"[{node.name}] {line}", file=out, flush=True)
 
@@ -176,7 +185,7 @@ class RunRequest:
     swap_to: str | None = None  # "pid" or "nnpd": started inactive, activated at swap_at_s
     swap_at_s: float | None = None
     foxglove_port: int | None = None  # stream the topics to Foxglove on this port
-    failure_grace_s: float = 2.0
+    failure_settle_timeout_s: float = 120.0  # after a death: wait this long for the rest
 
 
 def write_params_file(path: Path, values: dict[str, object],
@@ -268,6 +277,7 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
             graph.start()
             plant = graph.find("heli_plant")
             assert plant.process is not None
+            resting = plant.watch(RESTING_MARK)
             while not interrupted["flag"]:
                 if stop is not None and stop.is_set():
                     interrupted["flag"] = True
@@ -284,8 +294,8 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                 graph.say(f"{failed.name} died ({failed.describe_exit()}); last output:")
                 for line in list(failed.tail)[-5:]:
                     graph.say(f"  {line}")
-                graph.say(f"stopping the rest in {req.failure_grace_s} s")
-                time.sleep(req.failure_grace_s)  # let the plant's safety reaction be recorded
+                if failed.name != "recorder":
+                    _settle(graph, plant, resting, req.failure_settle_timeout_s)
             elif interrupted["flag"]:
                 graph.say("interrupted: stopping the graph")
             graph.stop_all(["heli_plant", controller_name, *([incoming] if incoming else []),
@@ -304,6 +314,26 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
         if failed is not None or not ok:
             return 1
         return 0
+
+
+def _settle(graph: Graph, plant: NodeProcess, resting: threading.Event,
+            timeout_s: float) -> None:
+    """After a death: keep the plant (and the recorder) running until the body rests.
+
+    Without commands the plant applies 0 V and the body-heavy rig falls onto its table; the
+    bag then ends in the safe state, not in mid-air. Bounded by ``timeout_s``.
+    """
+    assert plant.process is not None
+    resting.clear()
+    graph.say("waiting for the plant to bring the body to rest on its table (motors off)")
+    deadline = time.monotonic() + timeout_s
+    while not resting.is_set() and plant.process.poll() is None:
+        if time.monotonic() > deadline:
+            graph.say(f"the body did not come to rest within {timeout_s} s; stopping anyway")
+            return
+        time.sleep(0.05)
+    if resting.is_set():
+        graph.say("the body rests on its table; stopping the graph")
 
 
 def run_info(loaded: LoadedScenario, seed: int, **extra: object) -> str:

@@ -106,10 +106,11 @@ DIAGNOSTICS_PERIOD_S = 1.0
 
 
 def diagnostic_array(stamp: int, name: str, warn: bool, message: str,
-                     values: dict[str, object]) -> DiagnosticArray:
-    """One DiagnosticStatus (OK or WARN) with key/value pairs, in a stamped array."""
-    status = DiagnosticStatus(level=DiagnosticStatus.WARN if warn else DiagnosticStatus.OK,
-                              name=name, message=message, hardware_id="heli-sil")
+                     values: dict[str, object], error: bool = False) -> DiagnosticArray:
+    """One DiagnosticStatus (OK, WARN or ERROR) with key/value pairs, in a stamped array."""
+    level = (DiagnosticStatus.ERROR if error else DiagnosticStatus.WARN if warn
+             else DiagnosticStatus.OK)
+    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id="heli-sil")
     status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
     array = DiagnosticArray(status=[status])
     array.header.stamp = to_time(stamp)
@@ -166,18 +167,19 @@ def wait_until_acknowledged(node: Node, timeout_s: float = 2.0) -> None:
             return
 
 
-def run_node(factory: Callable[[], Node], spin: Callable[[Node], None] | None = None) -> int:
+def run_node(factory: Callable[[], Node], spin: Callable[[Node], int | None] | None = None
+             ) -> int:
     """Jazzy main(): init, build, spin until Ctrl-C or shutdown, clean up; exit code.
 
     A parameter rejected while building (by rclpy's ranges or the core's checks) is reported
-    and gives exit code 2.
+    and gives exit code 2; ``spin`` may return an exit code of its own (the plant's fault).
     """
     rclpy.init(args=sys.argv)
     node: Node | None = None
     code = 0
     try:
         node = factory()
-        (spin or spin_until_shutdown)(node)
+        code = (spin or spin_until_shutdown)(node) or 0
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ConfigError, ParameterException) as err:

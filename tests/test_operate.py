@@ -139,7 +139,7 @@ def answer(state):
         theta = s.position[list(s.name).index("pitch")]
         cmd = JointState(name=["rear_motor", "front_motor"])
         cmd.header.stamp = s.header.stamp
-        v = -2.5 - 8.0 * theta
+        v = 2.35 - 8.0 * theta  # hover voltage, and down as the body rises
         cmd.effort = [v, v]
         pub.publish(cmd)
 
@@ -165,7 +165,7 @@ def test_an_external_controller_runs_in_place_of_ours(tmp_path):
     from heli_sil.analysis import read_trajectory
     traj = read_trajectory(bag)
     assert len(traj.stamp_ns) == 300
-    expected = -2.5 - 8.0 * traj.angles_rad[:, 0]
+    expected = 2.35 - 8.0 * traj.angles_rad[:, 0]
     import numpy as np
     np.testing.assert_allclose(traj.volts[:, 0], expected)  # as sent; the plant saturates
     import json
@@ -386,3 +386,84 @@ def test_colcon_builds_the_node_packages_where_ros2_run_finds_them(tmp_path):
     out = node.communicate(timeout=30)[0]
     assert "/reference" in names.stdout.split(), out
     assert node.returncode == 0, out
+
+
+def test_two_separate_lifecycle_commands_land_the_body_and_the_next_controller_lifts_it(
+        tmp_path):
+    """`ros2 lifecycle set /nnpd_controller deactivate`, then, as a separate command,
+    `... /pid_controller activate`: in between no controller acts, the plant applies 0 V and
+    the body falls onto its table and rests there (every state finite, inside the stops);
+    the PID then lifts it again. The gap is made long enough to reach the table."""
+    import numpy as np
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+    from sensor_msgs.msg import JointState
+
+    from heli_core.scenario import load_scenario
+    from heli_core.stops import Stops
+    from heli_sil.analysis import read_trajectory
+    from heli_sil.ros_common import graph_qos
+    lease = DomainLease()
+    domain = lease.domain_id
+    lease.release()
+    bag = tmp_path / "gap"
+    table = Stops.of(load_scenario().parameters.params).lower_rad[0]
+    run = GraphRun("--controller", "nnpd", "--swap-at", "1000", "--swap-to", "pid", "--mode",
+                   "realtime", "--duration", "600", "--domain-id", str(domain), "--bag",
+                   str(bag))
+    wait_until_answering(str(domain), "nnpd_controller", 300)
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node("lifecycle_cli", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    elevation: list[float] = []
+    node.create_subscription(JointState, "/joint_states",
+                             lambda m: elevation.append(m.position[0]), graph_qos())
+
+    def transition(target, transition_id):
+        client = node.create_client(ChangeState, f"/{target}/change_state")
+        assert client.wait_for_service(timeout_sec=20)
+        request = ChangeState.Request()
+        request.transition.id = transition_id
+        future = client.call_async(request)
+        executor.spin_until_future_complete(future, timeout_sec=20)
+        assert future.result() is not None and future.result().success
+        node.destroy_client(client)
+
+    try:
+        transition("nnpd_controller", Transition.TRANSITION_DEACTIVATE)
+        deadline = time.monotonic() + 60
+        # 0.5 s on the table (tau_d's roll and travel parts make micro-degree hops)
+        while not (len(elevation) > 50 and all(e - table < np.deg2rad(1e-3)
+                                                for e in elevation[-50:])):
+            executor.spin_once(timeout_sec=0.1)
+            assert time.monotonic() < deadline, elevation[-5:]
+        transition("pid_controller", Transition.TRANSITION_ACTIVATE)
+        lifted_from = len(elevation)
+        deadline = time.monotonic() + 60
+        while not any(e > table + np.deg2rad(5) for e in elevation[lifted_from:]):
+            executor.spin_once(timeout_sec=0.1)
+            assert time.monotonic() < deadline, elevation[-5:]
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    run.interrupt()
+    out = run.wait(60)
+    assert run.proc.returncode == 130, out
+    assert "motors off: the body rests on the lower stop" in out
+    traj = read_trajectory(bag)
+    assert np.all(np.isfinite(traj.angles_rad))
+    stops = Stops.of(load_scenario().parameters.params)
+    assert np.all(traj.angles_rad[:, :2] >= np.asarray(stops.lower_rad[:2]) - 1e-12)
+    assert np.all(traj.angles_rad[:, :2] <= np.asarray(stops.upper_rad[:2]) + 1e-12)
+    source = np.array(traj.source)
+    first_pid = int(np.flatnonzero(source == "pid_controller")[0])
+    last_nnpd = int(np.flatnonzero(source == "nnpd_controller")[-1])
+    assert last_nnpd < first_pid and not np.any(source[first_pid:] == "nnpd_controller")
+    gap = traj.angles_rad[last_nnpd + 1:first_pid, 0]
+    assert np.all(source[last_nnpd + 1:first_pid] == "") and len(gap) > 50
+    assert np.all(gap[-40:] - table < np.deg2rad(1e-3))  # no controller: it came down
