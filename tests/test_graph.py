@@ -15,8 +15,8 @@ from graph_run import GraphRun, wait_until_answering
 
 from heli_core.scenario import load_scenario
 from heli_core.simulate import ControllerKind, simulate
-from heli_sil.analysis import read_trajectory
 from heli_core.stops import Stops
+from heli_sil.analysis import read_trajectory
 from heli_sil.orchestrator import DomainLease
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
