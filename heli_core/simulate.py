@@ -22,6 +22,7 @@ from heli_core.metrics import mean_absolute_error_deg
 from heli_core.nnpd import N_INPUTS, NnpdState, nnpd_bumpless_state, nnpd_step
 from heli_core.pid import PidState, pid_bumpless_state, pid_step
 from heli_core.plant import Plant, check_state, draw_disturbance, saturate, step_state
+from heli_core.reference import CircleReference
 from heli_core.scenario import LoadedScenario
 
 Array = NDArray[np.float64]
@@ -174,12 +175,15 @@ def run_seeds(seed: int, n_runs: int) -> list[int]:
 
 
 def simulate_batch(loaded: LoadedScenario, kind: ControllerKind, seeds: list[int],
-                   duration_s: float | None = None, gains: Design | None = None) -> Array:
+                   duration_s: float | None = None, gains: Design | None = None,
+                   references: list[CircleReference] | None = None) -> Array:
     """(theta, psi) MAE in degrees of one run per seed, all runs stepped together (B, 2).
 
     Run b equals ``simulate(loaded, kind, seeds[b])`` up to floating-point rounding: the same
     laws, plant step and reference over arrays of runs; each run's disturbance is drawn from
     its own generator (drawn for the whole run at once, which is the same stream).
+    ``references`` gives run b its own reference (the calibration study's circles); by
+    default every run follows the scenario's.
     """
     s = loaded.scenario
     n = int(round((s.duration_s if duration_s is None else duration_s) / s.sample_time_s))
@@ -192,8 +196,14 @@ def simulate_batch(loaded: LoadedScenario, kind: ControllerKind, seeds: list[int
     x = np.concatenate([q0, np.zeros_like(q0)], axis=-1)
     controller = Controller(kind, gains, s.sample_time_s, x[:, :3].copy(),
                             [c for _, c in streams], s.nnpd.initial_input_weight_scale)
-    ref_pos, ref_vel, ref_acc = loaded.reference().sample(
-        np.arange(n, dtype=np.float64) * s.sample_time_s)
+    times = np.arange(n, dtype=np.float64) * s.sample_time_s
+    if references is None:
+        ref_pos, ref_vel, ref_acc = loaded.reference().sample(times)
+    else:
+        if len(references) != len(seeds):
+            raise ValueError(f"{len(references)} references for {len(seeds)} runs")
+        ref_pos, ref_vel, ref_acc = (np.stack(parts, axis=1) for parts in zip(
+            *(r.sample(times) for r in references), strict=True))  # (n, B, 2) each
     rigs = loaded.rigs()
     stops = cfg.stops
     abs_error = np.zeros((len(seeds), 2))

@@ -354,6 +354,33 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """The calibration study against the paper's Table 1 means (heli_sil.calibrate)."""
+    from heli_sil.calibrate import CalibrationSettings, run_calibration, write_calibration
+    loaded = _load(args)
+    for name in ("shapes", "screen_runs", "confirm_runs", "refine_best", "confirm_best"):
+        if getattr(args, name) < 1:
+            raise ConfigError(f"--{name.replace('_', '-')} must be >= 1")
+    if args.screen_runs < 2 or args.confirm_runs < 2:
+        raise ConfigError("--screen-runs and --confirm-runs must be >= 2 (a spread needs two)")
+    settings = CalibrationSettings(
+        scenario_file=str(loaded.path.resolve()), seed=args.seed, shapes=args.shapes,
+        screen_runs=args.screen_runs, refine_best=args.refine_best,
+        refine_shapes=args.refine_shapes, confirm_best=args.confirm_best,
+        confirm_runs=args.confirm_runs, duration_s=args.duration)
+    out = args.out or Path("results") / f"calibration_seed{args.seed}"
+    start = time.perf_counter()
+    result = run_calibration(settings, args.jobs or (os.cpu_count() or 1),
+                             progress=not args.no_progress)
+    md = write_calibration(result, out)
+    print(md.read_text(encoding="utf-8"))
+    print(f"calibration written to {md} and {md.with_suffix('.json')} "
+          f"({time.perf_counter() - start:.0f} s wall)")
+    best = result["best"][0]
+    print(mae_line(*best["means"]["nnpd"]))  # the closest reading's NNPD, as runners end
+    return 0
+
+
 def cmd_bench_montecarlo(args: argparse.Namespace) -> int:
     """Monte Carlo speed against the plain solve_ivp way, and through-graph throughput."""
     from heli_sil.bench import bench_montecarlo
@@ -432,6 +459,29 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_scenario_arg(mc)
     mc.set_defaults(func=cmd_montecarlo)
+
+    cal = sub.add_parser("calibrate", help="calibration study: the readings of the open "
+                         "choices closest to the paper's Table 1 means (in-process Monte Carlo)")
+    _add_scenario_arg(cal)
+    cal.add_argument("--seed", type=_nonnegative_int, default=0)
+    cal.add_argument("--shapes", type=int, default=48, metavar="N",
+                     help="reference shapes screened under every discrete combination (48)")
+    cal.add_argument("--screen-runs", type=int, default=4, metavar="N",
+                     help="seeds per reading while screening and refining (4)")
+    cal.add_argument("--refine-best", type=int, default=6, metavar="N",
+                     help="readings refined (6)")
+    cal.add_argument("--refine-shapes", type=int, default=24, metavar="N",
+                     help="perturbed shapes around each refined reading (24)")
+    cal.add_argument("--confirm-best", type=int, default=5, metavar="N",
+                     help="best distinct readings confirmed (5)")
+    cal.add_argument("--confirm-runs", type=int, default=100, metavar="N",
+                     help="seeds per confirmed reading (100)")
+    cal.add_argument("--duration", type=_positive_float, default=None, metavar="S")
+    cal.add_argument("--jobs", type=int, default=None, metavar="J")
+    cal.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="default results/calibration_seed<S>")
+    cal.add_argument("--no-progress", action="store_true")
+    cal.set_defaults(func=cmd_calibrate)
 
     from heli_sil.ros_inspect import add_parsers
     add_parsers(sub, _domain_id)

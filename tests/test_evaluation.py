@@ -13,7 +13,7 @@ import pytest
 from heli_sil.analysis import analyze_bag, read_trajectory
 
 BIN = Path(sys.executable).parent
-FIXTURES = Path(__file__).resolve().parents[2] / "shared" / "fixtures" / "rosbag2_reference"
+FIXTURES = Path(__file__).resolve().parent / "fixtures" / "rosbag2_reference"  # see its README
 
 
 def write_rosbags_bag(path: Path, n: int, theta_err: float, psi_err: np.ndarray) -> None:
