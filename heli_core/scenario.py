@@ -308,14 +308,28 @@ class LoadedScenario:
             raise ConfigError(f"{self.path}: refused: " + "; ".join(broken))
 
 
+def _scenario_folder() -> Path:
+    return Path(str(resources.files("heli_core") / "data" / "scenarios"))
+
+
 def default_scenario_path() -> Path:
     """The paper's scenario as shipped."""
-    return Path(str(resources.files("heli_core") / "data" / "scenarios" / "paper.yaml"))
+    return _scenario_folder() / "paper.yaml"
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the project (``paper``, ...)."""
+    return sorted(p.stem for p in _scenario_folder().glob("*.yaml"))
 
 
 def load_scenario(path: str | Path | None = None, check: bool = True) -> LoadedScenario:
-    """Load and validate a scenario file (the paper's by default)."""
+    """Load and validate a scenario: a file, or a shipped one by name (the paper's default)."""
     file = Path(path) if path is not None else default_scenario_path()
+    if path is not None and file.suffix != ".yaml" and not file.exists():
+        if str(path) not in builtin_scenarios():
+            raise ConfigError(f"no scenario file {path} and no shipped scenario of that name; "
+                              f"shipped: {', '.join(builtin_scenarios())}")
+        file = _scenario_folder() / f"{path}.yaml"
     reasons: dict[str, str] = {}
     try:
         scenario = build(Scenario, load_yaml(file), "", reasons)

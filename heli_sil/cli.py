@@ -141,16 +141,29 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def _report(loaded: LoadedScenario, out: Path, runs: int, seed: int, jobs: int,
             series: dict[str, Any], sources: dict[str, str], with_sensitivity: bool,
             sensitivity_runs: int, progress: bool, duration_s: float | None = None) -> Path:
-    """Monte Carlo (in-process), optional sensitivity, and the report files under ``out``."""
+    """Monte Carlo (in-process), optional sensitivity, and the report files under ``out``.
+
+    Table 1 is also computed for the shipped ``paper_calibrated`` scenario, when there is one,
+    and both are set beside the paper's means (``table1_vs_paper.md``).
+    """
+    from heli_core.scenario import builtin_scenarios
     from heli_sil.montecarlo import format_table, run_montecarlo, settings_for
     from heli_sil.report import sensitivity, write_report
     settings = settings_for(loaded.path, runs, ("pid", "nnpd"), seed, False, duration_s)
     table, _ = run_montecarlo(settings, out / "montecarlo", jobs=jobs, progress=progress)
     print(format_table(table))
+    tables = {loaded.scenario.name: table}
+    if "paper_calibrated" in builtin_scenarios() and loaded.scenario.name != "paper_calibrated":
+        calibrated = load_scenario("paper_calibrated")
+        table_c, _ = run_montecarlo(settings_for(calibrated.path, runs, ("pid", "nnpd"), seed,
+                                                 False, duration_s),
+                                    out / "montecarlo_paper_calibrated", jobs=jobs,
+                                    progress=progress)
+        tables[calibrated.scenario.name] = table_c
     rows = (sensitivity(loaded, sensitivity_runs, seed, out / "sensitivity", jobs, progress,
                         duration_s) if with_sensitivity else None)
     return write_report(out / "report", loaded, table, f"in-process, {runs} runs", seed,
-                        series, sources, rows, sensitivity_runs)
+                        series, sources, rows, sensitivity_runs, tables)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -224,7 +237,9 @@ def cmd_paper(args: argparse.Namespace) -> int:
         lines.append(line)
     report = _report(loaded, out_dir, args.runs, seed, os.cpu_count() or 1, series, sources,
                      not args.no_sensitivity, args.sensitivity_runs, not args.no_progress)
-    print(f"report written under {report.parent} (report.md, table1.md, figures/)")
+    print((report.parent / "table1_vs_paper.md").read_text(encoding="utf-8"))
+    print(f"report written under {report.parent} (report.md, table1.md, table1_vs_paper.md, "
+          "figures/)")
     print("\n".join(lines))
     print(mae_line(*series[ControllerKind.NNPD.value].mae_deg()))  # runners' last line: NNPD
     return 0

@@ -139,6 +139,33 @@ def table1_markdown(t: dict[str, dict[str, Stat]], mode: str, seed: int) -> str:
     return "\n".join(lines)
 
 
+def table1_vs_paper_markdown(tables: dict[str, dict[str, dict[str, Stat]]], mode: str,
+                             seed: int) -> str:
+    """Table 1 of each scenario beside the paper's means (issue 9 gives means only)."""
+    from heli_sil.calibrate import PAPER_TABLE1_MEANS
+    names = list(tables)
+    head = "| controller | paper θ | paper ψ | " + " | ".join(
+        f"`{n}` θ | `{n}` ψ" for n in names) + " |"
+    lines = [f"Table 1 beside the paper's means: MAE (deg) over the Monte Carlo runs ({mode}, "
+             f"seed {seed}), mean ± sample std; the paper's column gives its means only. "
+             "`paper` keeps the principled choices; `paper_calibrated` (when shipped) is the "
+             "calibration study's reading, fitted to the paper's means.", "", head,
+             "|---|---|---|" + "---|---|" * len(names)]
+    for c in ("pid", "nnpd"):
+        paper_th, paper_ps = PAPER_TABLE1_MEANS[c]
+        cells = []
+        for n in names:
+            th, ps = tables[n][c]["theta"], tables[n][c]["psi"]
+            cells.append(f"{th.mean:.4f} ± {th.std:.4f} | {ps.mean:.4f} ± {ps.std:.4f}")
+        lines.append(f"| {c.upper()} | {paper_th:.4f} | {paper_ps:.4f} | "
+                     + " | ".join(cells) + " |")
+    ratios = [f"`{n}` {tables[n]['pid']['theta'].mean / tables[n]['nnpd']['theta'].mean:.2f}"
+              for n in names]
+    paper_ratio = PAPER_TABLE1_MEANS["pid"][0] / PAPER_TABLE1_MEANS["nnpd"][0]
+    lines += ["", f"θ ratio PID/NNPD: paper {paper_ratio:.2f}, " + ", ".join(ratios) + "."]
+    return "\n".join(lines)
+
+
 @dataclass(frozen=True)
 class Variation:
     """One alternative of one open choice."""
@@ -220,11 +247,14 @@ def sensitivity_markdown(rows: list[dict[str, Any]], runs: int) -> str:
 
 def write_report(out: Path, loaded: LoadedScenario, t: dict[str, dict[str, Stat]], mode: str,
                  seed: int, runs: dict[str, Series], run_sources: dict[str, str],
-                 sensitivity_rows: list[dict[str, Any]] | None, sensitivity_runs: int) -> Path:
-    """report.md, table1.md/.json, figures/, sensitivity.md/.json under ``out``."""
+                 sensitivity_rows: list[dict[str, Any]] | None, sensitivity_runs: int,
+                 tables: dict[str, dict[str, dict[str, Stat]]] | None = None) -> Path:
+    """report.md, table1.md/.json, table1_vs_paper.md, figures/, sensitivity.md/.json."""
     out.mkdir(parents=True, exist_ok=True)
     table_md = table1_markdown(t, mode, seed)
     (out / "table1.md").write_text(table_md + "\n", encoding="utf-8")
+    versus_md = table1_vs_paper_markdown(tables or {loaded.scenario.name: t}, mode, seed)
+    (out / "table1_vs_paper.md").write_text(versus_md + "\n", encoding="utf-8")
     (out / "table1.json").write_text(json.dumps(
         {"mode": mode, "seed": seed,
          "table": {c: {a: asdict(s) for a, s in cols.items()} for c, cols in t.items()}},
@@ -236,6 +266,7 @@ def write_report(out: Path, loaded: LoadedScenario, t: dict[str, dict[str, Stat]
         th, ps = np.rad2deg(err.mean(axis=0))
         single.append(f"| {name.upper()} | {run_sources[name]} | {th:.4f} | {ps:.4f} |")
     parts = [f"# heli-sil report: scenario '{loaded.scenario.name}'", "", table_md, "",
+             versus_md, "",
              "## The run behind the figures", "",
              "| controller | source | MAE θ (deg) | MAE ψ (deg) |", "|---|---|---|---|", *single,
              "", *[f"![{p.stem}](figures/{p.name})" for p in figs], ""]
