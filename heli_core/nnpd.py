@@ -21,12 +21,14 @@ and the output equals the PD part (the paper relies on this).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from heli_core.config import require
 from heli_core.filters import DerivativeFilter, DerivativeState, derivative_step
+from heli_core.law import LawOutput, Reference
 
 Array = NDArray[np.float64]
 
@@ -134,6 +136,15 @@ def nn_input(e: Array, de: Array, ref_pos: Array, ref_vel: Array, ref_acc: Array
                           axis=-1)
 
 
+def t_bar(g: NnpdGains, theta: Array, phi: Array) -> Array:
+    """T_bar(q) (..., 2): the theta and psi rows of T(q) Kf acting on V_s (MODEL_NOTES §2).
+
+    V_s = T_bar^+ tau_bar (eq. 10) is the pseudo-inverse of this column.
+    """
+    kf_la = g.thrust_per_volt_n_per_v * g.arm_body_m
+    return np.stack([kf_la * np.cos(phi), -kf_la * np.sin(phi) * np.cos(theta)], axis=-1)
+
+
 def nnpd_step(g: NnpdGains, s: NnpdState, angles_rad: Array, ref_pos: Array, ref_vel: Array,
               ref_acc: Array, dt_s: float) -> tuple[NnpdState, NnpdOutput]:
     """One sample: measured [theta, phi, psi], reference [theta, psi] with two derivatives."""
@@ -149,12 +160,10 @@ def nnpd_step(g: NnpdGains, s: NnpdState, angles_rad: Array, ref_pos: Array, ref
     z_norm = np.sqrt(np.sum(s.w**2, axis=(-2, -1)) + np.sum(s.v**2, axis=(-2, -1)))
     tau_robust = -g.robust_gain * (z_norm + g.weight_bound)[..., None] * r
     tau_bar = f_hat + g.kd_n_m_s_per_rad * r - tau_robust
-    # T_bar(q): the theta and psi rows of T(q) Kf for the sum voltage (MODEL_NOTES §2).
-    kf_la = g.thrust_per_volt_n_per_v * g.arm_body_m
-    t_bar = np.stack([kf_la * np.cos(phi), -kf_la * np.sin(phi) * np.cos(theta)], axis=-1)
-    t_norm2 = np.sum(t_bar**2, axis=-1)
-    v_sum = np.sum(t_bar * tau_bar, axis=-1) / t_norm2  # pseudo-inverse of a column
-    nn_volts = np.sum(t_bar * f_hat, axis=-1) / t_norm2
+    column = t_bar(g, theta, phi)
+    t_norm2 = np.sum(column**2, axis=-1)
+    v_sum = np.sum(column * tau_bar, axis=-1) / t_norm2  # pseudo-inverse of a column
+    nn_volts = np.sum(column * f_hat, axis=-1) / t_norm2
     roll_ref = g.roll_ref_rad_per_rad_s * r[..., 1]
     v_diff = (g.kp_roll_volts_per_rad * (-roll_ref - phi)
               - g.kd_roll_volts_s_per_rad * rates[..., 1])
@@ -175,15 +184,13 @@ def nnpd_bumpless_state(g: NnpdGains, s: NnpdState, angles_rad: Array, ref_pos: 
     own law. Iterating absorbs the small change of ||Z||_F in the robust term.
     """
     target_sum = float(np.sum(volts_now))
-    theta, phi = angles_rad[0], angles_rad[1]
-    kf_la = g.thrust_per_volt_n_per_v * g.arm_body_m
-    t_bar = np.array([kf_la * np.cos(phi), -kf_la * np.sin(phi) * np.cos(theta)])
+    column = t_bar(g, np.asarray(angles_rad[0]), np.asarray(angles_rad[1]))
     w = s.w.copy()
     for _ in range(20):  # a contraction: ||Z||_F moves little with the bias row
         now = _sum_voltage(g, NnpdState(s.rates, w, s.v), angles_rad, ref_pos, ref_vel, ref_acc)
         if abs(target_sum - now) < 1e-12:
             break
-        w[0] = w[0] + t_bar * (target_sum - now)
+        w[0] = w[0] + column * (target_sum - now)
     return NnpdState(s.rates, w, s.v)
 
 
@@ -194,3 +201,43 @@ def _sum_voltage(g: NnpdGains, s: NnpdState, angles_rad: Array, ref_pos: Array, 
     _, out = nnpd_step(replace(g, saturation_volts=1e9), s, angles_rad, ref_pos, ref_vel,
                        ref_acc, 0.0)
     return float(np.sum(out.volts))
+
+
+@dataclass(frozen=True)
+class NnpdLaw:
+    """The NNPD as a ControlLaw (heli_core.law)."""
+
+    gains: NnpdGains
+    initial_input_weight_scale: float = 0.0  # V(0) ~ U(-s, s); 0: V(0) = 0 (paper §3.3)
+
+    def initial(self, first_angles_rad: Array, rng: Any) -> NnpdState:
+        """W(0) = 0; V(0) = 0 or uniform from ``rng`` (one generator per run for a batch)."""
+        v0 = None
+        if self.initial_input_weight_scale > 0.0:
+            scale, shape = self.initial_input_weight_scale, (N_INPUTS, self.gains.n_hidden)
+            v0 = (np.stack([r.uniform(-scale, scale, shape) for r in rng])
+                  if isinstance(rng, list) else rng.uniform(-scale, scale, shape))
+        return NnpdState.initial(self.gains, first_angles_rad, v0)
+
+    def observe(self, state: NnpdState, angles_rad: Array) -> NnpdState:
+        """Keep the rate filter warm; the weights wait."""
+        rates, _ = derivative_step(self.gains.derivative, state.rates, angles_rad)
+        return NnpdState(rates, state.w, state.v)
+
+    def take_over(self, state: NnpdState, angles_rad: Array, ref: Reference,
+                  volts_now: Array) -> NnpdState:
+        """The NN's output bias back-calculated so V_s continues ``volts_now``."""
+        return nnpd_bumpless_state(self.gains, state, angles_rad, ref.pos, ref.vel, ref.acc,
+                                   volts_now)
+
+    def step(self, state: NnpdState, angles_rad: Array, ref: Reference, dt_s: float
+             ) -> tuple[NnpdState, LawOutput]:
+        """nnpd_step as a law."""
+        new, out = nnpd_step(self.gains, state, angles_rad, ref.pos, ref.vel, ref.acc, dt_s)
+        return new, LawOutput(out.volts, out.nn_volts)
+
+    def diagnostics(self, state: NnpdState) -> dict[str, str]:
+        """The weight norms (bounded by the e-modification, Theorem 1)."""
+        w_norm, v_norm = float(np.linalg.norm(state.w)), float(np.linalg.norm(state.v))
+        return {"nn_w_norm": f"{w_norm:.4f}", "nn_v_norm": f"{v_norm:.4f}",
+                "nn_z_norm": f"{np.hypot(w_norm, v_norm):.4f}"}

@@ -9,12 +9,14 @@ x_ref when ``feed_reference_rates`` is set (a tracking LQR), else x_ref holds on
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from heli_core.config import require
 from heli_core.filters import DerivativeFilter, DerivativeState, derivative_step
+from heli_core.law import LawOutput, Reference
 
 Array = NDArray[np.float64]
 
@@ -56,20 +58,26 @@ class PidState:
         return cls(DerivativeState.at_rest(angles), np.zeros(angles.shape[:-1] + (2,)))
 
 
-def pid_step(g: PidGains, s: PidState, angles_rad: Array, ref_pos: Array, ref_vel: Array,
-             dt_s: float) -> tuple[PidState, Array]:
-    """One sample: measured [theta, phi, psi] and reference [theta, psi] (pos, vel) -> volts."""
-    rates_state, rates = derivative_step(g.derivative, s.rates, angles_rad)
+def _error(g: PidGains, angles_rad: Array, rates: Array, ref_pos: Array, ref_vel: Array
+           ) -> Array:
+    """x_hat - x_ref over the first six internal states (..., 6); rates fed when configured."""
     ff = 1.0 if g.feed_reference_rates else 0.0
-    err = np.concatenate([
+    return np.concatenate([
         angles_rad[..., 0:1] - ref_pos[..., 0:1],
         angles_rad[..., 1:2],
         angles_rad[..., 2:3] - ref_pos[..., 1:2],
         rates[..., 0:1] - ff * ref_vel[..., 0:1],
         rates[..., 1:2],
         rates[..., 2:3] - ff * ref_vel[..., 1:2],
-        s.integrals_rad_s,
     ], axis=-1)
+
+
+def pid_step(g: PidGains, s: PidState, angles_rad: Array, ref_pos: Array, ref_vel: Array,
+             dt_s: float) -> tuple[PidState, Array]:
+    """One sample: measured [theta, phi, psi] and reference [theta, psi] (pos, vel) -> volts."""
+    rates_state, rates = derivative_step(g.derivative, s.rates, angles_rad)
+    err = np.concatenate([_error(g, angles_rad, rates, ref_pos, ref_vel), s.integrals_rad_s],
+                         axis=-1)
     volts = g.trim_volts - np.einsum("ij,...j->...i", g.k, err)
     volts = np.clip(volts, -g.saturation_volts, g.saturation_volts)
     position_error = np.stack([err[..., 0], err[..., 2]], axis=-1)
@@ -87,11 +95,42 @@ def pid_bumpless_state(g: PidGains, s: PidState, angles_rad: Array, ref_pos: Arr
     columns form an invertible 2x2 block), then clamped to the anti-windup limits. The rate
     filter, which has followed the earlier measurements, is kept.
     """
-    ff = 1.0 if g.feed_reference_rates else 0.0
     _, rates = derivative_step(g.derivative, s.rates, angles_rad)  # what the step will see
-    err6 = np.array([angles_rad[0] - ref_pos[0], angles_rad[1], angles_rad[2] - ref_pos[1],
-                     rates[0] - ff * ref_vel[0], rates[1], rates[2] - ff * ref_vel[1]])
+    err6 = _error(g, np.asarray(angles_rad, float), rates, np.asarray(ref_pos, float),
+                  np.asarray(ref_vel, float))
     rhs = g.trim_volts - g.k[:, :6] @ err6 - np.asarray(volts_now, dtype=float)
     integrals = np.linalg.solve(g.k[:, 6:8], rhs)
     limit = g.integrator_limit_rad_s
     return PidState(s.rates, np.clip(integrals, -limit, limit))
+
+
+@dataclass(frozen=True)
+class PidLaw:
+    """The LQR-based PID as a ControlLaw (heli_core.law)."""
+
+    gains: PidGains
+
+    def initial(self, first_angles_rad: Array, rng: Any) -> PidState:
+        """Rates at rest, integrals empty (the PID draws nothing at random)."""
+        return PidState.initial(first_angles_rad)
+
+    def observe(self, state: PidState, angles_rad: Array) -> PidState:
+        """Keep the rate filter warm; the integrals wait."""
+        rates, _ = derivative_step(self.gains.derivative, state.rates, angles_rad)
+        return PidState(rates, state.integrals_rad_s)
+
+    def take_over(self, state: PidState, angles_rad: Array, ref: Reference, volts_now: Array
+                  ) -> PidState:
+        """Integrals back-calculated so the output continues ``volts_now``."""
+        return pid_bumpless_state(self.gains, state, angles_rad, ref.pos, ref.vel, volts_now)
+
+    def step(self, state: PidState, angles_rad: Array, ref: Reference, dt_s: float
+             ) -> tuple[PidState, LawOutput]:
+        """pid_step as a law."""
+        new, volts = pid_step(self.gains, state, angles_rad, ref.pos, ref.vel, dt_s)
+        return new, LawOutput(volts, np.zeros(np.shape(volts)[:-1]))
+
+    def diagnostics(self, state: PidState) -> dict[str, str]:
+        """The integrals, which carry the trim's error."""
+        return {"integral_theta_rad_s": f"{float(np.ravel(state.integrals_rad_s)[0]):.4f}",
+                "integral_psi_rad_s": f"{float(np.ravel(state.integrals_rad_s)[1]):.4f}"}

@@ -116,9 +116,12 @@ def check_state(x: Array, stops: Stops, time_s: float) -> None:
 class Plant:
     """Sampled plant with its own simulated clock: ``step(volts)`` advances one sample."""
 
-    def __init__(self, cfg: PlantConfig, q0_rad: Array, rng: np.random.Generator) -> None:
+    def __init__(self, cfg: PlantConfig, q0_rad: Array, rng: np.random.Generator,
+                 integrator: Integrator = rk4_step) -> None:
+        """``integrator``: RK4 (the plant's); the benchmark's baseline passes solve_ivp's."""
         self.cfg = cfg
         self.rng = rng
+        self.integrator = integrator
         self.step_index = 0
         q0 = np.asarray(q0_rad, dtype=float)
         self.x = np.concatenate([q0, np.zeros_like(q0)], axis=-1)
@@ -148,7 +151,7 @@ class Plant:
         tau_d = (draw_disturbance(self.cfg, self.rng, self.x.shape[:-1])
                  if disturbance_n_m is None else disturbance_n_m)
         rig = self._rig_after if self.cfg.mass_step_active(self.time_s) else self._rig_before
-        x = step_state(self.cfg, rig, self.x, applied, tau_d, self._stops)
+        x = step_state(self.cfg, rig, self.x, applied, tau_d, self._stops, self.integrator)
         check_state(x, self._stops, self.time_s + self.cfg.sample_time_s)
         self.x = x
         self.step_index += 1

@@ -147,7 +147,12 @@ class Scenario:
     @property
     def n_samples(self) -> int:
         """Samples in a run of duration_s."""
-        return int(round(self.duration_s / self.sample_time_s))
+        return self.samples_in(None)
+
+    def samples_in(self, duration_s: float | None) -> int:
+        """Samples in a run of ``duration_s`` (the scenario's when None): t_k = k T < t_f."""
+        return int(round((self.duration_s if duration_s is None else duration_s)
+                         / self.sample_time_s))
 
 
 @dataclass(frozen=True)
@@ -239,7 +244,7 @@ class LoadedScenario:
         cfg = replace(self.plant_config(), disturbance_std_n_m=0.0, disturbance_bound_n_m=0.0)
         plant = Plant(cfg, np.deg2rad(self.scenario.initial_posture_deg),
                       np.random.default_rng(0))
-        for _ in range(int(round(duration_s / cfg.sample_time_s))):
+        for _ in range(self.scenario.samples_in(duration_s)):
             plant.step(np.zeros(2))
         moving = float(np.abs(plant.x[3]))
         return (float(np.rad2deg(plant.x[0])),

@@ -40,7 +40,7 @@ from sensor_msgs.msg import JointState
 
 from heli_core.config import ConfigError
 from heli_core.plant import Plant, PlantFault
-from heli_core.simulate import rng_streams
+from heli_core.seeding import rng_streams
 from heli_sil.graph import (
     CLOCK,
     DIAGNOSTICS,

@@ -144,46 +144,42 @@ def solve_ivp_step(f: Any, x: Array, dt: Any) -> Array:
     return out
 
 
-def solve_ivp_run(loaded: Any, kind: Any, seed: int) -> tuple[float, float]:
+def solve_ivp_run(loaded: Any, kind: str, seed: int) -> tuple[float, float]:
     """One closed-loop run the plain way: scipy's solve_ivp per sample, same model and laws.
 
-    The plant step is the project's own (stops, events, impacts); only the integrator
-    differs: one adaptive RK45 solve per sample instead of 4 fixed RK4 sub-steps.
+    The plant is the project's own (stops, events, impacts); only its integrator differs:
+    one adaptive RK45 solve per sample instead of 4 fixed RK4 sub-steps.
     """
     import dataclasses
 
     from heli_core.design import design
-    from heli_core.plant import draw_disturbance, saturate, step_state
-    from heli_core.simulate import Controller, rng_streams
+    from heli_core.law import Controller, Reference, make_law
+    from heli_core.plant import Plant
+    from heli_core.seeding import rng_streams
 
     s = loaded.scenario
-    cfg = loaded.plant_config()
-    one_solve = dataclasses.replace(cfg, substeps=1)
-    gains = design(loaded)
+    one_solve = dataclasses.replace(loaded.plant_config(), substeps=1)
     plant_rng, controller_rng = rng_streams(seed)
-    x = np.concatenate([np.deg2rad(s.initial_posture_deg), np.zeros(3)])
-    controller = Controller(kind, gains, s.sample_time_s, x[:3], controller_rng)
+    plant = Plant(one_solve, np.deg2rad(s.initial_posture_deg), plant_rng, solve_ivp_step)
+    controller = Controller(make_law(kind, design(loaded), s), plant.angles_rad,
+                            controller_rng)
     n = s.n_samples
-    times = np.arange(n) * s.sample_time_s
-    ref_pos, ref_vel, ref_acc = loaded.reference().sample(times)
-    before, after = loaded.rigs()
-    stops = cfg.stops
+    ref_pos, ref_vel, ref_acc = loaded.reference().sample(np.arange(n) * s.sample_time_s)
     err = np.zeros(2)
     for k in range(n):
-        err += np.abs(ref_pos[k] - x[[0, 2]])
-        volts = saturate(controller.step(x[:3], ref_pos[k], ref_vel[k], ref_acc[k]),
-                         cfg.saturation_volts)
-        tau_d = draw_disturbance(cfg, plant_rng)
-        rig = after if cfg.mass_step_active(times[k]) else before
-        x = step_state(one_solve, rig, x, volts, tau_d, stops, solve_ivp_step)
+        q = plant.angles_rad
+        err += np.abs(ref_pos[k] - q[[0, 2]])
+        plant.step(controller.step(q, Reference(ref_pos[k], ref_vel[k], ref_acc[k]),
+                                   s.sample_time_s))
     mae = np.rad2deg(err / n)
     return float(mae[0]), float(mae[1])
 
 
 def bench_montecarlo(runs: int, baseline_runs: int, graph_runs: int, jobs: int) -> str:
     """In-process Monte Carlo vs a per-run solve_ivp loop; through-graph runs per minute."""
+    from heli_core.law import law_names
     from heli_core.scenario import load_scenario
-    from heli_core.simulate import ControllerKind, run_seeds
+    from heli_core.seeding import run_seeds
     from heli_sil.montecarlo import run_montecarlo, settings_for
 
     loaded = load_scenario()
@@ -194,7 +190,7 @@ def bench_montecarlo(runs: int, baseline_runs: int, graph_runs: int, jobs: int) 
         mc_s = time.perf_counter() - start
         seeds = run_seeds(0, baseline_runs)
         start = time.perf_counter()
-        for kind in (ControllerKind.PID, ControllerKind.NNPD):
+        for kind in law_names():
             for seed in seeds:
                 solve_ivp_run(loaded, kind, seed)
         per_run_s = (time.perf_counter() - start) / (2 * baseline_runs)

@@ -17,8 +17,9 @@ The search, all seeded:
 2. refinement: around the ``refine_best`` best readings, ``refine_shapes`` perturbed shapes
    with the same discrete choices;
 3. confirmation: the ``confirm_best`` best distinct readings with ``confirm_runs`` seeds.
-The score of a reading is the largest relative error of its four means; "fits" means all four
-within ``tolerance`` (10 %).
+Readings are ranked by the RMS of the relative errors of their four means (how close they come
+overall); a reading "fits" when all four lie within ``tolerance`` (10 %). ``blockers`` says,
+for each mean, how close it gets while the other three are within the tolerance.
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ from tqdm import tqdm
 
 from heli_core.config import ConfigError
 from heli_core.scenario import LoadedScenario, load_scenario, with_overrides
-from heli_core.simulate import ControllerKind, run_seeds, simulate_batch
+from heli_core.seeding import run_seeds
+from heli_core.simulate import simulate_batch
 
 # The paper's Table 1 means (degrees, 500 runs), given in issue 9; means only.
 PAPER_TABLE1_MEANS: dict[str, tuple[float, float]] = {"pid": (2.6283, 0.5832),
@@ -104,9 +106,16 @@ class Reading:
         return [self.means[c][i] / PAPER_TABLE1_MEANS[c][i] - 1.0 for c, i in MEANS_ORDER]
 
     @property
-    def score(self) -> float:
+    def worst(self) -> float:
         """The largest relative error of the four means (inf when refused)."""
-        return max(abs(r) for r in self.residuals) if self.means else math.inf
+        return max(abs(r) for r in self.residuals) if len(self.means) == 2 else math.inf
+
+    @property
+    def score(self) -> float:
+        """How close the four means come: the RMS of their relative errors (inf: refused)."""
+        if len(self.means) != 2:
+            return math.inf
+        return math.sqrt(sum(r * r for r in self.residuals) / len(MEANS_ORDER))
 
     def overrides(self, base: LoadedScenario) -> dict[str, Any]:
         """Scenario settings of this reading."""
@@ -169,7 +178,7 @@ def _evaluate_group(scenario_file: str, controller: str, discrete: dict[str, Any
     if not valid:
         return [x if isinstance(x, str) else "" for x in loaded]
     references = [x.reference() for x in valid for _ in seeds]
-    mae = simulate_batch(valid[0], ControllerKind(controller),
+    mae = simulate_batch(valid[0], controller,
                          [s for _ in valid for s in seeds], duration_s=duration_s,
                          references=references)
     mae = mae.reshape(len(valid), len(seeds), 2)
@@ -274,7 +283,7 @@ def run_calibration(settings: CalibrationSettings, jobs: int, progress: bool = T
             for r in _distinct(every, settings.tolerance)[:settings.confirm_best]]
     evaluate(settings, best, settings.confirm_runs, jobs, progress, "calibration: confirm")
     best.sort(key=lambda r: r.score)
-    fitting = [r for r in every if r.score <= settings.tolerance]
+    fitting = [r for r in every if r.worst <= settings.tolerance]
     refused: dict[str, int] = {}
     for r in screened + refined:
         if r.refused:
@@ -296,15 +305,46 @@ def run_calibration(settings: CalibrationSettings, jobs: int, progress: bool = T
             "ranges_within_tolerance": {k: [min(r.shape[k] for r in fitting),
                                             max(r.shape[k] for r in fitting)]
                                         for k in CONTINUOUS} if fitting else {}},
-        "fits": bool(best) and best[0].score <= settings.tolerance,
+        "fits": bool(best) and min(r.worst for r in best) <= settings.tolerance,
+        "blockers": blockers(every, settings.tolerance),
+        "theta_ratio": _ratio_summary(every),
         "travel_loop": travel_loop_demand(base),
+        "evaluated_readings": [{"discrete": r.discrete, "shape": r.shape, "means": r.means}
+                               for r in every],
     }
+
+
+def blockers(readings: list[Reading], tolerance: float) -> dict[str, Any]:
+    """For each mean: its best residual among readings whose other three means fit."""
+    out: dict[str, Any] = {}
+    for k, (c, i) in enumerate(MEANS_ORDER):
+        others = [r for r in readings
+                  if all(abs(x) <= tolerance for j, x in enumerate(r.residuals) if j != k)]
+        name = f"{c}_{'theta' if i == 0 else 'psi'}"
+        if not others:
+            out[name] = {"readings_with_the_others_fitting": 0}
+            continue
+        closest = min(others, key=lambda r: abs(r.residuals[k]))
+        out[name] = {"readings_with_the_others_fitting": len(others),
+                     "best_residual": closest.residuals[k], "reading": closest.label()}
+    return out
+
+
+def _ratio_summary(readings: list[Reading]) -> dict[str, float]:
+    """PID/NNPD theta MAE ratio over the evaluated readings, against the paper's."""
+    ratios = np.array([r.means["pid"][0] / r.means["nnpd"][0] for r in readings
+                       if len(r.means) == 2])
+    paper = PAPER_TABLE1_MEANS["pid"][0] / PAPER_TABLE1_MEANS["nnpd"][0]
+    if not len(ratios):
+        return {"paper": paper}
+    return {"paper": paper, "min": float(ratios.min()), "median": float(np.median(ratios)),
+            "max": float(ratios.max())}
 
 
 def _reading_dict(r: Reading, base: LoadedScenario) -> dict[str, Any]:
     return {"label": r.label(), "discrete": r.discrete, "shape": r.shape, "runs": r.runs,
             "means": r.means, "stds": r.stds, "residuals": r.residuals, "score": r.score,
-            "overrides": r.overrides(base)}
+            "worst": r.worst, "overrides": r.overrides(base)}
 
 
 def travel_loop_demand(loaded: LoadedScenario) -> dict[str, Any]:
@@ -362,12 +402,13 @@ def calibration_markdown(result: dict[str, Any]) -> str:
         lines.append("Refused by the physical rules: " + ", ".join(
             f"{n} ({rule})" for rule, n in sorted(result["refused"].items())) + ".")
         lines.append("")
-    lines += ["| # | reading | PID θ | PID ψ | NNPD θ | NNPD ψ | worst residual |",
-              "|---|---|---|---|---|---|---|"]
+    lines += ["| # | reading | PID θ | PID ψ | NNPD θ | NNPD ψ | RMS residual | worst |",
+              "|---|---|---|---|---|---|---|---|"]
     for i, b in enumerate(result["best"], 1):
         m, res = b["means"], b["residuals"]
         cells = [f"{m[c][j]:.3f} ({res[k]:+.0%})" for k, (c, j) in enumerate(MEANS_ORDER)]
-        lines.append(f"| {i} | {b['label']} | " + " | ".join(cells) + f" | {b['score']:.1%} |")
+        lines.append(f"| {i} | {b['label']} | " + " | ".join(cells)
+                     + f" | {b['score']:.1%} | {b['worst']:.1%} |")
     u = result["uniqueness"]
     lines += ["", f"Uniqueness: {u['within_tolerance_screened']} of the screened readings fit "
               f"within {tol:.0%} ({u['distinct_within_tolerance']} distinct, over "
@@ -377,6 +418,19 @@ def calibration_markdown(result: dict[str, Any]) -> str:
         lines.append("Ranges among them: " + "; ".join(
             f"{k.split('.')[-1]} {lo:.1f}..{hi:.1f}"
             for k, (lo, hi) in u["ranges_within_tolerance"].items()) + ".")
+    lines += ["", "What stands in the way, mean by mean (its best residual among the readings "
+              "whose other three means fit):"]
+    for name, b in result["blockers"].items():
+        if b["readings_with_the_others_fitting"] == 0:
+            lines.append(f"- {name}: no reading fits the other three")
+        else:
+            lines.append(f"- {name}: {b['best_residual']:+.0%} "
+                         f"({b['readings_with_the_others_fitting']} readings fit the others)")
+    r = result["theta_ratio"]
+    if "median" in r:
+        lines.append(f"- θ ratio PID/NNPD: the paper's {r['paper']:.2f}; ours "
+                     f"{r['min']:.2f} to {r['max']:.2f} (median {r['median']:.2f}) over the "
+                     "evaluated readings.")
     t = result["travel_loop"]
     lines += ["", "What ψ MAE 0.6° asks of the travel loop (linear closed loop of the paper's Q "
               "and R, circle after the lead-in): error amplitude = |S(jω)| R_ψ, MAE = 2/π of "

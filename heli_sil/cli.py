@@ -21,9 +21,10 @@ import yaml
 
 from heli_core.config import ConfigError, flatten
 from heli_core.design import design
+from heli_core.law import law_names
 from heli_core.lqr import STATE_NAMES
 from heli_core.scenario import LoadedScenario, load_scenario, with_overrides
-from heli_core.simulate import ControllerKind, simulate
+from heli_core.simulate import simulate
 
 
 def mae_line(theta_deg: float, psi_deg: float) -> str:
@@ -126,14 +127,14 @@ def _load(args: argparse.Namespace) -> LoadedScenario:
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run one closed loop in-process and print its MAE."""
     loaded = _load(args)
-    kind = ControllerKind(args.controller)
+    kind = args.controller
     start = time.perf_counter()
     traj = simulate(loaded, kind, seed=args.seed, duration_s=args.duration)
     wall = time.perf_counter() - start
     if args.out is not None:
         traj.write_csv(args.out)
         print(f"trajectory written to {args.out}")
-    print(f"controller={kind.value} samples={len(traj.time_s)} wall_s={wall:.2f}")
+    print(f"controller={kind} samples={len(traj.time_s)} wall_s={wall:.2f}")
     print(mae_line(*traj.mae_deg()))
     return 0
 
@@ -177,9 +178,9 @@ def cmd_report(args: argparse.Namespace) -> int:
         for name, bag in zip(("pid", "nnpd"), args.bags, strict=True):
             series[name], sources[name] = read_trajectory(bag), f"bag {bag}"
     else:
-        for kind in (ControllerKind.PID, ControllerKind.NNPD):
-            series[kind.value] = simulate(loaded, kind, duration_s=args.duration)
-            sources[kind.value] = f"in-process, seed {loaded.scenario.seed}"
+        for kind in law_names():
+            series[kind] = simulate(loaded, kind, duration_s=args.duration)
+            sources[kind] = f"in-process, seed {loaded.scenario.seed}"
     report = _report(loaded, out, args.runs, args.seed, args.jobs or (os.cpu_count() or 1),
                      series, sources, args.sensitivity, args.sensitivity_runs,
                      not args.no_progress, args.duration)
@@ -193,11 +194,11 @@ def cmd_paper(args: argparse.Namespace) -> int:
     seed = loaded.scenario.seed if args.seed is None else args.seed
     if args.in_process:
         gains = design(loaded)
-        for kind in (ControllerKind.PID, ControllerKind.NNPD):
+        for kind in law_names():
             start = time.perf_counter()
             traj = simulate(loaded, kind, seed=seed, gains=gains)
             wall = time.perf_counter() - start
-            print(f"{kind.value:<5} (in-process, {wall:.1f} s wall) {mae_line(*traj.mae_deg())}")
+            print(f"{kind:<5} (in-process, {wall:.1f} s wall) {mae_line(*traj.mae_deg())}")
         print(mae_line(*traj.mae_deg()))  # the runners' last line: the paper's NNPD
         return 0
     from heli_sil.analysis import read_trajectory
@@ -213,12 +214,12 @@ def cmd_paper(args: argparse.Namespace) -> int:
     series: dict[str, Any] = {}
     sources: dict[str, str] = {}
     lines = []
-    for kind in (ControllerKind.PID, ControllerKind.NNPD):
-        bag, log = bag_dir / kind.value, bag_dir / f"{kind.value}.log"
-        req = RunRequest(controller=kind.value, mode="lockstep", seed=seed,
+    for kind in law_names():
+        bag, log = bag_dir / kind, bag_dir / f"{kind}.log"
+        req = RunRequest(controller=kind, mode="lockstep", seed=seed,
                          scenario_file=loaded.path.resolve(), bag_dir=bag.resolve(),
                          duration_s=None, domain_id=None,
-                         run_info=run_info(loaded, seed, controller=kind.value, mode="lockstep"))
+                         run_info=run_info(loaded, seed, controller=kind, mode="lockstep"))
         start = time.perf_counter()
         with log.open("w", encoding="utf-8") as fh:
             code = run_graph(req, out=fh)
@@ -226,13 +227,13 @@ def cmd_paper(args: argparse.Namespace) -> int:
         if code != 0:
             tail = log.read_text(encoding="utf-8").splitlines()[-15:]
             print("\n".join(tail), file=sys.stderr)
-            print(f"heli-sil: the {kind.value} graph run failed (exit {code}); log: {log}",
+            print(f"heli-sil: the {kind} graph run failed (exit {code}); log: {log}",
                   file=sys.stderr)
             return code
-        series[kind.value] = read_trajectory(bag)
-        sources[kind.value] = f"graph (lockstep), seed {seed}, bag {bag}"
-        line = f"{kind.value:<5} (graph, {wall:.1f} s wall, bag {bag}) " + mae_line(
-            *series[kind.value].mae_deg())
+        series[kind] = read_trajectory(bag)
+        sources[kind] = f"graph (lockstep), seed {seed}, bag {bag}"
+        line = f"{kind:<5} (graph, {wall:.1f} s wall, bag {bag}) " + mae_line(
+            *series[kind].mae_deg())
         print(line, flush=True)
         lines.append(line)
     report = _report(loaded, out_dir, args.runs, seed, os.cpu_count() or 1, series, sources,
@@ -241,7 +242,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
     print(f"report written under {report.parent} (report.md, table1.md, table1_vs_paper.md, "
           "figures/)")
     print("\n".join(lines))
-    print(mae_line(*series[ControllerKind.NNPD.value].mae_deg()))  # runners' last line: NNPD
+    print(mae_line(*series["nnpd"].mae_deg()))  # runners' last line: the NNPD
     return 0
 
 
@@ -416,7 +417,7 @@ def build_parser() -> argparse.ArgumentParser:
     show.set_defaults(func=cmd_scenario_show)
 
     sim = sub.add_parser("simulate", help="run the closed loop in-process (no ROS)")
-    sim.add_argument("--controller", required=True, choices=[k.value for k in ControllerKind])
+    sim.add_argument("--controller", required=True, choices=law_names())
     _add_scenario_arg(sim)
     sim.add_argument("--seed", type=_nonnegative_int, default=None,
                      help="seed of every random draw (default: the scenario's)")
@@ -427,13 +428,13 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(func=cmd_simulate)
 
     run = sub.add_parser("run", help="run the scenario through the ROS 2 graph, record a bag")
-    run.add_argument("--controller", choices=[k.value for k in ControllerKind], default=None)
+    run.add_argument("--controller", choices=law_names(), default=None)
     run.add_argument("--controller-cmd", default=None, metavar="COMMAND",
                      help="run this command as the controller instead of ours (any language; "
                           "contract: docs/controller_contract.md)")
     run.add_argument("--swap-at", type=_positive_float, default=None, metavar="S",
                      help="swap to --swap-to at this simulated time (lifecycle services)")
-    run.add_argument("--swap-to", choices=[k.value for k in ControllerKind], default=None)
+    run.add_argument("--swap-to", choices=law_names(), default=None)
     run.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None,
                      metavar="PORT", help="stream the topics live to Foxglove "
                      "(ws://127.0.0.1:PORT, default 8765)")

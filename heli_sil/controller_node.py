@@ -27,8 +27,9 @@ from trajectory_msgs.msg import JointTrajectory
 
 from heli_core.config import ConfigError
 from heli_core.design import Design, design
+from heli_core.law import Controller, Reference, make_law
 from heli_core.scenario import LoadedScenario
-from heli_core.simulate import Controller, ControllerKind, rng_streams
+from heli_core.seeding import rng_streams
 from heli_sil.graph import (
     DIAGNOSTICS,
     JOINT_STATES,
@@ -61,8 +62,8 @@ GAIN_PARAMETER = "lqr.gain"
 class ControllerNode(LifecycleNode):
     """A controller of ``kind`` wired to the graph."""
 
-    def __init__(self, kind: ControllerKind) -> None:
-        super().__init__(f"{kind.value}_controller")
+    def __init__(self, kind: str) -> None:
+        super().__init__(f"{kind}_controller")
         self.kind = kind
         name = self.get_name()
         self._params = ScenarioParameters(
@@ -77,7 +78,7 @@ class ControllerNode(LifecycleNode):
         self.add_on_set_parameters_callback(self._guard_gain)
         self._controller: Controller | None = None
         self._pending: tuple[int, np.ndarray] | None = None
-        self._references: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._references: dict[int, Reference] = {}
         self.answered = 0
         self.refused_states: Counter[str] = Counter()  # /joint_states refused, per reason
         self._compute_s: list[float] = []
@@ -112,7 +113,7 @@ class ControllerNode(LifecycleNode):
         self._last_answered = -1  # newest stamp any controller answered (seen on /voltages)
         self._last_command: np.ndarray | None = None
         k = self._design.lqr.k
-        self.get_logger().info(f"{kind.value} controller ready; LQR gain rows "
+        self.get_logger().info(f"{kind} controller ready; LQR gain rows "
                                f"{np.round(k, 4).tolist()}")
         if autostart != "unconfigured":
             self.trigger_configure()
@@ -129,7 +130,7 @@ class ControllerNode(LifecycleNode):
         # only the recorder listens to the NN's part
         self._nn_pub = (MatchedPublisher(
             self, self.create_lifecycle_publisher(JointState, NN_VOLTAGES, graph_qos()),
-            min(self._min_subscribers - 1, 1)) if self.kind is ControllerKind.NNPD else None)
+            min(self._min_subscribers - 1, 1)) if self.kind == "nnpd" else None)
         self.create_subscription(JointState, JOINT_STATES, self._on_state, graph_qos())
         self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, graph_qos())
         self.create_subscription(JointState, VOLTAGES, self._on_command_seen, graph_qos(100))
@@ -207,7 +208,7 @@ class ControllerNode(LifecycleNode):
     def _redesign(self, loaded: LoadedScenario) -> None:
         self._design = self._candidate
         if self._controller is not None:
-            self._controller.design = self._design
+            self._controller.law = make_law(self.kind, self._design, loaded.scenario)
         self._setting_gain = True
         try:
             self.set_parameters([Parameter(GAIN_PARAMETER, value=self._gain_list())])
@@ -235,11 +236,8 @@ class ControllerNode(LifecycleNode):
         values["superseded_states"] = self._superseded
         values["refused_states"] = sum(self.refused_states.values())
         c = self._controller
-        if c is not None and self.kind is ControllerKind.NNPD:
-            w_norm = float(np.linalg.norm(c.nnpd_state.w))
-            v_norm = float(np.linalg.norm(c.nnpd_state.v))
-            values.update(nn_w_norm=f"{w_norm:.4f}", nn_v_norm=f"{v_norm:.4f}",
-                          nn_z_norm=f"{np.hypot(w_norm, v_norm):.4f}")
+        if c is not None and self.kind == "nnpd":  # the NN's norms (the PID's own keys would
+            values.update(c.law.diagnostics(c.state))  # change the documented set)
         refused = sum(self.refused_states.values())
         publish_unless_shut_down(self, self._diag_pub, diagnostic_array(
             self._last_stamp, f"{self.get_name()}: law", refused > 0,
@@ -261,8 +259,8 @@ class ControllerNode(LifecycleNode):
         if self._controller is None:
             s = self.loaded.scenario
             _, controller_rng = rng_streams(s.seed)
-            self._controller = Controller(self.kind, self._design, s.sample_time_s, angles,
-                                          controller_rng, s.nnpd.initial_input_weight_scale)
+            self._controller = Controller(make_law(self.kind, self._design, s), angles,
+                                          controller_rng)
         now = time.monotonic()
         if self._state_arrival is not None:
             self._state_gaps_s.append(now - self._state_arrival[1])
@@ -289,7 +287,7 @@ class ControllerNode(LifecycleNode):
                                    throttle_duration_sec=5.0)
             return
         pos, vel, acc = (np.asarray(part) for part in parts)
-        self._references[stamp_ns(msg.header.stamp)] = (pos, vel, acc)
+        self._references[stamp_ns(msg.header.stamp)] = Reference(pos, vel, acc)
         self._try_answer()
 
     def _try_answer(self) -> None:
@@ -305,8 +303,8 @@ class ControllerNode(LifecycleNode):
         start = time.perf_counter()
         if self._taking_over:
             self._taking_over = False
-            self._controller.take_over(angles, ref[0], ref[1], ref[2], self._last_command)
-        volts = self._controller.step(angles, *ref)
+            self._controller.take_over(angles, ref, self._last_command)
+        volts = self._controller.step(angles, ref, self.loaded.scenario.sample_time_s)
         self._compute_s.append(time.perf_counter() - start)
         if self._state_arrival is not None and self._state_arrival[0] == stamp:
             self._answer_waits_s.append(time.monotonic() - self._state_arrival[1])

@@ -1,6 +1,6 @@
 """The paper's Monte Carlo: N runs per controller, in-process (vectorised) or through the graph.
 
-Run i of a controller uses seed ``run_seeds(S, N)[i]`` (heli_core.simulate), the same
+Run i of a controller uses seed ``run_seeds(S, N)[i]`` (heli_core.seeding), the same
 in-process and through the graph, so both give the same per-run MAE. Results go to
 ``<out>/runs.csv`` one row per finished run (appended as runs finish); re-running with the
 same settings resumes: finished runs are kept, the rest is done (an unfinished bag is removed
@@ -31,8 +31,10 @@ import numpy as np
 from tqdm import tqdm
 
 from heli_core.config import ConfigError
+from heli_core.law import law_names
 from heli_core.scenario import LoadedScenario, load_scenario
-from heli_core.simulate import ControllerKind, run_seeds, simulate_batch
+from heli_core.seeding import run_seeds
+from heli_core.simulate import simulate_batch
 
 CSV_FIELDS = ["controller", "run", "seed", "mae_theta_deg", "mae_psi_deg"]
 
@@ -105,7 +107,7 @@ def _chunk_worker(scenario_file: str, overrides: tuple[tuple[str, Any], ...], co
     loaded = load_scenario(scenario_file)
     if overrides:
         loaded = with_overrides(loaded, dict(overrides))
-    mae = simulate_batch(loaded, ControllerKind(controller), seeds, duration_s=duration_s)
+    mae = simulate_batch(loaded, controller, seeds, duration_s=duration_s)
     return [{"controller": controller, "run": i, "seed": s, "mae_theta_deg": repr(float(m[0])),
              "mae_psi_deg": repr(float(m[1]))} for i, s, m in zip(runs, seeds, mae, strict=True)]
 
@@ -135,7 +137,7 @@ def _graph_worker(loaded: LoadedScenario, settings: MonteCarloSettings, controll
         raise RuntimeError(f"graph run {controller} #{run} (seed {seed}) failed, see {log}")
     traj = read_trajectory(bag)
     s = loaded.scenario
-    expected = int(round((settings.duration_s or s.duration_s) / s.sample_time_s))
+    expected = s.samples_in(settings.duration_s)
     if len(traj.stamp_ns) != expected:  # a run counts only with every sample in its bag
         if stop.is_set():
             return None
@@ -245,8 +247,8 @@ def settings_for(scenario: Path | None, runs: int, controllers: tuple[str, ...],
     if runs < 1:
         raise ConfigError(f"--runs must be >= 1, got {runs}")
     for c in controllers:
-        if c not in {k.value for k in ControllerKind}:
-            raise ConfigError(f"unknown controller {c!r}; choose from pid, nnpd")
+        if c not in law_names():
+            raise ConfigError(f"unknown controller {c!r}; choose from {', '.join(law_names())}")
     return MonteCarloSettings(runs=runs, controllers=controllers, seed=seed,
                               through_graph=through_graph,
                               scenario_file=str(loaded.path.resolve()),

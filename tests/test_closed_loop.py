@@ -1,15 +1,16 @@
 import numpy as np
 import pytest
 
-from heli_core.simulate import ControllerKind, simulate
+from heli_core.law import law_names
+from heli_core.simulate import simulate
 
 
 @pytest.fixture(scope="module")
 def runs(paper):
-    return {k: simulate(paper, k, seed=7, duration_s=25.0) for k in ControllerKind}
+    return {k: simulate(paper, k, seed=7, duration_s=25.0) for k in law_names()}
 
 
-@pytest.mark.parametrize("kind", list(ControllerKind))
+@pytest.mark.parametrize("kind", law_names())
 def test_tracks_the_circle_with_bounded_error_and_saturated_volts(runs, kind):
     tr = runs[kind]
     assert np.all(np.abs(tr.volts) <= 5.0)
@@ -22,14 +23,14 @@ def test_tracks_the_circle_with_bounded_error_and_saturated_volts(runs, kind):
 
 
 def test_nnpd_records_its_nn_contribution(runs):
-    assert np.any(runs[ControllerKind.NNPD].nn_volts != 0.0)
-    assert np.all(runs[ControllerKind.PID].nn_volts == 0.0)
+    assert np.any(runs["nnpd"].nn_volts != 0.0)
+    assert np.all(runs["pid"].nn_volts == 0.0)
 
 
 def test_same_seed_same_trajectory_other_seed_other_noise(paper):
-    a = simulate(paper, ControllerKind.NNPD, seed=3, duration_s=2.0)
-    b = simulate(paper, ControllerKind.NNPD, seed=3, duration_s=2.0)
-    c = simulate(paper, ControllerKind.NNPD, seed=4, duration_s=2.0)
+    a = simulate(paper, "nnpd", seed=3, duration_s=2.0)
+    b = simulate(paper, "nnpd", seed=3, duration_s=2.0)
+    c = simulate(paper, "nnpd", seed=4, duration_s=2.0)
     np.testing.assert_array_equal(a.angles_rad, b.angles_rad)
     np.testing.assert_array_equal(a.volts, b.volts)
     assert np.max(np.abs(a.angles_rad - c.angles_rad)) > 1e-6
@@ -40,8 +41,8 @@ def test_without_disturbance_seeds_do_not_matter(paper):
     s = paper.scenario
     quiet = dataclasses.replace(paper, scenario=dataclasses.replace(
         s, disturbance=dataclasses.replace(s.disturbance, value=0.0)))
-    a = simulate(quiet, ControllerKind.PID, seed=1, duration_s=1.0)
-    b = simulate(quiet, ControllerKind.PID, seed=2, duration_s=1.0)
+    a = simulate(quiet, "pid", seed=1, duration_s=1.0)
+    b = simulate(quiet, "pid", seed=2, duration_s=1.0)
     np.testing.assert_array_equal(a.angles_rad, b.angles_rad)
 
 
@@ -52,40 +53,42 @@ def test_fixed_step_rk4_agrees_with_an_adaptive_solver(paper):
     from heli_sil.bench import solve_ivp_run
     short = dataclasses.replace(paper, scenario=dataclasses.replace(paper.scenario,
                                                                     duration_s=4.0))
-    ours = simulate(short, ControllerKind.NNPD, seed=7).mae_deg()
-    reference = solve_ivp_run(short, ControllerKind.NNPD, seed=7)
+    ours = simulate(short, "nnpd", seed=7).mae_deg()
+    reference = solve_ivp_run(short, "nnpd", seed=7)
     np.testing.assert_allclose(ours, reference, atol=1e-6)
 
 
 def test_bumpless_pid_takes_over_the_last_command(paper, rng):
     """Observed while inactive, then take_over: the first command equals the last applied."""
     from heli_core.design import design
-    from heli_core.simulate import Controller
+    from heli_core.law import Controller, Reference, make_law
     gains = design(paper)
     angles = np.deg2rad([-5.0, 3.0, 10.0])
-    pid = Controller(ControllerKind.PID, gains, 0.01, angles, rng)
+    pid = Controller(make_law("pid", gains, paper.scenario), angles, rng)
     ref_pos, ref_vel, ref_acc = np.deg2rad([0.0, 12.0]), np.deg2rad([1.0, 2.0]), np.zeros(2)
     for k in range(30):  # inactive: only observe
         pid.observe(angles + 1e-3 * k)
     applied = np.array([-1.7, -3.1])
     measured = angles + 0.03
-    pid.take_over(measured, ref_pos, ref_vel, ref_acc, applied)
-    np.testing.assert_allclose(pid.step(measured, ref_pos, ref_vel, ref_acc), applied,
+    ref = Reference(ref_pos, ref_vel, ref_acc)
+    pid.take_over(measured, ref, applied)
+    np.testing.assert_allclose(pid.step(measured, ref, 0.01), applied,
                                atol=1e-9)
-    assert np.all(np.abs(pid.pid_state.integrals_rad_s) <= gains.pid.integrator_limit_rad_s)
+    assert np.all(np.abs(pid.state.integrals_rad_s) <= gains.pid.integrator_limit_rad_s)
 
 
 def test_bumpless_nnpd_continues_the_sum_voltage(paper, rng):
     from heli_core.design import design
-    from heli_core.simulate import Controller
+    from heli_core.law import Controller, Reference, make_law
     gains = design(paper)
     angles = np.deg2rad([-5.0, 0.2, 10.0])  # mild roll: no motor saturates
-    nnpd = Controller(ControllerKind.NNPD, gains, 0.01, angles, rng)
+    nnpd = Controller(make_law("nnpd", gains, paper.scenario), angles, rng)
     ref_pos, ref_vel, ref_acc = np.deg2rad([0.0, 10.2]), np.zeros(2), np.zeros(2)
     for _ in range(30):
         nnpd.observe(angles)
     applied = np.array([-1.7, -2.1])
-    nnpd.take_over(angles, ref_pos, ref_vel, ref_acc, applied)
-    volts = nnpd.step(angles, ref_pos, ref_vel, ref_acc)
+    ref = Reference(ref_pos, ref_vel, ref_acc)
+    nnpd.take_over(angles, ref, applied)
+    volts = nnpd.step(angles, ref, 0.01)
     assert np.all(np.abs(volts) < 5.0)
     assert volts.sum() == pytest.approx(applied.sum(), abs=1e-6)

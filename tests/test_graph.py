@@ -14,7 +14,7 @@ import pytest
 from graph_run import GraphRun, wait_until_answering
 
 from heli_core.scenario import load_scenario
-from heli_core.simulate import ControllerKind, simulate
+from heli_core.simulate import simulate
 from heli_core.stops import Stops
 from heli_sil.analysis import read_trajectory
 from heli_sil.orchestrator import DomainLease
@@ -68,7 +68,7 @@ def test_graph_run_all_nodes_exit_0_and_bag_is_complete(lockstep_nnpd_run):
 def test_lockstep_graph_equals_in_process_run(lockstep_nnpd_run):
     _, bag = lockstep_nnpd_run
     graph = read_trajectory(bag)
-    local = simulate(load_scenario(), ControllerKind.NNPD, seed=11, duration_s=2.0)
+    local = simulate(load_scenario(), "nnpd", seed=11, duration_s=2.0)
     np.testing.assert_allclose(graph.angles_rad, local.angles_rad, rtol=0, atol=1e-12)
     np.testing.assert_allclose(graph.volts, local.volts, rtol=0, atol=1e-9)
 
@@ -103,7 +103,7 @@ def test_two_graphs_side_by_side_without_crosstalk(tmp_path):
         assert proc.returncode == 0, out
         graph = read_trajectory(tmp_path / controller)
         assert len(graph.stamp_ns) == 150  # no foreign states
-        local = simulate(load_scenario(), ControllerKind(controller), seed=seed, duration_s=1.5)
+        local = simulate(load_scenario(), controller, seed=seed, duration_s=1.5)
         np.testing.assert_allclose(graph.angles_rad, local.angles_rad, atol=1e-12, err_msg=out)
 
 
@@ -276,7 +276,7 @@ def test_bad_commands_are_rejected_and_counted_while_the_run_continues(tmp_path)
     assert "'non_finite':" in m.group(1) and "'length':" in m.group(1)
     assert "rejected a command (non_finite)" in out
     assert "1200 commands applied, 0 missing" in out
-    local = simulate(load_scenario(), ControllerKind.PID, duration_s=12.0)
+    local = simulate(load_scenario(), "pid", duration_s=12.0)
     np.testing.assert_allclose(read_trajectory(tmp_path / "bad").angles_rad, local.angles_rad,
                                atol=1e-12)
 
