@@ -136,6 +136,12 @@ class Plant:
         return self.step_index * self.cfg.sample_time_s
 
     @property
+    def on_lower_stop(self) -> bool:
+        """At rest on the table (the lower elevation stop); a batch: every run."""
+        return bool(np.all(self.x[..., 0] == self._stops.lower_rad[0])
+                    and np.all(self.x[..., 3] == 0.0))
+
+    @property
     def angles_rad(self) -> Array:
         """What the encoders measure: q (..., 3)."""
         return np.asarray(self.x[..., :3].copy())

@@ -1,7 +1,7 @@
-"""Entry point of the PID controller node; the wiring is heli_sil.controller_node."""
+"""Entry point of the PID controller node; the wiring is heli_sil.ros.controller_node."""
 
-from heli_sil.controller_node import ControllerNode
-from heli_sil.ros_common import run_node
+from heli_sil.ros.common import run_node
+from heli_sil.ros.controller_node import ControllerNode
 
 
 def main() -> int:

@@ -14,7 +14,7 @@ from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from heli_core.scenario import LoadedScenario
-from heli_sil.graph import (
+from heli_sil.contract.graph import (
     CLOCK,
     NODE_PARAMETERS,
     NODE_READ_ONLY,
@@ -23,7 +23,7 @@ from heli_sil.graph import (
     REFERENCE_JOINTS,
     SampleClock,
 )
-from heli_sil.ros_common import (
+from heli_sil.ros.common import (
     MatchedPublisher,
     declare_min_subscribers,
     graph_qos,
@@ -31,7 +31,7 @@ from heli_sil.ros_common import (
     stamp_ns,
     to_time,
 )
-from heli_sil.ros_params import ScenarioParameters
+from heli_sil.ros.params import ScenarioParameters
 
 
 class ReferenceNode(Node):

@@ -4,13 +4,13 @@ import sys
 
 import pytest
 
-from heli_sil.cli import build_parser, main
+from heli_sil.tools.cli import build_parser, main
 
 MAE_LINE = re.compile(r"^mae_theta_deg=\d+\.\d+ mae_psi_deg=\d+\.\d+$")
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "heli_sil.cli", *args],
+    return subprocess.run([sys.executable, "-m", "heli_sil.tools.cli", *args],
                           capture_output=True, text=True, timeout=120)
 
 

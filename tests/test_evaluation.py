@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from heli_sil.analysis import analyze_bag, read_trajectory
+from heli_sil.evaluation.analysis import analyze_bag, read_trajectory
 
 BIN = Path(sys.executable).parent
 FIXTURES = Path(__file__).resolve().parent / "fixtures" / "rosbag2_reference"  # see its README
@@ -86,8 +86,8 @@ def test_a_truncated_bag_is_analysed_up_to_its_last_complete_record(tmp_path):
     from rclpy.serialization import serialize_message
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-    from heli_sil.bag import BagWriter, qos_profile_dict
-    from heli_sil.ros_common import joint_state, to_time
+    from heli_sil.evaluation.bag import BagWriter, qos_profile_dict
+    from heli_sil.ros.common import joint_state, to_time
     bag = tmp_path / "cut"
     with BagWriter(bag, chunk_size=4096) as w:
         w.add_topic("/joint_states", "sensor_msgs/msg/JointState", [qos_profile_dict()])

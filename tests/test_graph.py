@@ -16,8 +16,8 @@ from graph_run import GraphRun, wait_until_answering
 from heli_core.scenario import load_scenario
 from heli_core.simulate import simulate
 from heli_core.stops import Stops
-from heli_sil.analysis import read_trajectory
-from heli_sil.orchestrator import DomainLease
+from heli_sil.evaluation.analysis import read_trajectory
+from heli_sil.tools.orchestrator import DomainLease
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 BIN = Path(sys.executable).parent
@@ -244,7 +244,7 @@ def test_live_parameter_sets_are_validated_and_the_gain_follows():
 def test_bad_commands_are_rejected_and_counted_while_the_run_continues(tmp_path):
     from sensor_msgs.msg import JointState
 
-    from heli_sil.ros_common import graph_qos
+    from heli_sil.ros.common import graph_qos
     domain = free_domain()
     client = RosClient(domain)
     pub = client.node.create_publisher(JointState, "/voltages", graph_qos())
@@ -298,7 +298,7 @@ def test_a_controller_refuses_a_non_finite_state():
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-    from heli_sil.ros_common import graph_qos, to_time
+    from heli_sil.ros.common import graph_qos, to_time
     domain = free_domain()
     proc = subprocess.Popen([str(BIN / "pid_controller_node"), "--ros-args", "-p",
                              "min_subscribers:=0"], env=node_env(domain),

@@ -5,8 +5,8 @@ from pathlib import Path
 import pytest
 
 from heli_core.scenario import load_scenario
-from heli_sil.cli import main, params_yaml
-from heli_sil.graph import TOPIC_TYPES, parse_command
+from heli_sil.contract.graph import TOPIC_TYPES, parse_command
+from heli_sil.tools.cli import main, params_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -21,8 +21,8 @@ def test_every_topic_starts_with_a_stamp_the_recorder_can_read():
     import numpy as np
     from rclpy.serialization import serialize_message
 
-    from heli_sil.recorder import leading_stamp_ns, message_class
-    from heli_sil.ros_common import joint_state, to_time
+    from heli_sil.ros.common import joint_state, to_time
+    from heli_sil.ros.recorder import leading_stamp_ns, message_class
     stamp = 12 * 10**9 + 345_678_901
     for topic, type_name in TOPIC_TYPES.items():
         cls = message_class(type_name)

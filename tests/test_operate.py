@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from graph_run import GraphRun, wait_until_answering
 
-from heli_sil.orchestrator import DomainLease
+from heli_sil.tools.orchestrator import DomainLease
 
 BIN = Path(sys.executable).parent
 
@@ -162,7 +162,7 @@ def test_an_external_controller_runs_in_place_of_ours(tmp_path):
     assert "[heli-sil] external_controller: exit 0" in res.stdout
     assert "300 commands applied, 0 missing" in res.stdout
     assert re.search(r"mae_theta_deg=\S+ mae_psi_deg=\S+$", res.stdout.strip())
-    from heli_sil.analysis import read_trajectory
+    from heli_sil.evaluation.analysis import read_trajectory
     traj = read_trajectory(bag)
     assert len(traj.stamp_ns) == 300
     expected = 2.35 - 8.0 * traj.angles_rad[:, 0]
@@ -199,13 +199,17 @@ def test_diagnostics_are_published_and_printed_live(live_graph):
 def test_a_scheduled_swap_in_lockstep_is_bumpless_and_recorded(tmp_path):
     import numpy as np
 
-    from heli_sil.analysis import analyze_bag, read_trajectory
+    from heli_sil.evaluation.analysis import analyze_bag, read_trajectory
     bag = tmp_path / "swap"
     res = subprocess.run([str(BIN / "heli-sil"), "run", "--controller", "pid", "--swap-at", "3",
                           "--swap-to", "nnpd", "--duration", "6", "--bag", str(bag)],
                          capture_output=True, text=True, timeout=180)
     assert res.returncode == 0, res.stdout + res.stderr
-    assert "swapped pid_controller -> nnpd_controller at t = 3.00 s" in res.stdout
+    # each controller switches itself at the sample boundary; the plant knows nothing of it
+    assert "[pid_controller] " in res.stdout and re.search(
+        r"\[pid_controller\].*scheduled swap: deactivated at t = 3\.00 s", res.stdout)
+    assert re.search(r"\[nnpd_controller\].*scheduled swap: activated at t = 3\.00 s",
+                     res.stdout)
     done = [ln for ln in res.stdout.splitlines() if "done:" in ln]
     assert done and "600 commands applied, 0 missing" in done[0], res.stdout
     for name in ("pid_controller", "nnpd_controller"):
@@ -227,7 +231,7 @@ def test_a_swap_through_the_lifecycle_services_on_a_running_graph(tmp_path):
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState
 
-    from heli_sil.analysis import read_trajectory
+    from heli_sil.evaluation.analysis import read_trajectory
     lease = DomainLease()
     domain = lease.domain_id
     lease.release()
@@ -401,8 +405,8 @@ def test_two_separate_lifecycle_commands_land_the_body_and_the_next_controller_l
 
     from heli_core.scenario import load_scenario
     from heli_core.stops import Stops
-    from heli_sil.analysis import read_trajectory
-    from heli_sil.ros_common import graph_qos
+    from heli_sil.evaluation.analysis import read_trajectory
+    from heli_sil.ros.common import graph_qos
     lease = DomainLease()
     domain = lease.domain_id
     lease.release()

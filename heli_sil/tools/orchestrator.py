@@ -27,7 +27,21 @@ import yaml
 
 from heli_core.config import flatten
 from heli_core.scenario import LoadedScenario
-from heli_sil.graph import RESTING_MARK
+from heli_sil.contract.graph import (
+    CLOCK,
+    CONTROLLERS,
+    FOXGLOVE,
+    JOINT_STATES,
+    NN_VOLTAGES,
+    PLANT,
+    RECORDER,
+    REFERENCE,
+    REFERENCE_NODE,
+    RESTING_MARK,
+    VOLTAGES,
+    GraphSpec,
+    external_controller_decl,
+)
 
 DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "heli-sil-domains"
 DOMAIN_RANGE = range(1, 101)
@@ -210,61 +224,31 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
     bindir = Path(sys.executable).parent
     with tempfile.TemporaryDirectory(prefix="heli-sil-") as tmp:
         params = Path(tmp) / "params.yaml"
-        topics = ["/clock", "/joint_states", "/reference", "/voltages", "/diagnostics"]
-        if "nnpd" in (req.controller, req.swap_to):
-            topics.append("/nnpd/nn_voltages")
+        spec = graph_spec(req)
         # One file for all nodes; each declares what it uses (undeclared values are ignored).
         values: dict[str, object] = {
             "scenario_file": str(req.scenario_file), "seed": req.seed, "mode": req.mode,
-            "bag_dir": str(req.bag_dir), "topics": topics, "run_info": req.run_info}
+            "bag_dir": str(req.bag_dir), "topics": spec.published(), "run_info": req.run_info}
         if req.duration_s is not None:
             values["duration_s"] = req.duration_s
         values.update(req.overrides)
-        controller_name = f"{req.controller}_controller"
-        # Each publisher holds its first messages until all its readers are matched: the
-        # plant's /joint_states (the controllers, recorder) and /clock (reference, recorder),
-        # a controller's /voltages (plant, recorder, the other controller's watch), the
-        # reference's /reference (the controllers and the recorder; an external controller
-        # may not listen to it). The Foxglove bridge listens to every topic. A count short of
-        # all readers would let a first message miss one (a controller without state 0 or
-        # reference 0 leaves the plant waiting). An activated controller waits for its
-        # matches before the activation completes.
-        swapping = 1 if req.swap_to is not None else 0
-        extra = 1 if req.foxglove_port is not None else 0
-        per_node: dict[str, dict[str, object]] = {
-            "heli_plant": {"min_subscribers": 2 + swapping + extra,
-                           "min_clock_subscribers": 2 + extra},
-            controller_name: {"min_subscribers": 2 + swapping + extra},
-            "reference": {"min_subscribers": (1 if req.controller_cmd is not None else 2)
-                          + swapping + extra},
-        }
+        per_node = reader_counts(spec)
         if req.foxglove_port is not None:
-            per_node["foxglove_bridge"] = {"port": req.foxglove_port}
-        incoming = f"{req.swap_to}_controller" if req.swap_to is not None else None
+            per_node[FOXGLOVE.name]["port"] = req.foxglove_port
+        controller_name = spec.controllers()[0].name
+        incoming = spec.controllers()[1].name if req.swap_to is not None else None
         if incoming is not None:
-            per_node[incoming] = {"min_subscribers": 2 + swapping + extra,
-                                  "autostart": "inactive"}
-            per_node["heli_plant"].update(swap_at_s=req.swap_at_s, swap_to=incoming,
-                                          swap_from=controller_name,
-                                          min_command_publishers=2)
+            # the scheduled swap, done by the controllers themselves at the sample boundary
+            per_node[incoming].update({"autostart": "inactive",
+                                       "swap.activate_at_s": req.swap_at_s})
+            per_node[controller_name]["swap.deactivate_at_s"] = req.swap_at_s
         write_params_file(params, values, per_node)
         ros_args = ["--ros-args", "--params-file", str(params)]
-        controller_argv = (req.controller_cmd if req.controller_cmd is not None
-                           else [str(bindir / f"{req.controller}_controller_node"), *ros_args])
         # an external controller finds the run's parameters here (docs/controller_contract.md)
         env["HELI_SIL_PARAMS_FILE"] = str(params)
-        nodes = [
-            NodeProcess("recorder", [str(bindir / "heli_recorder"), *ros_args]),
-            NodeProcess("reference", [str(bindir / "reference_node"), *ros_args]),
-            NodeProcess(controller_name, controller_argv),
-            NodeProcess("heli_plant", [str(bindir / "heli_plant_node"), *ros_args]),
-        ]
-        if incoming is not None:
-            nodes.insert(3, NodeProcess(incoming, [str(bindir / f"{req.swap_to}_controller_node"),
-                                                   *ros_args]))
-        if req.foxglove_port is not None:
-            nodes.insert(1, NodeProcess("foxglove_bridge", [str(bindir / "heli_foxglove_bridge"),
-                                                            *ros_args]))
+        nodes = [NodeProcess(d.name, req.controller_cmd if d.executable is None
+                             else [str(bindir / d.executable), *ros_args])
+                 for d in spec.start_order()]
         graph = Graph(nodes, env, out)
         graph.say(f"domain {lease.domain_id}; bag {req.bag_dir}; controller {req.controller}; "
                   f"mode {req.mode}; seed {req.seed}")
@@ -275,7 +259,7 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
         failed: NodeProcess | None = None
         try:
             graph.start()
-            plant = graph.find("heli_plant")
+            plant = graph.find(PLANT.name)
             assert plant.process is not None
             resting = plant.watch(RESTING_MARK)
             while not interrupted["flag"]:
@@ -294,13 +278,11 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                 graph.say(f"{failed.name} died ({failed.describe_exit()}); last output:")
                 for line in list(failed.tail)[-5:]:
                     graph.say(f"  {line}")
-                if failed.name != "recorder":
+                if failed.name != RECORDER.name:
                     _settle(graph, plant, resting, req.failure_settle_timeout_s)
             elif interrupted["flag"]:
                 graph.say("interrupted: stopping the graph")
-            graph.stop_all(["heli_plant", controller_name, *([incoming] if incoming else []),
-                            "reference", *(["foxglove_bridge"] if req.foxglove_port else []),
-                            "recorder"])
+            graph.stop_all([d.name for d in spec.stop_order()])
         finally:
             if in_main:
                 signal.signal(signal.SIGINT, previous)
@@ -314,6 +296,36 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
         if failed is not None or not ok:
             return 1
         return 0
+
+
+def graph_spec(req: RunRequest) -> GraphSpec:
+    """The nodes a run starts (heli_sil.contract.graph): the active controller first."""
+    active = (external_controller_decl() if req.controller_cmd is not None
+              else CONTROLLERS[req.controller])
+    nodes = [RECORDER, REFERENCE_NODE, active, PLANT]
+    if req.swap_to is not None:
+        nodes.insert(3, CONTROLLERS[req.swap_to])
+    if req.foxglove_port is not None:
+        nodes.append(FOXGLOVE)
+    return GraphSpec(tuple(nodes))
+
+
+def reader_counts(spec: GraphSpec) -> dict[str, dict[str, object]]:
+    """Each node's match counts, from who reads what (no first message may miss a reader).
+
+    A publisher holds its first messages until all its readers are matched: a count short
+    of them would let state 0 or reference 0 miss a controller, and the plant would wait.
+    """
+    counts: dict[str, dict[str, object]] = {d.name: {} for d in spec.nodes}
+    counts[PLANT.name] = {"min_subscribers": spec.readers(JOINT_STATES, PLANT),
+                          "min_clock_subscribers": spec.readers(CLOCK, PLANT),
+                          "min_command_publishers": spec.writers(VOLTAGES)}
+    counts[REFERENCE_NODE.name] = {"min_subscribers": spec.readers(REFERENCE, REFERENCE_NODE)}
+    for d in spec.controllers():
+        if d.holds_first_messages:  # ours; a user's controller has its own rule
+            counts[d.name] = {"min_subscribers": spec.readers(VOLTAGES, d),
+                              "min_nn_subscribers": spec.readers(NN_VOLTAGES, d)}
+    return counts
 
 
 def _settle(graph: Graph, plant: NodeProcess, resting: threading.Event,

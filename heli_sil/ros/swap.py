@@ -4,7 +4,7 @@ The active controller is deactivated, then the target activated (ros2_control's 
 controller claims the command interface at a time); if the target refuses, the controller
 that was stopped is activated again. In lockstep no sample goes without a
 command: the plant waits, and the incoming controller answers the pending state on
-activation (heli_sil.controller_node).
+activation (heli_sil.ros.controller_node).
 """
 
 from __future__ import annotations
@@ -15,7 +15,12 @@ from typing import Any
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 
-CONTROLLERS = ("pid_controller", "nnpd_controller")
+from heli_sil.contract.graph import CONTROLLERS
+
+
+def controller_nodes() -> list[str]:
+    """The controller nodes the graph contract declares."""
+    return [d.name for d in CONTROLLERS.values()]
 SERVICE_TIMEOUT_S = 10.0
 PRESENCE_TIMEOUT_S = 5.0  # how long a controller's get_state may take to appear
 
@@ -77,10 +82,11 @@ def change_state(session: Any, node: str, transition_id: int, client: Any = None
 
 def swap(session: Any, to: str, current: str | None = None) -> str:
     """Deactivate the active controller and activate ``to``; returns what was done."""
-    if to not in CONTROLLERS:
-        raise SwapError(f"unknown controller {to!r}; choose from {', '.join(CONTROLLERS)}")
+    if to not in controller_nodes():
+        raise SwapError(f"unknown controller {to!r}; choose from {', '.join(controller_nodes())}")
     if current is None:
-        active = [c for c in CONTROLLERS if c != to and _state_or_none(session, c) == "active"]
+        active = [c for c in controller_nodes()
+                  if c != to and _state_or_none(session, c) == "active"]
         current = active[0] if active else None
     target_state = lifecycle_state(session, to)
     if target_state == "active":

@@ -18,7 +18,8 @@ from typing import Any
 
 import yaml
 
-from heli_sil.recorder import message_class
+from heli_sil.contract.graph import CONTROLLERS
+from heli_sil.ros.recorder import message_class
 
 PARAMETER_SERVICE_TIMEOUT_S = 10.0  # a node's parameter services must answer within this
 
@@ -134,7 +135,7 @@ def _subscribe(s: Session, topic: str, callback: Any, wait_s: float | None) -> b
     Like ros2 topic echo, wait for one to appear (``wait_s`` at most, or for ever), saying
     so once.
     """
-    from heli_sil.ros_common import graph_qos
+    from heli_sil.ros.common import graph_qos
     end = None if wait_s is None else time.monotonic() + wait_s
     types = _types(s).get(topic)
     if not types:
@@ -232,10 +233,10 @@ def cmd_diagnostics(s: Session, args: argparse.Namespace) -> int:
 
 def cmd_swap(s: Session, args: argparse.Namespace) -> int:
     """Deactivate the active controller, activate --to."""
-    from heli_sil.swap import SwapError, swap
+    from heli_sil.ros.swap import SwapError, swap
     s.stable(s.node.get_node_names_and_namespaces)
     try:
-        print(swap(s, f"{args.to}_controller"))
+        print(swap(s, CONTROLLERS[args.to].name))
     except SwapError as err:
         print(f"swap failed: {err}", file=sys.stderr)
         return 1
@@ -363,7 +364,7 @@ def add_parsers(sub: Any, domain_arg: Any) -> None:
     p.set_defaults(func=run_inspect, inspect=cmd_diagnostics)
 
     p = sub.add_parser("swap", help="swap the active controller (lifecycle services)")
-    p.add_argument("--to", required=True, choices=["pid", "nnpd"])
+    p.add_argument("--to", required=True, choices=list(CONTROLLERS))
     common(p)
     p.set_defaults(func=run_inspect, inspect=cmd_swap)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -19,13 +20,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 
 from heli_core.config import ConfigError
-from heli_sil.graph import QOS_DEPTH, split_ns
+from heli_sil.contract.graph import QOS_DEPTH, split_ns
 
 Array = NDArray[np.float64]
 
 
 def graph_qos(depth: int = QOS_DEPTH) -> QoSProfile:
-    """Reliable, volatile, keep-last: the QoS of every topic of the graph (heli_sil.graph)."""
+    """Reliable, volatile, keep-last: the QoS of every topic (heli_sil.contract.graph)."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
@@ -110,11 +111,42 @@ def diagnostic_array(stamp: int, name: str, warn: bool, message: str,
     """One DiagnosticStatus (OK, WARN or ERROR) with key/value pairs, in a stamped array."""
     level = (DiagnosticStatus.ERROR if error else DiagnosticStatus.WARN if warn
              else DiagnosticStatus.OK)
+    return _array(stamp, name, level, message, values)
+
+
+def diagnostic_status(stamp: int, name: str, level: int, message: str,
+                      values: dict[str, object]) -> DiagnosticArray:
+    """One DiagnosticStatus of ``level`` (0 OK, 1 WARN, 2 ERROR), in a stamped array."""
+    return _array(stamp, name, bytes([level]), message, values)
+
+
+def _array(stamp: int, name: str, level: bytes, message: str, values: dict[str, object]
+           ) -> DiagnosticArray:
     status = DiagnosticStatus(level=level, name=name, message=message, hardware_id="heli-sil")
     status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
     array = DiagnosticArray(status=[status])
     array.header.stamp = to_time(stamp)
     return array
+
+
+def wait_for_matches(node: Node, executor: Executor, wanted: dict[str, tuple[Any, int]],
+                     timeout_s: float) -> None:
+    """Spin until each endpoint of ``wanted`` ({label: (endpoint, count)}) is matched.
+
+    A publisher counts its subscriptions, a subscription its publishers.
+    """
+    deadline = time.monotonic() + timeout_s
+    while True:
+        have = {label: (ep.get_subscription_count() if hasattr(ep, "get_subscription_count")
+                        else ep.get_publisher_count(), want)
+                for label, (ep, want) in wanted.items()}
+        missing = {label: hw for label, hw in have.items() if hw[0] < hw[1]}
+        if not missing:
+            return
+        if time.monotonic() > deadline:
+            raise ConfigError(f"graph not ready after {timeout_s} s; matched (have, want): "
+                              f"{missing}")
+        executor.spin_once(timeout_sec=0.02)
 
 
 def make_executor() -> Executor:

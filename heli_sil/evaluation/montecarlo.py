@@ -116,8 +116,8 @@ def _graph_worker(loaded: LoadedScenario, settings: MonteCarloSettings, controll
                   run: int, seed: int, out_dir: Path, stop: threading.Event
                   ) -> dict[str, Any] | None:
     """In a thread: one run through the lockstep graph, MAE from its bag by the analyzer."""
-    from heli_sil.analysis import read_trajectory
-    from heli_sil.orchestrator import RunRequest, run_graph, run_info
+    from heli_sil.evaluation.analysis import read_trajectory
+    from heli_sil.tools.orchestrator import RunRequest, run_graph, run_info
     bag = out_dir / "bags" / f"{controller}_{run:04d}"
     if bag.exists():
         shutil.rmtree(bag)  # an unfinished bag from an interrupted run: redo it

@@ -30,7 +30,8 @@ from heli_core.design import Design, design
 from heli_core.law import Controller, Reference, make_law
 from heli_core.scenario import LoadedScenario
 from heli_core.seeding import rng_streams
-from heli_sil.graph import (
+from heli_sil.contract.graph import (
+    CONTROLLERS,
     DIAGNOSTICS,
     JOINT_STATES,
     MOTOR_NAMES,
@@ -44,7 +45,7 @@ from heli_sil.graph import (
     parse_command,
     parse_state,
 )
-from heli_sil.ros_common import (
+from heli_sil.ros.common import (
     DIAGNOSTICS_PERIOD_S,
     MatchedPublisher,
     declare_min_subscribers,
@@ -54,7 +55,7 @@ from heli_sil.ros_common import (
     publish_unless_shut_down,
     stamp_ns,
 )
-from heli_sil.ros_params import ScenarioParameters
+from heli_sil.ros.params import ScenarioParameters
 
 GAIN_PARAMETER = "lqr.gain"
 
@@ -107,6 +108,19 @@ class ControllerNode(LifecycleNode):
         if not np.isfinite(self.activation_timeout_s) or self.activation_timeout_s <= 0:
             raise ConfigError(f"activation_timeout_s must be a finite number > 0, "
                               f"got {self.activation_timeout_s}")
+        self._min_nn_subscribers = int(self.declare_parameter(
+            "min_nn_subscribers", 0, ParameterDescriptor(
+                description="hold /nnpd/nn_voltages until this many subscriptions are "
+                            "matched (the orchestrator sets its readers: the recorder)",
+                read_only=True)).value)
+        # the scheduled swap: each controller changes its own state at the sample boundary,
+        # so it is deterministic in lockstep and the plant knows nothing of controllers
+        self._swap_at = {what: float(self.declare_parameter(
+            f"swap.{what}_at_s", -1.0, ParameterDescriptor(
+                description=f"{what} this controller at the first state at or after this "
+                            "simulated time (negative: never) [unit: s]",
+                read_only=True)).value) for what in ("activate", "deactivate")}
+        self._activation_wait_since: float | None = None
         self._starting = True  # autostart: the MatchedPublisher holds, nothing waits
         self._active = False
         self._taking_over = False  # the first answer after activation starts bumplessly
@@ -127,10 +141,10 @@ class ControllerNode(LifecycleNode):
         self._pub = MatchedPublisher(
             self, self.create_lifecycle_publisher(JointState, VOLTAGES, graph_qos()),
             self._min_subscribers + 1)
-        # only the recorder listens to the NN's part
         self._nn_pub = (MatchedPublisher(
             self, self.create_lifecycle_publisher(JointState, NN_VOLTAGES, graph_qos()),
-            min(self._min_subscribers - 1, 1)) if self.kind == "nnpd" else None)
+            self._min_nn_subscribers) if NN_VOLTAGES in CONTROLLERS[self.kind].publishes
+            else None)
         self.create_subscription(JointState, JOINT_STATES, self._on_state, graph_qos())
         self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, graph_qos())
         self.create_subscription(JointState, VOLTAGES, self._on_command_seen, graph_qos(100))
@@ -185,6 +199,8 @@ class ControllerNode(LifecycleNode):
         if volts is not None and stamp > self._last_answered:
             self._last_answered = stamp
             self._last_command = np.array(volts)
+            if self._activation_wait_since is not None:
+                self._scheduled_swap(self._last_stamp)  # the answer it waited for came
 
     def _gain_list(self) -> list[float]:
         return [float(v) for v in self._design.lqr.k.reshape(-1)]
@@ -273,7 +289,33 @@ class ControllerNode(LifecycleNode):
         self._pending = (stamp_ns(msg.header.stamp), angles)
         self._state_arrival = (self._pending[0], now)
         self._last_stamp = self._pending[0]  # diagnostics carry the newest state's time
+        self._scheduled_swap(self._pending[0])
         self._try_answer()
+
+    def _scheduled_swap(self, stamp: int) -> None:
+        """Deactivate (or activate) at the first state at or after ``swap.*_at_s``.
+
+        The outgoing controller stops before answering that state; the incoming one takes
+        over from the command that answered the state before it, so it waits for that
+        command to arrive on /voltages (bounded by activation_timeout_s of wall time).
+        """
+        t_s = stamp * 1e-9
+        if self._active and 0.0 <= self._swap_at["deactivate"] <= t_s + 1e-9:
+            self._swap_at["deactivate"] = -1.0
+            self.trigger_deactivate()
+            self.get_logger().info(f"scheduled swap: deactivated at t = {t_s:.2f} s")
+        if self._active or not 0.0 <= self._swap_at["activate"] <= t_s + 1e-9:
+            return
+        period_ns = int(round(self.loaded.scenario.sample_time_s * 1e9))
+        if self._activation_wait_since is None:
+            self._activation_wait_since = time.monotonic()
+        waited = time.monotonic() - self._activation_wait_since
+        if self._last_answered < stamp - period_ns and waited < self.activation_timeout_s:
+            return  # the outgoing controller's last command is still on its way
+        self._swap_at["activate"] = -1.0
+        self._activation_wait_since = None
+        self.trigger_activate()
+        self.get_logger().info(f"scheduled swap: activated at t = {t_s:.2f} s")
 
     def _on_reference(self, msg: JointTrajectory) -> None:
         if not msg.points:

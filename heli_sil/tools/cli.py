@@ -25,6 +25,7 @@ from heli_core.law import law_names
 from heli_core.lqr import STATE_NAMES
 from heli_core.scenario import LoadedScenario, load_scenario, with_overrides
 from heli_core.simulate import simulate
+from heli_sil.contract.graph import CONTROLLERS
 
 
 def mae_line(theta_deg: float, psi_deg: float) -> str:
@@ -148,8 +149,8 @@ def _report(loaded: LoadedScenario, out: Path, runs: int, seed: int, jobs: int,
     and both are set beside the paper's means (``table1_vs_paper.md``).
     """
     from heli_core.scenario import builtin_scenarios
-    from heli_sil.montecarlo import format_table, run_montecarlo, settings_for
-    from heli_sil.report import sensitivity, write_report
+    from heli_sil.evaluation.montecarlo import format_table, run_montecarlo, settings_for
+    from heli_sil.evaluation.report import sensitivity, write_report
     settings = settings_for(loaded.path, runs, ("pid", "nnpd"), seed, False, duration_s)
     table, _ = run_montecarlo(settings, out / "montecarlo", jobs=jobs, progress=progress)
     print(format_table(table))
@@ -169,7 +170,7 @@ def _report(loaded: LoadedScenario, out: Path, runs: int, seed: int, jobs: int,
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Table 1 from an in-process Monte Carlo, figures of one run per controller, assumptions."""
-    from heli_sil.analysis import read_trajectory
+    from heli_sil.evaluation.analysis import read_trajectory
     loaded = _load(args)
     out = args.out or Path("results") / f"report_n{args.runs}_seed{args.seed}"
     series: dict[str, Any] = {}
@@ -201,8 +202,8 @@ def cmd_paper(args: argparse.Namespace) -> int:
             print(f"{kind:<5} (in-process, {wall:.1f} s wall) {mae_line(*traj.mae_deg())}")
         print(mae_line(*traj.mae_deg()))  # the runners' last line: the paper's NNPD
         return 0
-    from heli_sil.analysis import read_trajectory
-    from heli_sil.orchestrator import RunRequest, run_graph, run_info
+    from heli_sil.evaluation.analysis import read_trajectory
+    from heli_sil.tools.orchestrator import RunRequest, run_graph, run_info
 
     name = f"{time.strftime('%Y%m%d-%H%M%S')}_paper_seed{seed}"
     out_dir = args.out or Path("results") / name
@@ -253,9 +254,9 @@ def default_bag_dir(controller: str, seed: int) -> Path:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Run the scenario through the ROS 2 graph and print the MAE computed from the bag."""
-    from heli_sil.analysis import read_trajectory
-    from heli_sil.bag import BagError
-    from heli_sil.orchestrator import RunRequest, run_graph, run_info
+    from heli_sil.evaluation.analysis import read_trajectory
+    from heli_sil.evaluation.bag import BagError
+    from heli_sil.tools.orchestrator import RunRequest, run_graph, run_info
 
     loaded = _load(args)  # reject a bad scenario before starting any process
     seed = loaded.scenario.seed if args.seed is None else args.seed
@@ -301,7 +302,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_bench_lockstep(args: argparse.Namespace) -> int:
     """Lockstep graph speed against the plain ping-pong rate."""
-    from heli_sil.bench import bench_lockstep
+    from heli_sil.tools.bench import bench_lockstep
     print(bench_lockstep(args.duration, args.round_trips))
     return 0
 
@@ -309,7 +310,7 @@ def cmd_bench_lockstep(args: argparse.Namespace) -> int:
 def params_yaml(loaded: LoadedScenario) -> str:
     """A --params-file with every node's scenario parameters (nested, as ROS 2 writes them)."""
     from heli_core.config import unflatten
-    from heli_sil.graph import node_parameter_values
+    from heli_sil.contract.graph import node_parameter_values
     per_node = node_parameter_values(flatten(loaded.scenario))
     body = {node: {"ros__parameters": unflatten(values)} for node, values in per_node.items()}
     header = (f"# ROS 2 parameters of every node for scenario '{loaded.scenario.name}'.\n"
@@ -342,7 +343,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     """
     import json
 
-    from heli_sil.analysis import analyze_bag, format_table
+    from heli_sil.evaluation.analysis import analyze_bag, format_table
     reports = [analyze_bag(b) for b in args.bags]
     if args.json:
         print(json.dumps([r.as_dict() for r in reports], indent=2))
@@ -354,7 +355,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
     """N runs per controller; the table of mean +- std MAE, per-run results with seeds."""
-    from heli_sil.montecarlo import format_table, run_montecarlo, settings_for
+    from heli_sil.evaluation.montecarlo import format_table, run_montecarlo, settings_for
     controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
     settings = settings_for(args.scenario, args.runs, controllers, args.seed, args.through_graph,
                             args.duration)
@@ -371,8 +372,12 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    """The calibration study against the paper's Table 1 means (heli_sil.calibrate)."""
-    from heli_sil.calibrate import CalibrationSettings, run_calibration, write_calibration
+    """The calibration study against the paper's Table 1 means (heli_sil.evaluation.calibrate)."""
+    from heli_sil.evaluation.calibrate import (
+        CalibrationSettings,
+        run_calibration,
+        write_calibration,
+    )
     loaded = _load(args)
     for name in ("shapes", "screen_runs", "confirm_runs", "refine_best", "confirm_best"):
         if getattr(args, name) < 1:
@@ -399,7 +404,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 def cmd_bench_montecarlo(args: argparse.Namespace) -> int:
     """Monte Carlo speed against the plain solve_ivp way, and through-graph throughput."""
-    from heli_sil.bench import bench_montecarlo
+    from heli_sil.tools.bench import bench_montecarlo
     print(bench_montecarlo(args.runs, args.baseline_runs, args.graph_runs,
                            args.jobs or (os.cpu_count() or 1)))
     return 0
@@ -428,13 +433,13 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(func=cmd_simulate)
 
     run = sub.add_parser("run", help="run the scenario through the ROS 2 graph, record a bag")
-    run.add_argument("--controller", choices=law_names(), default=None)
+    run.add_argument("--controller", choices=list(CONTROLLERS), default=None)
     run.add_argument("--controller-cmd", default=None, metavar="COMMAND",
                      help="run this command as the controller instead of ours (any language; "
                           "contract: docs/controller_contract.md)")
     run.add_argument("--swap-at", type=_positive_float, default=None, metavar="S",
                      help="swap to --swap-to at this simulated time (lifecycle services)")
-    run.add_argument("--swap-to", choices=law_names(), default=None)
+    run.add_argument("--swap-to", choices=list(CONTROLLERS), default=None)
     run.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None,
                      metavar="PORT", help="stream the topics live to Foxglove "
                      "(ws://127.0.0.1:PORT, default 8765)")
@@ -499,7 +504,7 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--no-progress", action="store_true")
     cal.set_defaults(func=cmd_calibrate)
 
-    from heli_sil.ros_inspect import add_parsers
+    from heli_sil.ros.introspect import add_parsers
     add_parsers(sub, _domain_id)
 
     par = sub.add_parser("params", help="the nodes' --params-file for a scenario")

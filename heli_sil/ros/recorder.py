@@ -1,4 +1,4 @@
-"""The recorder node: the graph's topics into a rosbag2-layout MCAP bag (heli_sil.bag).
+"""The recorder node: the graph's topics into a rosbag2-layout MCAP bag (heli_sil.evaluation.bag).
 
 Raw subscriptions hand over the exact CDR bytes, which are written unchanged. ``log_time`` is
 the message's own stamp (header stamp, or the clock value on /clock): simulated time, and the
@@ -27,9 +27,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from heli_sil.bag import BagWriter, qos_profile_dict
-from heli_sil.graph import RECORDER_QOS_DEPTH, TOPIC_TYPES
-from heli_sil.ros_common import graph_qos, make_executor
+from heli_sil.contract.graph import RECORDER_QOS_DEPTH, TOPIC_TYPES
+from heli_sil.evaluation.bag import BagWriter, qos_profile_dict
+from heli_sil.ros.common import graph_qos, make_executor
 
 
 def leading_stamp_ns(cdr: bytes) -> int:

@@ -315,18 +315,27 @@ def run_calibration(settings: CalibrationSettings, jobs: int, progress: bool = T
 
 
 def blockers(readings: list[Reading], tolerance: float) -> dict[str, Any]:
-    """For each mean: its best residual among readings whose other three means fit."""
+    """What keeps each mean from the paper's.
+
+    Its range over every evaluated reading, and its best residual among the readings whose
+    other three means lie within k x ``tolerance``, for the smallest k in (1, 2, 3, 5) at which
+    there are such readings.
+    """
     out: dict[str, Any] = {}
+    fitted = [r for r in readings if len(r.means) == 2]
     for k, (c, i) in enumerate(MEANS_ORDER):
-        others = [r for r in readings
-                  if all(abs(x) <= tolerance for j, x in enumerate(r.residuals) if j != k)]
         name = f"{c}_{'theta' if i == 0 else 'psi'}"
-        if not others:
-            out[name] = {"readings_with_the_others_fitting": 0}
-            continue
-        closest = min(others, key=lambda r: abs(r.residuals[k]))
-        out[name] = {"readings_with_the_others_fitting": len(others),
-                     "best_residual": closest.residuals[k], "reading": closest.label()}
+        values = [r.residuals[k] for r in fitted]
+        entry: dict[str, Any] = {"range": [min(values), max(values)] if values else []}
+        for factor in (1, 2, 3, 5):
+            others = [r for r in fitted if all(abs(x) <= factor * tolerance
+                                               for j, x in enumerate(r.residuals) if j != k)]
+            if others:
+                closest = min(others, key=lambda r: abs(r.residuals[k]))
+                entry.update(others_within=factor * tolerance, readings=len(others),
+                             best_residual=closest.residuals[k], reading=closest.label())
+                break
+        out[name] = entry
     return out
 
 
@@ -418,14 +427,14 @@ def calibration_markdown(result: dict[str, Any]) -> str:
         lines.append("Ranges among them: " + "; ".join(
             f"{k.split('.')[-1]} {lo:.1f}..{hi:.1f}"
             for k, (lo, hi) in u["ranges_within_tolerance"].items()) + ".")
-    lines += ["", "What stands in the way, mean by mean (its best residual among the readings "
-              "whose other three means fit):"]
+    lines += ["", "What stands in the way, mean by mean (relative to the paper's):"]
     for name, b in result["blockers"].items():
-        if b["readings_with_the_others_fitting"] == 0:
-            lines.append(f"- {name}: no reading fits the other three")
-        else:
-            lines.append(f"- {name}: {b['best_residual']:+.0%} "
-                         f"({b['readings_with_the_others_fitting']} readings fit the others)")
+        text = (f"- {name}: {b['range'][0]:+.0%} to {b['range'][1]:+.0%} over every reading"
+                if b["range"] else f"- {name}: no reading evaluated")
+        if "best_residual" in b:
+            text += (f"; {b['best_residual']:+.0%} at best while the other three lie within "
+                     f"{b['others_within']:.0%} ({b['readings']} readings)")
+        lines.append(text)
     r = result["theta_ratio"]
     if "median" in r:
         lines.append(f"- θ ratio PID/NNPD: the paper's {r['paper']:.2f}; ours "

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from heli_sil.orchestrator import DomainLease, RunRequest, run_graph, run_info
+from heli_sil.tools.orchestrator import DomainLease, RunRequest, run_graph, run_info
 
 PING, PONG = "/bench/ping", "/bench/pong"
 Array = NDArray[np.float64]
@@ -33,7 +33,7 @@ def echo_main() -> int:
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    from heli_sil.ros_common import graph_qos, run_node
+    from heli_sil.ros.common import graph_qos, run_node
 
     def factory() -> Node:
         node = rclpy.create_node("bench_echo")
@@ -50,11 +50,11 @@ def pingpong_rate(round_trips: int, domain_id: int) -> tuple[float, float]:
     from rclpy.experimental import EventsExecutor
     from sensor_msgs.msg import JointState
 
-    from heli_sil.graph import MOTOR_NAMES
-    from heli_sil.ros_common import graph_qos, joint_state
+    from heli_sil.contract.graph import MOTOR_NAMES
+    from heli_sil.ros.common import graph_qos, joint_state
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    echo = subprocess.Popen([sys.executable, "-m", "heli_sil.bench", "echo"], env=env)
+    echo = subprocess.Popen([sys.executable, "-m", "heli_sil.tools.bench", "echo"], env=env)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id)
     try:
@@ -180,7 +180,7 @@ def bench_montecarlo(runs: int, baseline_runs: int, graph_runs: int, jobs: int) 
     from heli_core.law import law_names
     from heli_core.scenario import load_scenario
     from heli_core.seeding import run_seeds
-    from heli_sil.montecarlo import run_montecarlo, settings_for
+    from heli_sil.evaluation.montecarlo import run_montecarlo, settings_for
 
     loaded = load_scenario()
     with tempfile.TemporaryDirectory(prefix="heli-sil-bench-") as tmp:

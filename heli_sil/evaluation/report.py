@@ -1,7 +1,7 @@
 """The report: Table 1, figures 4-7 of one run per controller, assumptions, sensitivity.
 
 Figures are drawn with matplotlib (Agg) from a run's series, whether it came from a bag
-(heli_sil.analysis.BagTrajectory) or from the in-process runner (heli_core.simulate).
+(heli_sil.evaluation.analysis.BagTrajectory) or from the in-process runner (heli_core.simulate).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from numpy.typing import NDArray  # noqa: E402
 
 from heli_core.config import ConfigError  # noqa: E402
 from heli_core.scenario import LoadedScenario, with_overrides  # noqa: E402
-from heli_sil.montecarlo import Stat, run_montecarlo, settings_for  # noqa: E402
+from heli_sil.evaluation.montecarlo import Stat, run_montecarlo, settings_for  # noqa: E402
 
 Array = NDArray[np.float64]
 COLORS = {"pid": "tab:blue", "nnpd": "tab:red"}
@@ -142,7 +142,7 @@ def table1_markdown(t: dict[str, dict[str, Stat]], mode: str, seed: int) -> str:
 def table1_vs_paper_markdown(tables: dict[str, dict[str, dict[str, Stat]]], mode: str,
                              seed: int) -> str:
     """Table 1 of each scenario beside the paper's means (issue 9 gives means only)."""
-    from heli_sil.calibrate import PAPER_TABLE1_MEANS
+    from heli_sil.evaluation.calibrate import PAPER_TABLE1_MEANS
     names = list(tables)
     head = "| controller | paper θ | paper ψ | " + " | ".join(
         f"`{n}` θ | `{n}` ψ" for n in names) + " |"

@@ -24,8 +24,7 @@ from mcap_ros2.decoder import DecoderFactory
 from numpy.typing import NDArray
 
 from heli_core.metrics import mean_absolute_error_deg
-from heli_sil.bag import BagError
-from heli_sil.graph import (
+from heli_sil.contract.graph import (
     DIAGNOSTICS,
     JOINT_NAMES,
     JOINT_STATES,
@@ -36,6 +35,7 @@ from heli_sil.graph import (
     by_name,
     parse_command,
 )
+from heli_sil.evaluation.bag import BagError
 
 Array = NDArray[np.float64]
 NEEDED = (JOINT_STATES, REFERENCE)

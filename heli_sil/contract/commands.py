@@ -1,0 +1,154 @@
+"""The plant's command rules, as a pure object: which volts to apply at sample k.
+
+No rclpy and no clock: the plant node hands over what it received and when it steps, and
+applies what ``decide`` returns. The rules (docs/graph.md, "Safety at the plant"):
+
+- A command answers the state whose stamp it carries (sample index k). It is rejected, counted
+  per reason and never applied when its names or length are wrong or a value is not finite
+  (``parse_command``), when it answers a state not yet published (``future``) or one that
+  already has an answer (``duplicate``: the first answer counts).
+- Lockstep: at sample k the answer to state k is applied; none: the sample counts ``missing``
+  and the last answer is held.
+- Real time: at the step after state k the newest answer is applied; none for state k: the
+  sample counts ``missing``; an answer to a state that was already stepped counts ``late``.
+- Command timeout: when the newest applied answer is more than ``command_timeout_s`` older
+  than the current state (in samples), 0 V is applied (``timeout_samples``). The first such
+  sample and the first valid one after it are events, so the node can say so once.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from heli_sil.contract.graph import parse_command
+
+Array = NDArray[np.float64]
+Volts = tuple[float, float]
+DUPLICATE_WINDOW = 100  # samples: a second answer to a state this recent is a duplicate
+
+
+class Event(enum.Enum):
+    """What the node reports (once each time it happens)."""
+
+    REJECTED = "rejected"  # a command was refused; the reason is in the counters
+    TIMEOUT = "timeout"  # 0 V from this sample on
+    RESUMED = "resumed"  # commands apply again after a timeout
+
+
+@dataclass
+class CommandCounters:
+    """What the plant counts about commands."""
+
+    commands_applied: int = 0
+    missing: int = 0
+    late: int = 0
+    timeout_samples: int = 0
+    rejected: Counter[str] = field(default_factory=Counter)
+
+    @property
+    def trouble(self) -> int:
+        """Samples or commands that went wrong."""
+        return self.missing + self.late + self.timeout_samples + sum(self.rejected.values())
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The volts to apply at a sample, why, and the events of this sample."""
+
+    volts: Array
+    answered: bool  # the state of this sample had its own answer
+    timed_out: bool
+    events: tuple[Event, ...] = ()
+    age_samples: float = 0.0  # samples since the state the applied answer belongs to
+
+
+class CommandArbiter:
+    """The command rules of one run (``realtime``: the 100 Hz wall-clock mode)."""
+
+    def __init__(self, command_timeout_samples: float, realtime: bool) -> None:
+        if not command_timeout_samples > 0:
+            raise ValueError(f"command timeout must be > 0 samples, got "
+                             f"{command_timeout_samples}")
+        self.timeout_samples = command_timeout_samples
+        self.realtime = realtime
+        self.counters = CommandCounters()
+        self._answers: dict[int, Volts] = {}
+        self._newest: tuple[int, Volts] | None = None  # newest answer received (real time)
+        self._held: tuple[int, Volts] | None = None  # last answer applied (lockstep)
+        self._published = -1  # newest state published
+        self._stepped = -1  # newest state stepped (its command decided)
+        self._answered: set[int] = set()  # states with an answer, kept while they matter
+        self._timed_out = False
+
+    def published(self, k: int) -> None:
+        """State k has been published: commands may now answer it."""
+        self._published = max(self._published, k)
+
+    def receive(self, k: int, names: list[str], effort: list[float]) -> tuple[bool, str]:
+        """A /voltages message answering state k: (accepted, reason it was refused)."""
+        volts, reason = parse_command(names, effort)
+        if volts is None:
+            pass
+        elif k > self._published:
+            reason = "future"
+        elif k in self._answered:
+            reason = "duplicate"
+        if reason:
+            self.counters.rejected[reason] += 1
+            return False, reason
+        assert volts is not None
+        self._answered.add(k)
+        if k <= self._stepped:
+            self.counters.late += 1  # real time: its state was already stepped
+        self._answers[k] = volts
+        if self._newest is None or k >= self._newest[0]:
+            self._newest = (k, volts)
+        return True, ""
+
+    def has_answer(self, k: int) -> bool:
+        """Lockstep: whether the answer to state k has arrived."""
+        return k in self._answers
+
+    @property
+    def last_answered(self) -> int | None:
+        """The state the newest applied (lockstep) or received (real time) answer belongs to."""
+        latest = self._newest if self.realtime else self._held
+        return None if latest is None else latest[0]
+
+    def decide(self, k: int) -> Decision:
+        """The command to apply over sample k, and the counters updated for it."""
+        own = self._answers.pop(k, None)
+        if self.realtime:
+            latest = self._newest
+            answered = latest is not None and latest[0] >= k
+            self._answers.clear()
+        else:
+            answered = own is not None
+            if own is not None:
+                self._held = (k, own)
+            latest = self._held
+            for old in [j for j in self._answers if j < k]:
+                del self._answers[old]
+        self._stepped = max(self._stepped, k)
+        # answers to old states only matter for spotting duplicates: keep a window
+        self._answered = {j for j in self._answered if j > k - DUPLICATE_WINDOW}
+        if not answered:
+            self.counters.missing += 1
+        age = np.inf if latest is None else float(k - latest[0])
+        events: list[Event] = []
+        if latest is None or age > self.timeout_samples:
+            self.counters.timeout_samples += 1
+            if not self._timed_out:
+                events.append(Event.TIMEOUT)
+            self._timed_out = True
+            return Decision(np.zeros(2), answered, True, tuple(events), age)
+        if self._timed_out:
+            events.append(Event.RESUMED)
+        self._timed_out = False
+        self.counters.commands_applied += 1
+        return Decision(np.asarray(latest[1], dtype=float), answered, False, tuple(events), age)

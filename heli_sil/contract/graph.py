@@ -1,0 +1,262 @@
+"""The graph's interface: topics, message types, QoS, joint names and stamps (no rclpy).
+
+This is the contract any controller node must meet (docs/graph.md):
+
+| topic | type | who publishes | content |
+|---|---|---|---|
+| /clock | rosgraph_msgs/Clock | plant | simulated time t_k |
+| /joint_states | sensor_msgs/JointState | plant | position [pitch, roll, yaw] rad at t_k |
+| /reference | trajectory_msgs/JointTrajectory | reference | one point for [pitch, yaw] |
+| /voltages | sensor_msgs/JointState | controller | effort [front, rear] V, stamp of the state |
+| /nnpd/nn_voltages | sensor_msgs/JointState | NNPD | NN's part of each motor's command |
+
+All topics are reliable, volatile, keep-last 1000: a reliable publisher serves reliable and
+best-effort subscribers alike. A reliable keep-last writer overwrites samples a slow reader has
+not acknowledged, so the depth is the slack the slowest reader (the recorder) has: 1000 samples,
+10 s in real time, about 1.4 s of a lockstep run (a loaded 2-core machine was seen to put the
+recorder about 300 samples behind). Waiting for acknowledgements instead is no option: Fast DDS
+readers acknowledge on heartbeats, every few seconds. A bag with gaps says so when analysed.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import Any
+
+CLOCK = "/clock"
+JOINT_STATES = "/joint_states"
+REFERENCE = "/reference"
+VOLTAGES = "/voltages"
+NN_VOLTAGES = "/nnpd/nn_voltages"
+DIAGNOSTICS = "/diagnostics"
+
+TOPIC_TYPES = {
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    REFERENCE: "trajectory_msgs/msg/JointTrajectory",
+    VOLTAGES: "sensor_msgs/msg/JointState",
+    NN_VOLTAGES: "sensor_msgs/msg/JointState",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+}
+
+JOINT_NAMES = ("pitch", "roll", "yaw")  # = q order [theta, phi, psi]
+REFERENCE_JOINTS = ("pitch", "yaw")
+MOTOR_NAMES = ("front_motor", "rear_motor")
+
+QOS_DEPTH = 1000  # every endpoint: reliable, volatile, keep-last this many (see above)
+RECORDER_QOS_DEPTH = 1000
+
+class Role(enum.Enum):
+    """What a node is to the graph; the order is the start order (the plant last)."""
+
+    RECORDER = 0
+    BRIDGE = 1
+    REFERENCE = 2
+    CONTROLLER = 3
+    PLANT = 4
+
+
+@dataclass(frozen=True)
+class NodeDecl:
+    """One node of the graph, declared once: everything else derives from these.
+
+    ``publishes``/``subscribes`` list topics; a recorder or bridge subscribes to whatever the
+    graph publishes (``ALL_PUBLISHED``). ``parameters`` are the prefixes of the scenario
+    settings the node declares, ``read_only`` those it cannot change at run time. ``law`` names
+    a controller's law (heli_core.law).
+    """
+
+    name: str
+    executable: str | None  # console script in the environment's bin; None: given by the user
+    role: Role
+    publishes: tuple[str, ...] = ()
+    subscribes: tuple[str, ...] = ()
+    parameters: tuple[str, ...] = ()
+    read_only: tuple[str, ...] = ()
+    law: str | None = None
+    holds_first_messages: bool = True  # publishes only once its readers are matched
+
+
+ALL_PUBLISHED = "*"
+
+_PLANT_SETTINGS = ("parameter_set", "sample_time_s", "substeps", "duration_s",
+                   "saturation_volts", "initial_posture_deg", "seed", "mass_step.",
+                   "disturbance.", "friction.")
+
+PLANT = NodeDecl("heli_plant", "heli_plant_node", Role.PLANT,
+                 publishes=(CLOCK, JOINT_STATES, DIAGNOSTICS), subscribes=(VOLTAGES,),
+                 parameters=_PLANT_SETTINGS, read_only=_PLANT_SETTINGS)
+REFERENCE_NODE = NodeDecl("reference", "reference_node", Role.REFERENCE,
+                          publishes=(REFERENCE,), subscribes=(CLOCK,),
+                          parameters=("reference.", "initial_posture_deg", "sample_time_s"),
+                          read_only=("sample_time_s",))
+RECORDER = NodeDecl("recorder", "heli_recorder", Role.RECORDER, subscribes=(ALL_PUBLISHED,),
+                    holds_first_messages=False)
+FOXGLOVE = NodeDecl("foxglove_bridge", "heli_foxglove_bridge", Role.BRIDGE,
+                    subscribes=(ALL_PUBLISHED,), holds_first_messages=False)
+
+
+def controller_decl(law: str, extra_publishes: tuple[str, ...] = (),
+                    read_only: tuple[str, ...] = ()) -> NodeDecl:
+    """The declaration of our controller node for ``law`` (heli_core.law.LAWS)."""
+    return NodeDecl(f"{law}_controller", f"{law}_controller_node", Role.CONTROLLER,
+                    publishes=(VOLTAGES, DIAGNOSTICS, *extra_publishes),
+                    # its own /voltages subscription: it watches who answered (bumpless swap)
+                    subscribes=(JOINT_STATES, REFERENCE, VOLTAGES),
+                    parameters=("lqr.", f"{law}.", "sample_time_s", "saturation_volts",
+                                "parameter_set", "seed"),
+                    read_only=("sample_time_s", "parameter_set", "seed", *read_only), law=law)
+
+
+def external_controller_decl() -> NodeDecl:
+    """A user's controller (``--controller-cmd``): the contract only asks /joint_states."""
+    return NodeDecl("external_controller", None, Role.CONTROLLER, publishes=(VOLTAGES,),
+                    subscribes=(JOINT_STATES,), holds_first_messages=False)
+
+
+CONTROLLERS: dict[str, NodeDecl] = {
+    "pid": controller_decl("pid"),
+    "nnpd": controller_decl("nnpd", extra_publishes=(NN_VOLTAGES,),
+                            read_only=("nnpd.n_hidden", "nnpd.initial_input_weight_scale")),
+}
+NODES: dict[str, NodeDecl] = {d.name: d for d in (PLANT, REFERENCE_NODE, RECORDER, FOXGLOVE,
+                                                  *CONTROLLERS.values())}
+NODE_PARAMETERS: dict[str, tuple[str, ...]] = {n: d.parameters for n, d in NODES.items()
+                                               if d.parameters}
+NODE_READ_ONLY: dict[str, tuple[str, ...]] = {n: d.read_only for n, d in NODES.items()
+                                              if d.parameters}
+
+
+@dataclass(frozen=True)
+class GraphSpec:
+    """The nodes of one run and what follows from them: reader counts, orders, topics."""
+
+    nodes: tuple[NodeDecl, ...]
+
+    def published(self) -> list[str]:
+        """Every topic some node of this run publishes (what the recorder records)."""
+        return sorted({t for d in self.nodes for t in d.publishes})
+
+    def readers(self, topic: str, besides: NodeDecl | None = None) -> int:
+        """How many nodes of this run subscribe to ``topic`` (other than ``besides``)."""
+        return sum(1 for d in self.nodes if d is not besides and (
+            topic in d.subscribes or (ALL_PUBLISHED in d.subscribes
+                                      and topic in self.published())))
+
+    def writers(self, topic: str) -> int:
+        """How many nodes of this run publish ``topic``."""
+        return sum(1 for d in self.nodes if topic in d.publishes)
+
+    def start_order(self) -> list[NodeDecl]:
+        """Readers before writers, so no first message waits long: the plant last."""
+        return sorted(self.nodes, key=lambda d: d.role.value)
+
+    def stop_order(self) -> list[NodeDecl]:
+        """The plant first (it ends the run), the recorder last (it drains)."""
+        return sorted(self.nodes, key=lambda d: -d.role.value)
+
+    def controllers(self) -> list[NodeDecl]:
+        """The controller nodes of this run."""
+        return [d for d in self.nodes if d.role is Role.CONTROLLER]
+
+
+def topic_table_markdown() -> str:
+    """The topic table of docs/graph.md, derived from the declarations (a test compares)."""
+    every = (PLANT, REFERENCE_NODE, *CONTROLLERS.values())
+    lines = ["| topic | type | published by | subscribed by | QoS |", "|---|---|---|---|---|"]
+    for topic in TOPIC_TYPES:
+        pubs = [d.name for d in every if topic in d.publishes]
+        subs = [d.name for d in every if topic in d.subscribes] + [RECORDER.name]
+        lines.append(f"| `{topic}` | `{TOPIC_TYPES[topic]}` | {', '.join(pubs)} | "
+                     f"{', '.join(subs)} | reliable, volatile, keep-last {QOS_DEPTH} |")
+    return "\n".join(lines)
+
+
+# What the plant logs, once per landing, when the motors are off (command timeout) and the
+# body has come to rest on its table: the safe state the orchestrator waits for after a death.
+RESTING_MARK = "the body rests on the lower stop"
+
+
+
+@dataclass(frozen=True)
+class SampleClock:
+    """Sample index <-> stamp: t_k = k T exactly as the in-process runner computes it."""
+
+    sample_time_s: float
+
+    @property
+    def sample_ns(self) -> int:
+        """T in nanoseconds."""
+        return int(round(self.sample_time_s * 1e9))
+
+    def stamp_ns(self, k: int) -> int:
+        """Stamp of sample k."""
+        return k * self.sample_ns
+
+    def index(self, stamp_ns: int) -> int:
+        """Sample index of a stamp (nearest)."""
+        return int(round(stamp_ns / self.sample_ns))
+
+    def time_s(self, k: int) -> float:
+        """t_k as a float, bit-identical to numpy.arange(n) * T."""
+        return float(k * self.sample_time_s)
+
+
+def split_ns(stamp_ns: int) -> tuple[int, int]:
+    """(sec, nanosec) of builtin_interfaces/Time."""
+    return stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000
+
+
+def parse_command(names: list[str], effort: list[float]
+                  ) -> tuple[tuple[float, float] | None, str]:
+    """[V_front, V_rear] from a /voltages message, or (None, reason) to reject it.
+
+    Reasons: ``names`` (not exactly front_motor and rear_motor), ``length`` (effort not one
+    value per name), ``non_finite`` (NaN or inf). Names may come in either order.
+    """
+    if sorted(names) != sorted(MOTOR_NAMES) or len(names) != len(MOTOR_NAMES):
+        return None, "names"
+    if len(effort) != len(names):
+        return None, "length"
+    values = dict(zip(names, effort, strict=True))
+    front, rear = float(values[MOTOR_NAMES[0]]), float(values[MOTOR_NAMES[1]])
+    if not (math.isfinite(front) and math.isfinite(rear)):
+        return None, "non_finite"
+    return (front, rear), ""
+
+
+def parse_state(names: list[str], position: list[float]) -> tuple[Any, str]:
+    """[theta, phi, psi] from a /joint_states message, or (None, reason) to refuse it.
+
+    Reasons: ``names`` (pitch, roll and yaw not all there, or lengths differ) and
+    ``non_finite`` (NaN or inf: a controller must not turn a broken state into a command).
+    """
+    angles = by_name(names, position, JOINT_NAMES)
+    if angles is None:
+        return None, "names"
+    if not all(math.isfinite(v) for v in angles):
+        return None, "non_finite"
+    return angles, ""
+
+
+def node_parameter_values(flat_scenario: dict[str, object]) -> dict[str, dict[str, object]]:
+    """{node: {parameter: value}} for a flattened scenario (heli_core.config.flatten)."""
+    return {node: {k: v for k, v in flat_scenario.items()
+                   if any(k.startswith(p) for p in prefixes)}
+            for node, prefixes in NODE_PARAMETERS.items()}
+
+
+def by_name(names: list[str], values: Any, wanted: tuple[str, ...]) -> Any:
+    """``values`` in the order of ``wanted``, matched by name, as a float array.
+
+    None when a name is missing or the lengths differ: messages may list joints in any order.
+    """
+    import numpy as np
+    if len(values) != len(names):
+        return None
+    index = {n: i for i, n in enumerate(names)}
+    if any(w not in index for w in wanted):
+        return None
+    return np.array([values[index[w]] for w in wanted], dtype=float)

@@ -1,0 +1,206 @@
+"""What the plant node reports, computed without rclpy: timing counters, jitter, its status.
+
+The plant node only schedules and does I/O; the command rules are heli_sil.contract.commands,
+the physics heli_core.plant. This module turns their counters into the ``/diagnostics``
+values and the run's summary line (one computation of the jitter for both).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from heli_core.config import ConfigError
+from heli_core.plant import Plant, PlantFault
+from heli_sil.contract.commands import CommandArbiter, CommandCounters, Decision, Event
+from heli_sil.contract.graph import RESTING_MARK
+
+# The plant node's own settings (besides the scenario's): name -> (default, description).
+SETTINGS: dict[str, tuple[object, str]] = {
+    "mode": ("lockstep", "lockstep or realtime"),
+    "command_timeout_s": (0.05, "the newest valid command answers a state this much older than "
+                          "the current one: apply 0 V (in the plant's samples) [unit: s]"),
+    "lockstep_wait_s": (1.0, "lockstep: wall time to wait for the answer to a state before "
+                        "the sample counts as missing [unit: s]"),
+    "startup_timeout_s": (30.0, "bound on waiting for the graph [unit: s]"),
+    "min_clock_subscribers": (1, "matched /clock subscriptions to wait for at start"),
+    "min_command_publishers": (1, "matched /voltages publishers to wait for at start"),
+    "fault_injection.nonfinite_state_at_s": (-1.0, "fault tests: corrupt the state with NaN "
+                                             "at this simulated time; negative: never [unit: s]"),
+}
+
+
+def check_settings(values: dict[str, object]) -> None:
+    """Refuse settings the plant cannot run with, naming the value (ConfigError)."""
+    if values["mode"] not in ("lockstep", "realtime"):
+        raise ConfigError(f"mode must be 'lockstep' or 'realtime', got {values['mode']!r}")
+    for name in ("command_timeout_s", "lockstep_wait_s", "startup_timeout_s"):
+        value = float(values[name])  # type: ignore[arg-type]
+        if not np.isfinite(value) or value <= 0:
+            raise ConfigError(f"{name} must be a finite number > 0, got {value}")
+
+
+def event_texts(decision: Decision, time_s: float, sample_time_s: float) -> list[tuple[str, str]]:
+    """(key, log line) of each event of a decision (the node says each once)."""
+    out = []
+    if Event.TIMEOUT in decision.events:
+        out.append(("timeout", f"command timeout: no valid command for "
+                    f"{decision.age_samples * sample_time_s:.3f} s at t = {time_s:.2f} s; "
+                    "applying 0 V"))
+    if Event.RESUMED in decision.events:
+        out.append(("resumed", f"commands resumed at t = {time_s:.2f} s"))
+    return out
+
+
+@dataclass
+class ScheduleCounters:
+    """How the plant's own schedule went (real time), and what it stepped."""
+
+    states: int = 0
+    saturated_samples: int = 0  # samples where saturation cut the command
+    periods_s: list[float] = field(default_factory=list)  # real time: between publications
+    overruns: int = 0  # the plant itself fell more than a period behind and slipped
+    slipped_s: float = 0.0  # wall time lost to those overruns
+
+
+class Pacer:
+    """The real-time schedule: state k is published at t0 + k T, stepped at t0 + (k + 1) T.
+
+    Falling more than a period behind (descheduled on a busy machine), the schedule slips by
+    that much instead of publishing the missed states back to back, which no controller could
+    answer; the overruns and the loop periods are counted in ``counters``.
+    """
+
+    def __init__(self, period_s: float, start_s: float, counters: ScheduleCounters) -> None:
+        self.period_s, self.t0, self.counters = period_s, start_s, counters
+        self._previous: float | None = None
+
+    def publish(self, k: int, now_s: float) -> tuple[float, float]:
+        """Publish state k at ``now_s``: (the slip, 0 when on time; when to step it)."""
+        behind = now_s - (self.t0 + k * self.period_s)
+        slipped = 0.0
+        if behind > self.period_s:
+            self.counters.overruns += 1
+            self.counters.slipped_s += behind
+            self.t0 += behind
+            slipped = behind
+        if self._previous is not None:
+            self.counters.periods_s.append(now_s - self._previous)
+        self._previous = now_s
+        return slipped, self.t0 + (k + 1) * self.period_s
+
+
+def jitter_ms(periods_s: list[float], sample_time_s: float) -> np.ndarray:
+    """|period - T| in ms of each measured loop period."""
+    return np.abs(np.asarray(periods_s, dtype=float) - sample_time_s) * 1e3
+
+
+def status(mode: str, wall_s: float, loop: SampleLoop) -> tuple[int, str, dict[str, object]]:
+    """The plant's /diagnostics status: (0 OK, 1 WARN, 2 ERROR), message, key values."""
+    plant, commands = loop.plant, loop.arbiter.counters
+    values = status_values(mode, plant.time_s, wall_s, plant.cfg.sample_time_s, commands,
+                           loop.schedule, plant.on_lower_stop)
+    if loop.fault is not None:
+        values["fault_time_s"] = f"{loop.fault.time_s:.2f}"
+        return 2, f"{loop.fault}; no further states", values
+    if commands.trouble:
+        return 1, "commands missing, late, rejected or timed out", values
+    return 0, "ok", values
+
+
+def status_values(mode: str, simulated_s: float, wall_s: float, sample_time_s: float,
+                  commands: CommandCounters, schedule: ScheduleCounters, on_table: bool
+                  ) -> dict[str, object]:
+    """The plant's /diagnostics key values (docs/graph.md, "Diagnostics")."""
+    values: dict[str, object] = {
+        "mode": mode, "simulated_time_s": f"{simulated_s:.2f}", "states": schedule.states,
+        "commands_applied": commands.commands_applied, "missing": commands.missing,
+        "late": commands.late, "timeout_samples": commands.timeout_samples,
+        "rejected": sum(commands.rejected.values()),
+        **{f"rejected_{k}": v for k, v in sorted(commands.rejected.items())},
+        "saturation_time_s": f"{schedule.saturated_samples * sample_time_s:.2f}",
+        "real_time_factor": f"{simulated_s / wall_s:.2f}" if wall_s > 0 else "0"}
+    if schedule.periods_s:
+        recent = jitter_ms(schedule.periods_s[-1000:], sample_time_s)
+        values["period_jitter_p99_ms"] = f"{np.percentile(recent, 99):.3f}"
+        values["overruns"] = schedule.overruns
+        values["slipped_s"] = f"{schedule.slipped_s:.3f}"
+    values["on_lower_stop"] = str(on_table).lower()
+    return values
+
+
+def summary_line(simulated_s: float, wall_s: float, sample_time_s: float,
+                 commands: CommandCounters, schedule: ScheduleCounters,
+                 fault_time_s: float | None = None) -> str:
+    """The plant's last log line of a run."""
+    c = commands
+    text = (f"done: {schedule.states} states, {c.commands_applied} commands applied, "
+            f"{c.missing} missing, {c.late} late, {c.timeout_samples} samples at 0 V "
+            f"(timeout), rejected {dict(c.rejected) or 0}; {simulated_s:.2f} s simulated in "
+            f"{wall_s:.2f} s wall ({simulated_s / wall_s:.1f}x real time)")
+    if schedule.periods_s:
+        j = jitter_ms(schedule.periods_s, sample_time_s)
+        text += (f"; loop period jitter p50 {np.percentile(j, 50):.3f} ms, "
+                 f"p99 {np.percentile(j, 99):.3f} ms, max {j.max():.3f} ms"
+                 f"; {schedule.overruns} overruns ({schedule.slipped_s:.3f} s slipped)")
+    if fault_time_s is not None:
+        text += f"; stopped by a fault at t = {fault_time_s:.2f} s"
+    return text
+
+
+class Once:
+    """Say each thing once until it is reset (timeout and resume alternate, landings repeat)."""
+
+    def __init__(self) -> None:
+        self._said: set[str] = set()
+
+    def __call__(self, key: str, text: str) -> list[str]:
+        """[text] the first time for ``key``, [] afterwards."""
+        if key in self._said:
+            return []
+        self._said.add(key)
+        return [text]
+
+    def reset(self, key: str) -> None:
+        """Say ``key`` again next time."""
+        self._said.discard(key)
+
+
+class SampleLoop:
+    """One plant sample without I/O: the command rules, the step, what to log (once each).
+
+    ``fault_at_s`` >= 0 injects a fault: the state is corrupted with NaN at that time, and the
+    plant's own check stops it (the fault tests). After a PlantFault, ``fault`` holds it.
+    """
+
+    def __init__(self, plant: Plant, arbiter: CommandArbiter, schedule: ScheduleCounters,
+                 fault_at_s: float) -> None:
+        self.plant, self.arbiter, self.schedule = plant, arbiter, schedule
+        self.fault_at_s, self.fault = fault_at_s, None
+        self.once = Once()
+
+    def step(self, k: int) -> tuple[bool, list[str], list[str]]:
+        """Apply sample k's command: (the plant goes on, warnings, errors) to log."""
+        d = self.arbiter.decide(k)
+        warnings: list[str] = []
+        for key, text in event_texts(d, k * self.plant.cfg.sample_time_s,
+                                     self.plant.cfg.sample_time_s):
+            self.once.reset({"timeout": "resumed", "resumed": "timeout"}[key])
+            warnings += self.once(key, text)
+        if 0.0 <= self.fault_at_s <= self.plant.time_s:
+            self.fault_at_s = -1.0
+            self.plant.x = np.full_like(self.plant.x, np.nan)  # the injected fault
+        try:
+            applied = self.plant.step(d.volts)
+        except PlantFault as err:
+            self.fault = err
+            return False, warnings, self.once("fault", f"{err}; the plant stops: no further "
+                                              "states are published")
+        self.schedule.saturated_samples += int(np.any(applied != d.volts))
+        if not self.plant.on_lower_stop:
+            self.once.reset("resting")  # airborne again: say the next landing
+        elif d.timed_out:
+            warnings += self.once("resting", f"motors off: {RESTING_MARK} at t = "
+                                  f"{self.plant.time_s:.2f} s")
+        return True, warnings, []

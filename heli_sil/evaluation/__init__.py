@@ -1,0 +1,1 @@
+"""Offline evaluation (no rclpy): bags, their analysis, Monte Carlo, report, calibration."""

@@ -1,0 +1,118 @@
+"""The layers and the one-place declarations: what derives from the graph contract, and what
+adding a controller takes (one declaration and its law)."""
+
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from heli_core import law as laws
+from heli_core.simulate import simulate
+from heli_sil.contract import graph
+from heli_sil.tools.orchestrator import RunRequest, graph_spec, reader_counts
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def request(**kw):
+    base = dict(controller="pid", mode="lockstep", seed=0, scenario_file=Path("x.yaml"),
+                bag_dir=Path("b"), duration_s=None, domain_id=None, run_info="{}")
+    return RunRequest(**{**base, **kw})
+
+
+def test_reader_counts_follow_from_who_subscribes_what():
+    spec = graph_spec(request(swap_to="nnpd", swap_at_s=3.0, foxglove_port=8765))
+    counts = reader_counts(spec)
+    # /joint_states: both controllers, the recorder, the bridge; /clock: reference, recorder,
+    # bridge; /voltages: plant, recorder, bridge and the other controller's watch
+    assert counts["heli_plant"] == {"min_subscribers": 4, "min_clock_subscribers": 3,
+                                    "min_command_publishers": 2}
+    assert counts["pid_controller"] == {"min_subscribers": 4, "min_nn_subscribers": 2}
+    assert counts["reference"] == {"min_subscribers": 4}
+    assert "/nnpd/nn_voltages" in spec.published()
+    assert [d.name for d in spec.start_order()] == [
+        "recorder", "foxglove_bridge", "reference", "pid_controller", "nnpd_controller",
+        "heli_plant"]
+    assert [d.name for d in spec.stop_order()][0] == "heli_plant"
+    assert [d.name for d in spec.stop_order()][-1] == "recorder"
+
+
+def test_a_users_controller_listens_to_joint_states_only():
+    spec = graph_spec(request(controller="external", controller_cmd=["my_node"]))
+    counts = reader_counts(spec)
+    assert counts["reference"] == {"min_subscribers": 1}  # the recorder alone
+    assert counts["heli_plant"]["min_subscribers"] == 2
+    assert "external_controller" not in [k for k, v in counts.items() if v]
+    assert "/nnpd/nn_voltages" not in spec.published()
+
+
+@dataclass(frozen=True)
+class HoverLaw:
+    """A third law for the test: the hover voltage and a P term on elevation."""
+
+    hover_volts: float
+    saturation_volts: float
+
+    def initial(self, first_angles_rad, rng):
+        return None
+
+    def observe(self, state, angles_rad):
+        return state
+
+    def take_over(self, state, angles_rad, ref, volts_now):
+        return state
+
+    def step(self, state, angles_rad, ref, dt_s):
+        v = self.hover_volts + 6.0 * (ref.pos[..., 0] - angles_rad[..., 0])
+        volts = np.clip(np.stack([v, v], axis=-1), -self.saturation_volts,
+                        self.saturation_volts)
+        return state, laws.LawOutput(volts, np.zeros(np.shape(v)))
+
+    def diagnostics(self, state):
+        return {}
+
+
+def test_a_third_controller_is_one_declaration_and_its_law(monkeypatch, paper):
+    monkeypatch.setitem(laws.LAWS, "hover", lambda d, s: HoverLaw(
+        float(d.lqr.trim_volts[0]), s.saturation_volts))
+    monkeypatch.setitem(graph.CONTROLLERS, "hover", graph.controller_decl("hover"))
+    # the law runs through the one controller interface
+    traj = simulate(paper, "hover", duration_s=3.0)
+    assert np.all(np.isfinite(traj.angles_rad)) and traj.angles_rad[-1, 0] > np.deg2rad(-27)
+    assert "hover" in laws.law_names()
+    # and the graph derives everything else for its node
+    spec = graph_spec(request(controller="hover", swap_to="pid", swap_at_s=5.0))
+    names = [d.name for d in spec.start_order()]
+    assert names == ["recorder", "reference", "hover_controller", "pid_controller",
+                     "heli_plant"]
+    assert spec.controllers()[0].executable == "hover_controller_node"
+    assert reader_counts(spec)["hover_controller"]["min_subscribers"] == 3
+    from heli_sil.ros.swap import controller_nodes
+    assert "hover_controller" in controller_nodes()
+    assert graph.controller_decl("hover").parameters[:2] == ("lqr.", "hover.")
+
+
+def test_the_docs_topic_table_is_the_contracts():
+    text = (ROOT / "docs" / "graph.md").read_text()
+    assert graph.topic_table_markdown() in text, (
+        "docs/graph.md: paste heli_sil.contract.graph.topic_table_markdown()")
+    assert "keep-last 10 " not in text and "keep-last 10," not in text
+    contract = (ROOT / "docs" / "controller_contract.md").read_text()
+    assert f"keep-last {graph.QOS_DEPTH}" in contract
+
+
+@pytest.mark.parametrize("layer", ["heli_core", "heli_sil.contract", "heli_sil.evaluation"])
+def test_the_pure_layers_load_no_rclpy(layer):
+    import importlib
+    import pkgutil
+    package = importlib.import_module(layer)
+    modules = [m.name for m in pkgutil.iter_modules(package.__path__, f"{layer}.")]
+    code = ("import importlib, sys\n"
+            f"for m in {modules!r}: importlib.import_module(m)\n"
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py')]\n"
+            "print(bad); sys.exit(1 if bad else 0)\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr

@@ -1,0 +1,156 @@
+"""The plant's command rules (heli_sil.contract.commands) without a graph or a clock."""
+
+import numpy as np
+import pytest
+
+from heli_sil.contract.commands import CommandArbiter, Event
+
+NAMES = ["front_motor", "rear_motor"]
+
+
+def lockstep(timeout=5):
+    return CommandArbiter(command_timeout_samples=timeout, realtime=False)
+
+
+def test_lockstep_applies_the_answer_to_each_state():
+    a = lockstep()
+    for k in range(3):
+        a.published(k)
+        assert not a.has_answer(k)
+        assert a.receive(k, NAMES, [1.0 + k, 2.0]) == (True, "")
+        assert a.has_answer(k)
+        d = a.decide(k)
+        np.testing.assert_array_equal(d.volts, [1.0 + k, 2.0])
+        assert d.answered and not d.timed_out and not d.events
+    c = a.counters
+    assert (c.commands_applied, c.missing, c.late, c.timeout_samples) == (3, 0, 0, 0)
+
+
+def test_names_may_come_in_either_order():
+    a = lockstep()
+    a.published(0)
+    a.receive(0, ["rear_motor", "front_motor"], [2.0, 1.0])
+    np.testing.assert_array_equal(a.decide(0).volts, [1.0, 2.0])
+
+
+def test_a_missing_answer_holds_the_last_one_then_times_out_to_zero_and_resumes():
+    a = lockstep(timeout=2)
+    a.published(0)
+    a.receive(0, NAMES, [3.0, 3.0])
+    a.decide(0)
+    decisions = []
+    for k in range(1, 5):  # nobody answers states 1..4
+        a.published(k)
+        decisions.append(a.decide(k))
+    assert [d.answered for d in decisions] == [False] * 4
+    np.testing.assert_array_equal(decisions[0].volts, [3.0, 3.0])  # held: 1 sample old
+    np.testing.assert_array_equal(decisions[1].volts, [3.0, 3.0])  # 2 samples: still held
+    assert decisions[2].timed_out and decisions[2].events == (Event.TIMEOUT,)
+    np.testing.assert_array_equal(decisions[2].volts, [0.0, 0.0])
+    assert decisions[3].timed_out and decisions[3].events == ()  # said once
+    a.published(5)
+    a.receive(5, NAMES, [1.0, 1.0])
+    back = a.decide(5)
+    assert back.events == (Event.RESUMED,) and not back.timed_out
+    c = a.counters
+    assert (c.commands_applied, c.missing, c.timeout_samples) == (4, 4, 2)
+
+
+def test_no_command_at_all_is_a_timeout_from_the_first_sample():
+    a = lockstep()
+    a.published(0)
+    d = a.decide(0)
+    assert d.timed_out and d.events == (Event.TIMEOUT,) and a.counters.missing == 1
+
+
+@pytest.mark.parametrize("names,effort,reason", [
+    (["front_motor"], [1.0], "names"),
+    (["front_motor", "left_motor"], [1.0, 1.0], "names"),
+    (NAMES, [1.0], "length"),
+    (NAMES, [float("nan"), 1.0], "non_finite"),
+    (NAMES, [1.0, float("inf")], "non_finite"),
+])
+def test_malformed_commands_are_rejected_and_counted_never_applied(names, effort, reason):
+    a = lockstep()
+    a.published(0)
+    assert a.receive(0, names, effort) == (False, reason)
+    assert a.counters.rejected[reason] == 1 and not a.has_answer(0)
+    assert a.decide(0).timed_out
+
+
+def test_a_command_for_a_state_not_yet_published_is_rejected():
+    a = lockstep()
+    a.published(3)
+    assert a.receive(4, NAMES, [1.0, 1.0]) == (False, "future")
+    assert a.counters.rejected["future"] == 1
+
+
+def test_a_second_answer_to_the_same_state_is_a_duplicate_and_the_first_counts():
+    a = lockstep()
+    a.published(0)
+    assert a.receive(0, NAMES, [1.0, 1.0])[0]
+    assert a.receive(0, NAMES, [4.0, 4.0]) == (False, "duplicate")
+    np.testing.assert_array_equal(a.decide(0).volts, [1.0, 1.0])
+    assert a.receive(0, NAMES, [4.0, 4.0]) == (False, "duplicate")  # after the step too
+
+
+def test_realtime_applies_the_newest_answer_and_counts_late_and_missing():
+    a = CommandArbiter(command_timeout_samples=5, realtime=True)
+    a.published(0)
+    a.receive(0, NAMES, [1.0, 1.0])
+    assert a.decide(0).answered
+    a.published(1)
+    d = a.decide(1)  # the answer to state 1 did not come before its deadline
+    assert not d.answered and a.counters.missing == 1
+    np.testing.assert_array_equal(d.volts, [1.0, 1.0])  # the newest answer still applies
+    assert a.receive(1, NAMES, [2.0, 2.0]) == (True, "")  # arrives after the step: late
+    assert a.counters.late == 1
+    a.published(2)
+    np.testing.assert_array_equal(a.decide(2).volts, [2.0, 2.0])
+    assert a.counters.missing == 2  # state 2 itself got no answer
+
+
+def test_the_timeout_counts_the_plants_samples_not_the_answers():
+    a = CommandArbiter(command_timeout_samples=2, realtime=True)
+    a.published(0)
+    a.receive(0, NAMES, [1.0, 1.0])
+    a.decide(0)
+    ages = []
+    for k in range(1, 4):
+        a.published(k)
+        ages.append(a.decide(k).age_samples)
+    assert ages == [1.0, 2.0, 3.0] and a.counters.timeout_samples == 1
+
+
+def plant_loop(paper, fault_at_s=-1.0, start_deg=(10.0, 0.0, 0.0)):
+    from heli_core.plant import Plant
+    from heli_sil.contract.plant import SampleLoop, ScheduleCounters
+    cfg = paper.plant_config()
+    plant = Plant(cfg, np.deg2rad(start_deg), np.random.default_rng(0))
+    arbiter = CommandArbiter(command_timeout_samples=5, realtime=False)
+    return SampleLoop(plant, arbiter, ScheduleCounters(), fault_at_s)
+
+
+def test_a_sample_loop_without_commands_lands_the_body_and_says_so_once(paper):
+    loop = plant_loop(paper)
+    said = []
+    for k in range(400):
+        loop.arbiter.published(k)
+        going_on, warnings, errors = loop.step(k)
+        assert going_on and not errors
+        said += warnings
+    assert said[0].startswith("command timeout: no valid command")
+    assert sum("motors off: the body rests on the lower stop" in s for s in said) == 1
+    assert loop.plant.on_lower_stop
+
+
+def test_a_sample_loop_stops_on_a_fault_and_keeps_it(paper):
+    loop = plant_loop(paper, fault_at_s=0.05)
+    for k in range(20):
+        loop.arbiter.published(k)
+        loop.arbiter.receive(k, NAMES, [2.4, 2.4])
+        going_on, _, errors = loop.step(k)
+        if not going_on:
+            break
+    assert not going_on and k == 5 and "non-finite state" in errors[0]
+    assert loop.fault is not None and loop.fault.time_s == pytest.approx(0.06)
