@@ -1,0 +1,44 @@
+"""``heli-sil``: the project's command-line tool.
+
+Runners print ``mae_theta_deg=<x> mae_psi_deg=<y>`` as their last line (the project's
+contract with scripts and checks). One module per subcommand group; this one assembles them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+
+from heli_core.config import ConfigError
+from heli_sil.tools.cli import bench, evaluate, graph, scenario
+from heli_sil.tools.cli.common import domain_id, mae_line
+from heli_sil.tools.cli.scenario import params_yaml
+
+__all__ = ["build_parser", "main", "mae_line", "params_yaml"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with all subcommands."""
+    parser = argparse.ArgumentParser(prog="heli-sil", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for group in (scenario, graph, evaluate, bench):
+        group.add_parsers(sub)
+    from heli_sil.ros.introspect import add_parsers
+    add_parsers(sub, domain_id)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``heli-sil``."""
+    args = build_parser().parse_args(argv)
+    func: Callable[[argparse.Namespace], int] = args.func
+    try:
+        return func(args)
+    except ConfigError as err:
+        print(f"heli-sil: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("heli-sil: interrupted", file=sys.stderr)
+        return 130
+

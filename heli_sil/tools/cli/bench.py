@@ -1,0 +1,48 @@
+"""Benchmark subcommands: ``bench lockstep``, ``bench montecarlo``."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from typing import Any
+
+from heli_sil.tools.cli.common import (
+    positive_float,
+)
+
+
+def cmd_bench_lockstep(args: argparse.Namespace) -> int:
+    """Lockstep graph speed against the plain ping-pong rate."""
+    from heli_sil.tools.bench import bench_lockstep
+    print(bench_lockstep(args.duration, args.round_trips))
+    return 0
+
+
+def cmd_bench_montecarlo(args: argparse.Namespace) -> int:
+    """Monte Carlo speed against the plain solve_ivp way, and through-graph throughput."""
+    from heli_sil.tools.bench import bench_montecarlo
+    print(bench_montecarlo(args.runs, args.baseline_runs, args.graph_runs,
+                           args.jobs or (os.cpu_count() or 1)))
+    return 0
+
+
+def add_parsers(sub: Any) -> None:
+    """Register bench lockstep and bench montecarlo."""
+    bench = sub.add_parser("bench", help="benchmarks (measured as ratios in one run)")
+    bench_sub = bench.add_subparsers(dest="bench_command", required=True, metavar="WHAT")
+    lock = bench_sub.add_parser("lockstep", help="graph speed vs the plain DDS ping-pong rate")
+    lock.add_argument("--duration", type=positive_float, default=20.0, metavar="S",
+                      help="simulated seconds of the graph run (default 20)")
+    lock.add_argument("--round-trips", type=int, default=5000,
+                      help="ping-pong round trips (default 5000)")
+    lock.set_defaults(func=cmd_bench_lockstep)
+    mcb = bench_sub.add_parser("montecarlo", help="in-process Monte Carlo vs a solve_ivp loop, "
+                               "and through-graph runs per minute")
+    mcb.add_argument("--runs", type=int, default=500, help="runs per controller (default 500)")
+    mcb.add_argument("--baseline-runs", type=int, default=2,
+                     help="solve_ivp runs per controller to time (default 2)")
+    mcb.add_argument("--graph-runs", type=int, default=4,
+                     help="graph runs per controller to time (default 4)")
+    mcb.add_argument("--jobs", type=int, default=None, metavar="J")
+    mcb.set_defaults(func=cmd_bench_montecarlo)
+

@@ -1,0 +1,64 @@
+"""What every subcommand group shares: argument types, the scenario argument, the mae line."""
+
+from __future__ import annotations
+
+import argparse
+import re
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from heli_core.scenario import LoadedScenario, load_scenario
+
+
+def mae_line(theta_deg: float, psi_deg: float) -> str:
+    """The runners' closing line."""
+    return f"mae_theta_deg={theta_deg:.6f} mae_psi_deg={psi_deg:.6f}"
+
+
+def nonnegative_int(text: str) -> int:
+    """An integer >= 0 (argparse type)."""
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0 (argparse type)."""
+    value = float(text)
+    if not np.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def domain_id(text: str) -> int:
+    """A ROS domain id, 0..232 (argparse type)."""
+    value = int(text)
+    if not 0 <= value <= 232:
+        raise argparse.ArgumentTypeError(f"a ROS domain id is 0..232, got {value}")
+    return value
+
+
+def parameter(text: str) -> tuple[str, object]:
+    """NAME=VALUE with a YAML value (argparse type)."""
+    name, sep, value = text.partition("=")
+    if not sep or not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.]*", name):
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    try:
+        return name, yaml.safe_load(value)
+    except yaml.YAMLError as err:
+        raise argparse.ArgumentTypeError(f"{name}: value is not YAML: {err}") from err
+
+
+def add_scenario_arg(p: argparse.ArgumentParser) -> None:
+    """The --scenario option every scenario command has."""
+    p.add_argument("--scenario", type=Path, default=None,
+                   help="scenario YAML file (default: the paper's, "
+                   "heli_core/data/scenarios/paper.yaml)")
+
+
+def load(args: argparse.Namespace) -> LoadedScenario:
+    """The scenario the arguments name (the paper's by default), checked."""
+    return load_scenario(args.scenario)

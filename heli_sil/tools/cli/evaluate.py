@@ -1,0 +1,280 @@
+"""Evaluation subcommands: ``analyze``, ``montecarlo``, ``calibrate``, ``report``, ``paper``."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from heli_core.config import ConfigError
+from heli_core.design import design
+from heli_core.law import law_names
+from heli_core.scenario import LoadedScenario, load_scenario
+from heli_core.simulate import simulate
+from heli_sil.tools.cli.common import (
+    add_scenario_arg,
+    load,
+    mae_line,
+    nonnegative_int,
+    positive_float,
+)
+
+
+def _report(loaded: LoadedScenario, out: Path, runs: int, seed: int, jobs: int,
+            series: dict[str, Any], sources: dict[str, str], with_sensitivity: bool,
+            sensitivity_runs: int, progress: bool, duration_s: float | None = None) -> Path:
+    """Monte Carlo (in-process), optional sensitivity, and the report files under ``out``.
+
+    Table 1 is also computed for the shipped ``paper_calibrated`` scenario, when there is one,
+    and both are set beside the paper's means (``table1_vs_paper.md``).
+    """
+    from heli_core.scenario import builtin_scenarios
+    from heli_sil.evaluation.montecarlo import format_table, run_montecarlo, settings_for
+    from heli_sil.evaluation.report import sensitivity, write_report
+    settings = settings_for(loaded.path, runs, ("pid", "nnpd"), seed, False, duration_s)
+    table, _ = run_montecarlo(settings, out / "montecarlo", jobs=jobs, progress=progress)
+    print(format_table(table))
+    tables = {loaded.scenario.name: table}
+    if "paper_calibrated" in builtin_scenarios() and loaded.scenario.name != "paper_calibrated":
+        calibrated = load_scenario("paper_calibrated")
+        table_c, _ = run_montecarlo(settings_for(calibrated.path, runs, ("pid", "nnpd"), seed,
+                                                 False, duration_s),
+                                    out / "montecarlo_paper_calibrated", jobs=jobs,
+                                    progress=progress)
+        tables[calibrated.scenario.name] = table_c
+    rows = (sensitivity(loaded, sensitivity_runs, seed, out / "sensitivity", jobs, progress,
+                        duration_s) if with_sensitivity else None)
+    return write_report(out / "report", loaded, table, f"in-process, {runs} runs", seed,
+                        series, sources, rows, sensitivity_runs, tables)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Table 1 from an in-process Monte Carlo, figures of one run per controller, assumptions."""
+    from heli_sil.evaluation.analysis import read_trajectory
+    loaded = load(args)
+    out = args.out or Path("results") / f"report_n{args.runs}_seed{args.seed}"
+    series: dict[str, Any] = {}
+    sources: dict[str, str] = {}
+    if args.bags:
+        for name, bag in zip(("pid", "nnpd"), args.bags, strict=True):
+            series[name], sources[name] = read_trajectory(bag), f"bag {bag}"
+    else:
+        for kind in law_names():
+            series[kind] = simulate(loaded, kind, duration_s=args.duration)
+            sources[kind] = f"in-process, seed {loaded.scenario.seed}"
+    report = _report(loaded, out, args.runs, args.seed, args.jobs or (os.cpu_count() or 1),
+                     series, sources, args.sensitivity, args.sensitivity_runs,
+                     not args.no_progress, args.duration)
+    print(f"report: {report}")
+    return 0
+
+
+def cmd_paper(args: argparse.Namespace) -> int:
+    """The main job: both controllers through the graph, then the report of those runs."""
+    loaded = load(args)
+    seed = loaded.scenario.seed if args.seed is None else args.seed
+    if args.in_process:
+        gains = design(loaded)
+        for kind in law_names():
+            start = time.perf_counter()
+            traj = simulate(loaded, kind, seed=seed, gains=gains)
+            wall = time.perf_counter() - start
+            print(f"{kind:<5} (in-process, {wall:.1f} s wall) {mae_line(*traj.mae_deg())}")
+        print(mae_line(*traj.mae_deg()))  # the runners' last line: the paper's NNPD
+        return 0
+    from heli_sil.evaluation.analysis import read_trajectory
+    from heli_sil.tools.orchestrator import RunRequest, run_graph, run_info
+
+    name = f"{time.strftime('%Y%m%d-%H%M%S')}_paper_seed{seed}"
+    out_dir = args.out or Path("results") / name
+    bag_dir = args.out / "bags" if args.out else Path("bags") / name
+    for d in (out_dir, bag_dir):
+        if d.exists():
+            raise ConfigError(f"{d} exists already, not overwriting")
+    bag_dir.mkdir(parents=True)
+    series: dict[str, Any] = {}
+    sources: dict[str, str] = {}
+    lines = []
+    for kind in law_names():
+        bag, log = bag_dir / kind, bag_dir / f"{kind}.log"
+        req = RunRequest(controller=kind, mode="lockstep", seed=seed,
+                         scenario_file=loaded.path.resolve(), bag_dir=bag.resolve(),
+                         duration_s=None, domain_id=None,
+                         run_info=run_info(loaded, seed, controller=kind, mode="lockstep"))
+        start = time.perf_counter()
+        with log.open("w", encoding="utf-8") as fh:
+            code = run_graph(req, out=fh)
+        wall = time.perf_counter() - start
+        if code != 0:
+            tail = log.read_text(encoding="utf-8").splitlines()[-15:]
+            print("\n".join(tail), file=sys.stderr)
+            print(f"heli-sil: the {kind} graph run failed (exit {code}); log: {log}",
+                  file=sys.stderr)
+            return code
+        series[kind] = read_trajectory(bag)
+        sources[kind] = f"graph (lockstep), seed {seed}, bag {bag}"
+        line = f"{kind:<5} (graph, {wall:.1f} s wall, bag {bag}) " + mae_line(
+            *series[kind].mae_deg())
+        print(line, flush=True)
+        lines.append(line)
+    report = _report(loaded, out_dir, args.runs, seed, os.cpu_count() or 1, series, sources,
+                     not args.no_sensitivity, args.sensitivity_runs, not args.no_progress)
+    print((report.parent / "table1_vs_paper.md").read_text(encoding="utf-8"))
+    print(f"report written under {report.parent} (report.md, table1.md, table1_vs_paper.md, "
+          "figures/)")
+    print("\n".join(lines))
+    print(mae_line(*series["nnpd"].mae_deg()))  # runners' last line: the NNPD
+    return 0
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    """MAE of each bag (offline, MCAP readers only).
+
+    Exit 1 if a bag could not be analysed or its run ended in a fault.
+    """
+    import json
+
+    from heli_sil.evaluation.analysis import analyze_bag, format_table
+    reports = [analyze_bag(b) for b in args.bags]
+    if args.json:
+        print(json.dumps([r.as_dict() for r in reports], indent=2))
+    else:
+        print(format_table(reports))
+    # a bag that could not be read, or whose run ended in a fault, is not a valid result
+    return 1 if any(r.error is not None or r.faults for r in reports) else 0
+
+
+def cmd_montecarlo(args: argparse.Namespace) -> int:
+    """N runs per controller; the table of mean +- std MAE, per-run results with seeds."""
+    from heli_sil.evaluation.montecarlo import format_table, run_montecarlo, settings_for
+    controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    settings = settings_for(args.scenario, args.runs, controllers, args.seed, args.through_graph,
+                            args.duration)
+    out = args.out or Path("results") / (
+        f"montecarlo_{'graph' if args.through_graph else 'inprocess'}_n{args.runs}"
+        f"_seed{args.seed}")
+    jobs = args.jobs or (os.cpu_count() or 1)
+    start = time.perf_counter()
+    t, rows = run_montecarlo(settings, out, jobs=jobs, progress=not args.no_progress)
+    wall = time.perf_counter() - start
+    print(format_table(t))
+    print(f"{len(rows)} runs in {out} (runs.csv, montecarlo.json); {wall:.1f} s wall this time")
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """The calibration study against the paper's Table 1 means (heli_sil.evaluation.calibrate)."""
+    from heli_sil.evaluation.calibrate import (
+        CalibrationSettings,
+        run_calibration,
+        write_calibration,
+    )
+    loaded = load(args)
+    for name in ("shapes", "screen_runs", "confirm_runs", "refine_best", "confirm_best"):
+        if getattr(args, name) < 1:
+            raise ConfigError(f"--{name.replace('_', '-')} must be >= 1")
+    if args.screen_runs < 2 or args.confirm_runs < 2:
+        raise ConfigError("--screen-runs and --confirm-runs must be >= 2 (a spread needs two)")
+    settings = CalibrationSettings(
+        scenario_file=str(loaded.path.resolve()), seed=args.seed, shapes=args.shapes,
+        screen_runs=args.screen_runs, refine_best=args.refine_best,
+        refine_shapes=args.refine_shapes, confirm_best=args.confirm_best,
+        confirm_runs=args.confirm_runs, duration_s=args.duration)
+    out = args.out or Path("results") / f"calibration_seed{args.seed}"
+    start = time.perf_counter()
+    result = run_calibration(settings, args.jobs or (os.cpu_count() or 1),
+                             progress=not args.no_progress)
+    md = write_calibration(result, out)
+    print(md.read_text(encoding="utf-8"))
+    print(f"calibration written to {md} and {md.with_suffix('.json')} "
+          f"({time.perf_counter() - start:.0f} s wall)")
+    best = result["best"][0]
+    print(mae_line(*best["means"]["nnpd"]))  # the closest reading's NNPD, as runners end
+    return 0
+
+
+def add_parsers(sub: Any) -> None:
+    """Register analyze, montecarlo, calibrate, paper and report."""
+    ana = sub.add_parser("analyze", help="MAE of recorded bags, offline (no ROS graph)")
+    ana.add_argument("bags", nargs="+", type=Path, metavar="BAG",
+                     help="bag directories (rosbag2 layout) or .mcap files")
+    ana.add_argument("--json", action="store_true", help="machine-readable output")
+    ana.set_defaults(func=cmd_analyze)
+
+    mc = sub.add_parser("montecarlo", help="the paper's Monte Carlo (resumable)")
+    mc.add_argument("--runs", type=int, required=True, metavar="N", help="runs per controller")
+    mc.add_argument("--controllers", default="pid,nnpd", help="comma-separated (default pid,nnpd)")
+    mc.add_argument("--seed", type=nonnegative_int, default=0,
+                    help="seed S; run i uses the i-th seed spawned from S (default 0)")
+    mc.add_argument("--through-graph", action="store_true",
+                    help="every run through the lockstep ROS graph, recorded, MAE from the bags")
+    mc.add_argument("--jobs", type=int, default=None, metavar="J",
+                    help="parallel workers (graphs on separate domains); default: CPU count")
+    mc.add_argument("--duration", type=positive_float, default=None, metavar="S")
+    mc.add_argument("--out", type=Path, default=None, metavar="DIR",
+                    help="results directory (default results/montecarlo_<mode>_n<N>_seed<S>); "
+                         "re-running with the same settings resumes")
+    mc.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_scenario_arg(mc)
+    mc.set_defaults(func=cmd_montecarlo)
+
+    cal = sub.add_parser("calibrate", help="calibration study: the readings of the open "
+                         "choices closest to the paper's Table 1 means (in-process Monte Carlo)")
+    add_scenario_arg(cal)
+    cal.add_argument("--seed", type=nonnegative_int, default=0)
+    cal.add_argument("--shapes", type=int, default=48, metavar="N",
+                     help="reference shapes screened under every discrete combination (48)")
+    cal.add_argument("--screen-runs", type=int, default=4, metavar="N",
+                     help="seeds per reading while screening and refining (4)")
+    cal.add_argument("--refine-best", type=int, default=6, metavar="N",
+                     help="readings refined (6)")
+    cal.add_argument("--refine-shapes", type=int, default=24, metavar="N",
+                     help="perturbed shapes around each refined reading (24)")
+    cal.add_argument("--confirm-best", type=int, default=5, metavar="N",
+                     help="best distinct readings confirmed (5)")
+    cal.add_argument("--confirm-runs", type=int, default=100, metavar="N",
+                     help="seeds per confirmed reading (100)")
+    cal.add_argument("--duration", type=positive_float, default=None, metavar="S")
+    cal.add_argument("--jobs", type=int, default=None, metavar="J")
+    cal.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="default results/calibration_seed<S>")
+    cal.add_argument("--no-progress", action="store_true")
+    cal.set_defaults(func=cmd_calibrate)
+
+    paper = sub.add_parser("paper", help="the main job: the paper scenario for both "
+                           "controllers through the graph (one bag each)")
+    add_scenario_arg(paper)
+    paper.add_argument("--seed", type=nonnegative_int, default=None)
+    paper.add_argument("--in-process", action="store_true",
+                       help="run the closed loops in-process instead (no ROS)")
+    paper.add_argument("--out", type=Path, default=None, metavar="DIR",
+                       help="one directory for bags, Monte Carlo and report (default: bags "
+                            "in bags/<time>_paper_seed<N>, the rest in results/<same>)")
+    paper.add_argument("--runs", type=int, default=500, metavar="N",
+                       help="Monte Carlo runs per controller for Table 1 (default 500)")
+    paper.add_argument("--no-sensitivity", action="store_true")
+    paper.add_argument("--sensitivity-runs", type=int, default=20, metavar="N")
+    paper.add_argument("--no-progress", action="store_true")
+
+    rep = sub.add_parser("report", help="Table 1, figures 4-7, assumptions (and sensitivity)")
+    add_scenario_arg(rep)
+    rep.add_argument("--runs", type=int, default=500, metavar="N",
+                     help="Monte Carlo runs per controller (default 500)")
+    rep.add_argument("--seed", type=nonnegative_int, default=0)
+    rep.add_argument("--out", type=Path, default=None, metavar="DIR",
+                     help="default results/report_n<N>_seed<S>")
+    rep.add_argument("--bags", type=Path, nargs=2, metavar=("PID_BAG", "NNPD_BAG"),
+                     help="draw the figures from these bags (default: in-process runs)")
+    rep.add_argument("--sensitivity", action="store_true",
+                     help="add the table of how the MAE moves with each open choice")
+    rep.add_argument("--sensitivity-runs", type=int, default=20, metavar="N",
+                     help="runs per controller and point (default 20)")
+    rep.add_argument("--jobs", type=int, default=None, metavar="J")
+    rep.add_argument("--duration", type=positive_float, default=None, metavar="S",
+                     help="simulated seconds per run (default: the scenario's)")
+    rep.add_argument("--no-progress", action="store_true")
+    rep.set_defaults(func=cmd_report)
+    paper.set_defaults(func=cmd_paper)

@@ -1,0 +1,106 @@
+"""Graph subcommand: ``run`` (the scenario through the ROS 2 graph, recorded)."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from heli_core.config import ConfigError, flatten
+from heli_core.scenario import with_overrides
+from heli_sil.contract.graph import CONTROLLERS
+from heli_sil.tools.cli.common import (
+    add_scenario_arg,
+    domain_id,
+    load,
+    mae_line,
+    nonnegative_int,
+    parameter,
+    positive_float,
+)
+
+
+def default_bag_dir(controller: str, seed: int) -> Path:
+    """bags/<date-time>_<controller>_seed<N> (relative to the working directory)."""
+    return Path("bags") / f"{time.strftime('%Y%m%d-%H%M%S')}_{controller}_seed{seed}"
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Run the scenario through the ROS 2 graph and print the MAE computed from the bag."""
+    from heli_sil.evaluation.analysis import read_trajectory
+    from heli_sil.evaluation.bag import BagError
+    from heli_sil.tools.orchestrator import RunRequest, run_graph, run_info
+
+    loaded = load(args)  # reject a bad scenario before starting any process
+    seed = loaded.scenario.seed if args.seed is None else args.seed
+    if (args.controller is None) == (args.controller_cmd is None):
+        raise ConfigError("give exactly one of --controller and --controller-cmd")
+    external = shlex.split(args.controller_cmd) if args.controller_cmd is not None else None
+    if external is not None and not external:
+        raise ConfigError("--controller-cmd is empty")
+    controller = args.controller or "external"
+    if (args.swap_at is None) != (args.swap_to is None):
+        raise ConfigError("--swap-at and --swap-to go together")
+    if args.swap_to is not None and args.swap_to == args.controller:
+        raise ConfigError(f"--swap-to {args.swap_to} is the controller already running")
+    if args.swap_to is not None and external is not None:
+        raise ConfigError("--swap-to needs one of our controllers (--controller)")
+    bag = args.bag if args.bag is not None else default_bag_dir(controller, seed)
+    if bag.exists():
+        raise ConfigError(f"bag directory {bag} exists already, not overwriting")
+    overrides = dict(args.param)
+    if overrides:  # validate scenario settings here, with the core's messages
+        scenario_keys = set(flatten(loaded.scenario))
+        with_overrides(loaded, {k: v for k, v in overrides.items() if k in scenario_keys})
+    req = RunRequest(controller=controller, mode=args.mode, seed=seed, overrides=overrides,
+                     scenario_file=loaded.path.resolve(), bag_dir=bag.resolve(),
+                     duration_s=args.duration, domain_id=args.domain_id,
+                     run_info=run_info(loaded, seed, controller=controller, mode=args.mode,
+                                       controller_cmd=args.controller_cmd),
+                     controller_cmd=external, swap_to=args.swap_to, swap_at_s=args.swap_at,
+                     foxglove_port=args.foxglove)
+    code = run_graph(req)
+    if not (bag / "metadata.yaml").exists():
+        print(f"heli-sil: no complete bag at {bag}", file=sys.stderr)
+        return code or 1
+    try:
+        traj = read_trajectory(bag)
+    except BagError as err:
+        print(f"heli-sil: error: {err}", file=sys.stderr)
+        return code or 1
+    print(f"bag {bag}: {len(traj.stamp_ns)} samples")
+    print(mae_line(*traj.mae_deg()))
+    return code
+
+
+def add_parsers(sub: Any) -> None:
+    """Register run."""
+    run = sub.add_parser("run", help="run the scenario through the ROS 2 graph, record a bag")
+    run.add_argument("--controller", choices=list(CONTROLLERS), default=None)
+    run.add_argument("--controller-cmd", default=None, metavar="COMMAND",
+                     help="run this command as the controller instead of ours (any language; "
+                          "contract: docs/controller_contract.md)")
+    run.add_argument("--swap-at", type=positive_float, default=None, metavar="S",
+                     help="swap to --swap-to at this simulated time (lifecycle services)")
+    run.add_argument("--swap-to", choices=list(CONTROLLERS), default=None)
+    run.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None,
+                     metavar="PORT", help="stream the topics live to Foxglove "
+                     "(ws://127.0.0.1:PORT, default 8765)")
+    run.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
+                     help="lockstep: deterministic, as fast as the graph allows (default); "
+                          "realtime: 100 Hz on the wall clock")
+    run.add_argument("--duration", type=positive_float, default=None, metavar="S")
+    run.add_argument("--seed", type=nonnegative_int, default=None)
+    add_scenario_arg(run)
+    run.add_argument("--bag", type=Path, default=None, metavar="DIR",
+                     help="bag directory to create (default: bags/<time>_<controller>_seed<N>)")
+    run.add_argument("--domain-id", type=domain_id, default=None, metavar="N",
+                     help="ROS_DOMAIN_ID (default: a free one, 1-100)")
+    run.add_argument("--param", type=parameter, action="append", default=[],
+                     metavar="NAME=VALUE", help="set a node parameter for this run, e.g. "
+                     "nnpd.f_gain=10 or mass_step.interpretation=none (repeatable; YAML values)")
+    run.set_defaults(func=cmd_run)
+
