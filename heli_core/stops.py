@@ -112,6 +112,33 @@ def impact(rig: Rig, q: Array, dq: Array, joints: Mask) -> tuple[Array, Array]:
     return out, impulse
 
 
+def _complementarity(candidates: Mask, trial: Callable[[Mask], tuple[Array, Mask]],
+                     otherwise: Array) -> tuple[Mask, Array]:
+    """Solve a two-joint complementarity problem by trying the subsets, smallest first.
+
+    ``candidates`` (..., 3) are the joints that may take part; ``trial(mask)`` returns the
+    outcome of letting the masked joints take part and, per run, whether that outcome is
+    consistent. Each run gets the first consistent subset: (its mask, its outcome); runs with
+    none keep ``otherwise`` and an empty mask.
+    """
+    chosen = np.zeros(np.shape(candidates), dtype=bool)
+    result = np.array(otherwise, dtype=float)
+    done = np.zeros(np.shape(candidates)[:-1], dtype=bool)
+    for subset in _subsets(np.any(candidates.reshape(-1, 3), axis=0)):
+        mask = np.zeros(np.shape(candidates), dtype=bool)
+        mask[..., list(subset)] = True
+        mask &= candidates
+        outcome, consistent = trial(mask)
+        every = np.all(mask[..., list(subset)], axis=-1) if subset else np.ones_like(done)
+        take = ~done & every & consistent
+        chosen = np.where(take[..., None], mask, chosen)
+        result = np.where(take[..., None], outcome, result)
+        done |= take
+        if np.all(done):
+            break
+    return chosen, result
+
+
 def resolve_impacts(rig: Rig, q: Array, dq: Array, stops: Stops) -> Array:
     """Q' after every impact due at q: joints on a stop and moving into it (the LCP).
 
@@ -119,51 +146,37 @@ def resolve_impacts(rig: Rig, q: Array, dq: Array, stops: Stops) -> Array:
     of its stop and no other joint on a stop is left moving into it.
     """
     on, out = _side(q, stops)
-    inward = on & (out * dq < -AT_REST_RAD_S)
-    inward[..., 2] = False
-    if not np.any(inward):
+    on[..., 2] = False
+    if not np.any(on & (out * dq < -AT_REST_RAD_S)):
         return dq
-    result, done = dq.copy(), np.zeros(np.shape(q)[:-1], dtype=bool)
-    for subset in _subsets(np.any(on.reshape(-1, 3), axis=0)):
-        mask = np.zeros(np.shape(q), dtype=bool)
-        mask[..., list(subset)] = True
-        mask &= on
+
+    def trial(mask: Mask) -> tuple[Array, Mask]:
         new, impulse = impact(rig, q, dq, mask)
         pushes_out = np.all(~mask | (out * impulse >= 0.0), axis=-1)
         none_inward = np.all(mask | ~on | (out * new >= -AT_REST_RAD_S), axis=-1)
-        exact = np.all(mask[..., list(subset)], axis=-1) if subset else np.ones_like(done)
-        take = ~done & exact & pushes_out & none_inward
-        result = np.where(take[..., None], new, result)
-        done |= take
-        if np.all(done):
-            break
-    return result
+        return new, pushes_out & none_inward
+    return _complementarity(on, trial, dq)[1]
 
 
 def held_joints(rig: Rig, friction: Friction, q: Array, dq: Array, volts: Array,
                 disturbance_n_m: Array | None, stops: Stops) -> Mask:
-    """Joints at rest on a stop that the stop has to hold (the resting-contact LCP)."""
+    """Joints at rest on a stop that the stop has to hold (the resting-contact LCP).
+
+    Held are the joints whose contact torques all push out of their stops while every other
+    resting joint accelerates away from its stop.
+    """
     on, out = _side(q, stops)
     resting = on & (np.abs(dq) <= AT_REST_RAD_S)
     resting[..., 2] = False
-    held = np.zeros(np.shape(q), dtype=bool)
     if not np.any(resting):
-        return held
-    done = np.zeros(np.shape(q)[:-1], dtype=bool)
-    for subset in _subsets(np.any(resting.reshape(-1, 3), axis=0)):
-        mask = np.zeros(np.shape(q), dtype=bool)
-        mask[..., list(subset)] = True
-        mask &= resting
+        return np.zeros(np.shape(q), dtype=bool)
+
+    def trial(mask: Mask) -> tuple[Array, Mask]:
         acc, reaction = locked_accelerations(rig, friction, q, dq, volts, disturbance_n_m, mask)
         pushes = np.all(~mask | (out * reaction >= 0.0), axis=-1)
         leaves = np.all(mask | ~resting | (out * acc >= 0.0), axis=-1)
-        exact = np.all(mask[..., list(subset)], axis=-1) if subset else np.ones_like(done)
-        take = ~done & exact & pushes & leaves
-        held = np.where(take[..., None], mask, held)
-        done |= take
-        if np.all(done):
-            break
-    return held
+        return acc, pushes & leaves
+    return _complementarity(resting, trial, np.zeros(np.shape(q)))[0]
 
 
 def _hermite_crossing(q0: Array, v0: Array, q1: Array, v1: Array, span_s: Array,

@@ -59,3 +59,35 @@ def wait_until_answering(domain: str, controller: str, at_least: int,
         if answered and int(answered[-1]) >= at_least:
             return
         assert time.monotonic() < deadline, diag
+
+
+def free_domain():
+    """A ROS domain no heli-sil run holds right now."""
+    from heli_sil.tools.orchestrator import DomainLease
+    lease = DomainLease()
+    lease.release()
+    return lease.domain_id
+
+
+class RosClient:
+    """A test-side rclpy node on a given domain."""
+
+    def __init__(self, domain):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node("heli_sil_test", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def wait(self, future, timeout=20.0):
+        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+        assert future.done(), "no answer in time"
+        return future.result()
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.shutdown(context=self.context)

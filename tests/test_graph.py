@@ -11,23 +11,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from graph_run import GraphRun, wait_until_answering
+from graph_run import GraphRun, RosClient, free_domain, wait_until_answering
 
 from heli_core.scenario import load_scenario
 from heli_core.simulate import simulate
 from heli_core.stops import Stops
 from heli_sil.evaluation.analysis import read_trajectory
-from heli_sil.tools.orchestrator import DomainLease
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 BIN = Path(sys.executable).parent
 MAE = re.compile(r"mae_theta_deg=(\S+) mae_psi_deg=(\S+)$")
-
-
-def free_domain():
-    lease = DomainLease()
-    lease.release()
-    return lease.domain_id
 
 
 def heli_sil(*args, timeout=180):
@@ -168,30 +161,6 @@ def test_a_plant_fault_stops_the_plant_and_the_bag_says_where(tmp_path):
     assert ana.returncode == 1, ana.stdout
     assert re.search(r"FAULT: heli_plant: plant at t = 2\.0\d+ s: plant fault at t = 2\.01 s: "
                      r"non-finite state.*the bag's last state: t = 2\.000 s", ana.stdout)
-
-
-class RosClient:
-    """A test-side rclpy node on a given domain."""
-
-    def __init__(self, domain):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        self.rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node("heli_sil_test", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def wait(self, future, timeout=20.0):
-        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
-        assert future.done(), "no answer in time"
-        return future.result()
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.rclpy.shutdown(context=self.context)
 
 
 def test_bad_parameter_at_start_up_is_rejected_with_its_reason():

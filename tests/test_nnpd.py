@@ -11,6 +11,17 @@ def objective(w, v, x, r):
     return float(r @ f_hat)
 
 
+def central_difference(f, a, h=1e-6):
+    """df/da of a scalar function of an array, entry by entry."""
+    grad = np.zeros_like(a)
+    for idx in np.ndindex(a.shape):
+        plus, minus = a.copy(), a.copy()
+        plus[idx] += h
+        minus[idx] -= h
+        grad[idx] = (f(plus) - f(minus)) / (2 * h)
+    return grad
+
+
 def test_weight_laws_match_a_finite_difference_gradient(paper, rng):
     g = design(paper).nnpd
     w = rng.normal(scale=0.5, size=(g.n_hidden + 1, 2))
@@ -20,20 +31,9 @@ def test_weight_laws_match_a_finite_difference_gradient(paper, rng):
     from dataclasses import replace
     g0 = replace(g, e_modification=0.0)
     dw, dv = weight_rates(g0, w, v, x, r)
-    h = 1e-6
-    grad_v = np.zeros_like(v)
-    for idx in np.ndindex(v.shape):
-        vp, vm = v.copy(), v.copy()
-        vp[idx] += h
-        vm[idx] -= h
-        grad_v[idx] = (objective(w, vp, x, r) - objective(w, vm, x, r)) / (2 * h)
+    grad_v = central_difference(lambda vv: objective(w, vv, x, r), v)
     np.testing.assert_allclose(dv, g.g_gain * grad_v, atol=1e-7)
-    grad_w = np.zeros_like(w)
-    for idx in np.ndindex(w.shape):
-        wp, wm = w.copy(), w.copy()
-        wp[idx] += h
-        wm[idx] -= h
-        grad_w[idx] = (objective(wp, v, x, r) - objective(wm, v, x, r)) / (2 * h)
+    grad_w = central_difference(lambda ww: objective(ww, v, x, r), w)
     # (34) = F (dr^T f/dW  -  sigma' V^T x r^T): add the correction term back
     z = v.T @ x
     sig = 1 / (1 + np.exp(-z))

@@ -209,6 +209,11 @@ def split_ns(stamp_ns: int) -> tuple[int, int]:
     return stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000
 
 
+def stamp_ns(stamp: Any) -> int:
+    """Ns of a builtin_interfaces/Time, from rclpy or from a bag decoder (sec, nanosec)."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
 def parse_command(names: list[str], effort: list[float]
                   ) -> tuple[tuple[float, float] | None, str]:
     """[V_front, V_rear] from a /voltages message, or (None, reason) to reject it.

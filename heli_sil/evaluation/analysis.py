@@ -34,6 +34,7 @@ from heli_sil.contract.graph import (
     VOLTAGES,
     by_name,
     parse_command,
+    stamp_ns,
 )
 from heli_sil.evaluation.bag import BagError
 
@@ -96,10 +97,6 @@ def mcap_file(bag: str | os.PathLike[str]) -> Path:
     return files[0]
 
 
-def _ns(stamp: Any) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
 @dataclass
 class _Collected:
     states: dict[int, Array] = field(default_factory=dict)
@@ -137,25 +134,25 @@ def _collect(path: Path) -> _Collected:
                 if channel.topic == JOINT_STATES:
                     q = by_name(list(msg.name), list(msg.position), JOINT_NAMES)
                     if q is not None:
-                        out.states.setdefault(_ns(msg.header.stamp), q)
+                        out.states.setdefault(stamp_ns(msg.header.stamp), q)
                 elif channel.topic == REFERENCE and msg.points:
                     r = by_name(list(msg.joint_names), list(msg.points[0].positions),
                               REFERENCE_JOINTS)
                     if r is not None:
-                        out.refs.setdefault(_ns(msg.header.stamp), r)
+                        out.refs.setdefault(stamp_ns(msg.header.stamp), r)
                 elif channel.topic == VOLTAGES:
                     volts, _ = parse_command(list(msg.name), list(msg.effort))
-                    stamp = _ns(msg.header.stamp)
+                    stamp = stamp_ns(msg.header.stamp)
                     if volts is not None and stamp not in out.cmds:  # what the plant applied
                         out.cmds[stamp] = np.array(volts)
                         out.sources[stamp] = str(msg.header.frame_id)
                 elif channel.topic == NN_VOLTAGES and len(msg.effort) >= 1:
-                    out.nn.setdefault(_ns(msg.header.stamp), float(msg.effort[0]))
+                    out.nn.setdefault(stamp_ns(msg.header.stamp), float(msg.effort[0]))
                 elif channel.topic == DIAGNOSTICS:
                     for status in msg.status:
                         if _level(status.level) >= ERROR_LEVEL:
                             out.faults.setdefault((str(status.name), str(status.message)),
-                                                  _ns(msg.header.stamp))
+                                                  stamp_ns(msg.header.stamp))
         except (McapError, EOFError, struct.error, ValueError):
             out.truncated_after_ns = out.last_log_ns
     return out

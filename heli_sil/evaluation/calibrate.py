@@ -467,6 +467,41 @@ def write_calibration(result: dict[str, Any], out: Path) -> Path:
     return md
 
 
+def calibrated_scenario_yaml(base: LoadedScenario, result: dict[str, Any]) -> str:
+    """The best reading as a scenario file (``paper_calibrated``).
+
+    Each changed value carries the study as its reason; the description gives the verdict.
+    """
+    import yaml
+    best = result["best"][0]
+    data = yaml.safe_load(base.path.read_text(encoding="utf-8"))
+    fits = best["worst"] <= result["settings"]["tolerance"]
+    residuals = ", ".join(f"{c.upper()} {'θ' if i == 0 else 'ψ'} {r:+.0%}"
+                          for (c, i), r in zip(MEANS_ORDER, best["residuals"], strict=True))
+    verdict = (f"all four means within {result['settings']['tolerance']:.0%}" if fits else
+               f"NOT within {result['settings']['tolerance']:.0%}: the closest reading found "
+               f"(worst residual {best['worst']:.0%})")
+    data["name"] = "paper_calibrated"
+    data["description"] = (
+        "CALIBRATION STUDY, not the paper's principled choices: the reading of the open "
+        "choices whose Table 1 means come closest to the paper's (heli-sil calibrate, seed "
+        f"{result['settings']['seed']}, {best['runs']} runs: {residuals}; RMS "
+        f"{best['score']:.0%}); {verdict}. Fitted to the paper's means; use `paper` for the "
+        "principled experiment.")
+    why = f"calibration study (heli-sil calibrate): the closest reading, {verdict}"
+    for dotted, value in best["overrides"].items():
+        node = data
+        *parents, leaf = dotted.split(".")
+        for key in parents:
+            node = node[key]
+        entry = node[leaf]
+        plain = value.tolist() if hasattr(value, "tolist") else value
+        node[leaf] = ({"value": plain, "reason": why} if entry.get("value") != plain
+                      else entry)
+    header = "# Written by `heli-sil calibrate --write-scenario`; see the reasons.\n"
+    return header + yaml.safe_dump(data, sort_keys=False, allow_unicode=True, width=100)
+
+
 def _plain(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()

@@ -21,6 +21,7 @@ from sensor_msgs.msg import JointState
 
 from heli_core.config import ConfigError
 from heli_sil.contract.graph import QOS_DEPTH, split_ns
+from heli_sil.contract.graph import stamp_ns as stamp_ns  # re-exported for the node shells
 
 Array = NDArray[np.float64]
 
@@ -32,15 +33,11 @@ def graph_qos(depth: int = QOS_DEPTH) -> QoSProfile:
                       durability=DurabilityPolicy.VOLATILE)
 
 
-def to_time(stamp_ns: int) -> Time:
+def to_time(ns: int) -> Time:
     """builtin_interfaces/Time of a stamp in ns."""
-    sec, nsec = split_ns(stamp_ns)
+    sec, nsec = split_ns(ns)
     return Time(sec=sec, nanosec=nsec)
 
-
-def stamp_ns(t: Time) -> int:
-    """Ns of a builtin_interfaces/Time."""
-    return int(t.sec) * 1_000_000_000 + int(t.nanosec)
 
 
 def joint_state(stamp: int, names: Sequence[str], position: Array | None = None,

@@ -188,6 +188,12 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     result = run_calibration(settings, args.jobs or (os.cpu_count() or 1),
                              progress=not args.no_progress)
     md = write_calibration(result, out)
+    if args.write_scenario is not None:
+        from heli_sil.evaluation.calibrate import calibrated_scenario_yaml
+        args.write_scenario.write_text(calibrated_scenario_yaml(loaded, result), encoding="utf-8")
+        args.write_scenario.with_suffix(".md").write_text(md.read_text(encoding="utf-8"),
+                                                          encoding="utf-8")
+        print(f"scenario written to {args.write_scenario} (and the study beside it, .md)")
     print(md.read_text(encoding="utf-8"))
     print(f"calibration written to {md} and {md.with_suffix('.json')} "
           f"({time.perf_counter() - start:.0f} s wall)")
@@ -241,6 +247,9 @@ def add_parsers(sub: Any) -> None:
     cal.add_argument("--jobs", type=int, default=None, metavar="J")
     cal.add_argument("--out", type=Path, default=None, metavar="DIR",
                      help="default results/calibration_seed<S>")
+    cal.add_argument("--write-scenario", type=Path, default=None, metavar="FILE",
+                     help="write the closest reading as a scenario file (paper_calibrated), "
+                          "and the study beside it (FILE with .md)")
     cal.add_argument("--no-progress", action="store_true")
     cal.set_defaults(func=cmd_calibrate)
 
