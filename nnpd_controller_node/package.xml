@@ -13,8 +13,8 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
-  <!-- heli_core and heli_sil (numpy, scipy, mcap, ...) come from the project's own install:
-       make env, or pip install -e <repo> into the Python that runs ROS. -->
+  <exec_depend>heli_core</exec_depend>
+  <exec_depend>heli_sil</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
-from graph_run import GraphRun, RosClient, wait_until_answering
+from graph_run import GraphRun, RosClient, free_domain, wait_until_answering
 
 from heli_sil.tools.orchestrator import DomainLease
 
@@ -343,46 +343,76 @@ def test_the_foxglove_live_view_streams_the_topics(tmp_path):
 
 
 
-def test_colcon_builds_the_node_packages_where_ros2_run_finds_them(tmp_path):
-    import os
+def ros_only_python(tmp_path):
+    """A Python with the ROS 2 wheels and the third-party packages, but not this project:
+    the environment's files linked, except the project's own install."""
+    venv = tmp_path / "ros-only"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    main = Path(sys.prefix)
+    site = f"python{sys.version_info.major}.{sys.version_info.minor}"
+    for entry in (main / "lib").iterdir():  # the wheels' shared libraries
+        if entry.name != site:
+            (venv / "lib" / entry.name).symlink_to(entry)
+    (venv / "share").symlink_to(main / "share")  # their message definitions and ament index
+    for entry in (main / "lib" / site / "site-packages").iterdir():
+        if not entry.name.startswith(("__editable__", "heli_sil")):
+            (venv / "lib" / site / "site-packages" / entry.name).symlink_to(entry)
+    python = venv / "bin" / "python"
+    leak = subprocess.run([str(python), "-c", "import heli_core"], cwd=tmp_path,
+                          capture_output=True, text=True)
+    assert leak.returncode != 0, "the project leaked into the ROS-only environment"
+    return python
+
+
+def test_colcon_builds_a_workspace_that_runs_on_its_own(tmp_path):
+    """`colcon build` in ros_ws: six ament_python packages (the four nodes, heli_core,
+    heli_sil); from `source install/setup.bash` alone (no project install) the nodes run a
+    graph, and the ament index finds each package where `ros2 run` looks."""
     root = Path(__file__).resolve().parents[1]
-    res = subprocess.run([str(BIN / "colcon"), "build", "--base-paths",
-                          str(root / "ros_ws" / "src")], cwd=tmp_path, capture_output=True,
+    python = ros_only_python(tmp_path)
+    build = tmp_path / "ws"
+    build.mkdir()
+    res = subprocess.run([str(python), "-m", "colcon", "build", "--base-paths",
+                          str(root / "ros_ws" / "src")], cwd=build, capture_output=True,
                          text=True, timeout=600)
     assert res.returncode == 0, res.stdout + res.stderr
-    assert "4 packages finished" in res.stdout
-    install = tmp_path / "install"
-    prefixes = os.pathsep.join(str(install / p) for p in
-                               ("heli_plant_node", "reference_node", "pid_controller_node",
-                                "nnpd_controller_node"))
-    # what `ros2 run <package> <executable>` does: the package's prefix from the ament index,
-    # then <prefix>/lib/<package>/<executable>
+    assert "6 packages finished" in res.stdout
+    install = build / "install"
+    packages = ("heli_core", "heli_sil", "heli_plant_node", "reference_node",
+                "pid_controller_node", "nnpd_controller_node")
     lookup = subprocess.run(
-        [sys.executable, "-c", "import sys; from ament_index_python.packages import "
-         "get_package_prefix as p; print('\\n'.join(p(n) for n in sys.argv[1:]))",
-         "heli_plant_node", "reference_node", "pid_controller_node", "nnpd_controller_node"],
-        env=dict(os.environ, AMENT_PREFIX_PATH=prefixes), capture_output=True, text=True)
+        ["bash", "-c", f"source {install}/setup.bash && {python} -c 'import sys, heli_core; "
+         "from ament_index_python.packages import get_package_prefix as p; "
+         "print(heli_core.__file__); print(chr(10).join(p(n) for n in sys.argv[1:]))' "
+         + " ".join(packages)], cwd=tmp_path, capture_output=True, text=True)
     assert lookup.returncode == 0, lookup.stderr
-    for prefix, pkg in zip(lookup.stdout.split(), ("heli_plant_node", "reference_node",
-                                                   "pid_controller_node",
-                                                   "nnpd_controller_node"), strict=True):
-        exe = Path(prefix) / "lib" / pkg / pkg
-        assert exe.is_file() and os.access(exe, os.X_OK), exe
-        installed = list((Path(prefix) / "lib").glob(f"python3*/site-packages/{pkg}/*.py"))
-        assert {p.name for p in installed} == {"__init__.py", "__main__.py", "node.py"}
-    lease = DomainLease()
-    domain = lease.domain_id
-    lease.release()
-    exe = install / "reference_node" / "lib" / "reference_node" / "reference_node"
-    # as a user runs it: source the workspace, then the executable ros2 run would start
-    node = subprocess.Popen(["bash", "-c", f"source {install}/setup.bash && exec {exe}"],
-                            env=dict(os.environ, ROS_DOMAIN_ID=str(domain)),
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    names = cli(str(domain), "node", "list")
-    node.send_signal(signal.SIGINT)
-    out = node.communicate(timeout=30)[0]
-    assert "/reference" in names.stdout.split(), out
-    assert node.returncode == 0, out
+    core_file, *prefixes = lookup.stdout.split()
+    assert core_file.startswith(str(install)), core_file  # the install space, not the repo
+    for prefix, pkg in zip(prefixes, packages, strict=True):
+        assert Path(prefix) == install / pkg
+    domain = free_domain()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    bag = tmp_path / "bag"
+
+    def start(pkg, exe, *args):
+        return subprocess.Popen(
+            ["bash", "-c", f"source {install}/setup.bash && exec {install}/{pkg}/lib/{pkg}/{exe} "
+             "--ros-args " + " ".join(args)], env=env, cwd=tmp_path, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, text=True)
+    others = [start("heli_sil", "heli_recorder", f"-p bag_dir:={bag}",
+                    "-p 'topics:=[/clock,/joint_states,/reference,/voltages]'"),
+              start("reference_node", "reference_node", "-p min_subscribers:=2"),
+              start("pid_controller_node", "pid_controller_node", "-p min_subscribers:=2")]
+    plant = start("heli_plant_node", "heli_plant_node", "-p duration_s:=1.0",
+                  "-p min_subscribers:=2", "-p min_clock_subscribers:=2")
+    out = plant.communicate(timeout=120)[0]
+    for proc in others[1:] + others[:1]:  # the recorder last: it drains
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+    assert plant.returncode == 0, out
+    assert "100 states, 100 commands applied, 0 missing" in out
+    from heli_sil.evaluation.analysis import read_trajectory
+    assert len(read_trajectory(bag).stamp_ns) == 100
 
 
 def test_two_separate_lifecycle_commands_land_the_body_and_the_next_controller_lifts_it(

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from setuptools import setup
+from setuptools import find_packages, setup
 from setuptools.command.build_py import build_py
 
 
@@ -35,4 +35,31 @@ def setup_node_package(setup_file: str) -> None:
         zip_safe=True,
         cmdclass={"build_py": _BuildPy},
         entry_points={"console_scripts": [f"{package} = {package}.node:main"]},
+    )
+
+
+LIBRARY_SCRIPTS = {"heli_sil": ["heli-sil = heli_sil.tools.cli:main",
+                                "heli_recorder = heli_sil.ros.recorder:main",
+                                "heli_foxglove_bridge = heli_sil.ros.foxglove_bridge:main"]}
+
+
+def setup_library_package(setup_file: str, package_data: list[str]) -> None:
+    """setup() for a library package (heli_core, heli_sil) whose code is a link beside it.
+
+    ``ros_ws/src/<name>/`` holds the ament files and ``<name>``, a link to the repository's
+    package, so the package's own directory stays free of setup files.
+    """
+    here = Path(setup_file).resolve().parent
+    package = here.name
+    setup(
+        name=package,
+        version="0.1.0",
+        packages=find_packages(str(here), include=[package, f"{package}.*"]),
+        package_dir={"": "."},  # colcon runs setup.py in this directory
+        package_data={package: package_data},
+        data_files=[("share/ament_index/resource_index/packages", [f"resource/{package}"]),
+                    (f"share/{package}", ["package.xml"])],
+        install_requires=["setuptools"],
+        zip_safe=False,
+        entry_points={"console_scripts": LIBRARY_SCRIPTS.get(package, [])},
     )
