@@ -245,6 +245,13 @@ def sensitivity_markdown(rows: list[dict[str, Any]], runs: int) -> str:
     return "\n".join(lines)
 
 
+def _scenario_folder_file(name: str) -> Path | None:
+    """A file shipped beside the scenarios (the calibration study), if there is one."""
+    from heli_core.scenario import default_scenario_path
+    path = default_scenario_path().parent / name
+    return path if path.is_file() else None
+
+
 def write_report(out: Path, loaded: LoadedScenario, t: dict[str, dict[str, Stat]], mode: str,
                  seed: int, runs: dict[str, Series], run_sources: dict[str, str],
                  sensitivity_rows: list[dict[str, Any]] | None, sensitivity_runs: int,
@@ -276,6 +283,10 @@ def write_report(out: Path, loaded: LoadedScenario, t: dict[str, dict[str, Stat]
         (out / "sensitivity.json").write_text(json.dumps(sensitivity_rows, indent=2),
                                               encoding="utf-8")
         parts += ["## Sensitivity to the open choices", "", sens_md, ""]
+    study = _scenario_folder_file("paper_calibrated.md")
+    if study is not None:
+        parts += [study.read_text(encoding="utf-8").replace("## Calibration study",
+                                                             "## The calibration study"), ""]
     parts += ["## Assumptions (the scenario's open choices and their reasons)", "",
               *[f"- `{k}`: {v}" for k, v in loaded.reasons.items()], ""]
     report = out / "report.md"
