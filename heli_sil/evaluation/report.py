@@ -140,16 +140,15 @@ def table1_markdown(t: dict[str, dict[str, Stat]], mode: str, seed: int) -> str:
 
 
 def table1_vs_paper_markdown(tables: dict[str, dict[str, dict[str, Stat]]], mode: str,
-                             seed: int) -> str:
-    """Table 1 of each scenario beside the paper's means (issue 9 gives means only)."""
+                             seed: int, descriptions: dict[str, str] | None = None) -> str:
+    """Table 1 of each scenario beside the paper's means (the paper's Table 1: means only)."""
     from heli_sil.evaluation.calibrate import PAPER_TABLE1_MEANS
     names = list(tables)
     head = "| controller | paper θ | paper ψ | " + " | ".join(
         f"`{n}` θ | `{n}` ψ" for n in names) + " |"
     lines = [f"Table 1 beside the paper's means: MAE (deg) over the Monte Carlo runs ({mode}, "
-             f"seed {seed}), mean ± sample std; the paper's column gives its means only. "
-             "`paper` keeps the principled choices; `paper_calibrated` (when shipped) is the "
-             "calibration study's reading, fitted to the paper's means.", "", head,
+             f"seed {seed}), mean ± sample std; the paper's column gives its means only.",
+             "", head,
              "|---|---|---|" + "---|---|" * len(names)]
     for c in ("pid", "nnpd"):
         paper_th, paper_ps = PAPER_TABLE1_MEANS[c]
@@ -163,6 +162,8 @@ def table1_vs_paper_markdown(tables: dict[str, dict[str, dict[str, Stat]]], mode
               for n in names]
     paper_ratio = PAPER_TABLE1_MEANS["pid"][0] / PAPER_TABLE1_MEANS["nnpd"][0]
     lines += ["", f"θ ratio PID/NNPD: paper {paper_ratio:.2f}, " + ", ".join(ratios) + "."]
+    for name, text in (descriptions or {}).items():
+        lines += ["", f"`{name}`: {' '.join(text.split())}"]
     return "\n".join(lines)
 
 
@@ -255,12 +256,14 @@ def _scenario_folder_file(name: str) -> Path | None:
 def write_report(out: Path, loaded: LoadedScenario, t: dict[str, dict[str, Stat]], mode: str,
                  seed: int, runs: dict[str, Series], run_sources: dict[str, str],
                  sensitivity_rows: list[dict[str, Any]] | None, sensitivity_runs: int,
-                 tables: dict[str, dict[str, dict[str, Stat]]] | None = None) -> Path:
+                 tables: dict[str, dict[str, dict[str, Stat]]] | None = None,
+                 descriptions: dict[str, str] | None = None) -> Path:
     """report.md, table1.md/.json, table1_vs_paper.md, figures/, sensitivity.md/.json."""
     out.mkdir(parents=True, exist_ok=True)
     table_md = table1_markdown(t, mode, seed)
     (out / "table1.md").write_text(table_md + "\n", encoding="utf-8")
-    versus_md = table1_vs_paper_markdown(tables or {loaded.scenario.name: t}, mode, seed)
+    versus_md = table1_vs_paper_markdown(tables or {loaded.scenario.name: t}, mode, seed,
+                                         descriptions)
     (out / "table1_vs_paper.md").write_text(versus_md + "\n", encoding="utf-8")
     (out / "table1.json").write_text(json.dumps(
         {"mode": mode, "seed": seed,

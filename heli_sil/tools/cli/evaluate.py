@@ -38,6 +38,7 @@ def _report(loaded: LoadedScenario, out: Path, runs: int, seed: int, jobs: int,
     table, _ = run_montecarlo(settings, out / "montecarlo", jobs=jobs, progress=progress)
     print(format_table(table))
     tables = {loaded.scenario.name: table}
+    descriptions = {loaded.scenario.name: loaded.scenario.description}
     if "paper_calibrated" in builtin_scenarios() and loaded.scenario.name != "paper_calibrated":
         calibrated = load_scenario("paper_calibrated")
         table_c, _ = run_montecarlo(settings_for(calibrated.path, runs, ("pid", "nnpd"), seed,
@@ -45,10 +46,11 @@ def _report(loaded: LoadedScenario, out: Path, runs: int, seed: int, jobs: int,
                                     out / "montecarlo_paper_calibrated", jobs=jobs,
                                     progress=progress)
         tables[calibrated.scenario.name] = table_c
+        descriptions[calibrated.scenario.name] = calibrated.scenario.description
     rows = (sensitivity(loaded, sensitivity_runs, seed, out / "sensitivity", jobs, progress,
                         duration_s) if with_sensitivity else None)
     return write_report(out / "report", loaded, table, f"in-process, {runs} runs", seed,
-                        series, sources, rows, sensitivity_runs, tables)
+                        series, sources, rows, sensitivity_runs, tables, descriptions)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
