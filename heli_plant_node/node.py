@@ -48,8 +48,7 @@ class PlantNode(Node):
                                       realtime=self.mode == "realtime")
         self.loop = report.SampleLoop(plant, self.arbiter, report.ScheduleCounters(),
                                       float(p["fault_injection.nonfinite_state_at_s"]))
-        self._run_start = time.monotonic()
-        qos = ros.graph_qos()
+        self._run_start, self.cpu, qos = time.monotonic(), ros.SampleCpu(), ros.graph_qos()
         self._diag_pub = self.create_publisher(DiagnosticArray, g.DIAGNOSTICS, qos)
         self.create_timer(ros.DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self._clock_pub = self.create_publisher(Clock, g.CLOCK, qos)
@@ -87,6 +86,7 @@ class PlantNode(Node):
         self._state_pub.publish(ros.joint_state(stamp, g.JOINT_NAMES,
                                                 position=self.loop.plant.angles_rad))
         self.loop.schedule.states += 1
+        self.cpu.tick()
 
     def _step(self, k: int) -> bool:
         going_on, warnings, errors = self.loop.step(k)

@@ -25,6 +25,7 @@ from heli_sil.contract.graph import (
 )
 from heli_sil.ros.common import (
     MatchedPublisher,
+    SampleCpu,
     declare_min_subscribers,
     graph_qos,
     run_node,
@@ -44,6 +45,7 @@ class ReferenceNode(Node):
                                           read_only=NODE_READ_ONLY["reference"])
         self._apply(self._params.loaded)
         self._next_index = 0
+        self.cpu = SampleCpu()
         self._pub = MatchedPublisher(
             self, self.create_publisher(JointTrajectory, REFERENCE, graph_qos()),
             declare_min_subscribers(self))
@@ -55,6 +57,7 @@ class ReferenceNode(Node):
         self._samples = SampleClock(loaded.scenario.sample_time_s)
 
     def _on_clock(self, msg: Clock) -> None:
+        self.cpu.tick()
         k = self._samples.index(stamp_ns(msg.clock))
         # every sample since the last one published, so a missed tick leaves no gap
         for j in range(self._next_index, k + 2):

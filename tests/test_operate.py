@@ -242,8 +242,8 @@ def test_a_swap_through_the_lifecycle_services_on_a_running_graph(tmp_path):
     # swap only once the PID is acting (it holds its first commands until every expected
     # subscriber is matched, which can take a moment on a loaded machine)
     wait_until_answering(str(domain), "pid_controller", 1)
-    client = RosClient(domain)
-    node, executor = client.node, client.executor
+    ros = RosClient(domain)
+    node, executor = ros.node, ros.executor
     try:
         # both services discovered before the deactivation, as `heli-sil swap` does: a
         # discovery between the two calls can outlast the plant's 1 s lockstep wait
@@ -259,7 +259,7 @@ def test_a_swap_through_the_lifecycle_services_on_a_running_graph(tmp_path):
             executor.spin_until_future_complete(future, timeout_sec=10)
             assert future.result().success
     finally:
-        client.close()
+        ros.close()
     time.sleep(2.0)
     back = subprocess.run([str(BIN / "heli-sil"), "swap", "--to", "pid", "--domain-id",
                            str(domain)], capture_output=True, text=True, timeout=60)
@@ -439,8 +439,8 @@ def test_two_separate_lifecycle_commands_land_the_body_and_the_next_controller_l
                    "realtime", "--duration", "600", "--domain-id", str(domain), "--bag",
                    str(bag))
     wait_until_answering(str(domain), "nnpd_controller", 300)
-    client = RosClient(domain)
-    node, executor = client.node, client.executor
+    ros = RosClient(domain)
+    node, executor = ros.node, ros.executor
     elevation: list[float] = []
     node.create_subscription(JointState, "/joint_states",
                              lambda m: elevation.append(m.position[0]), graph_qos())
@@ -470,7 +470,7 @@ def test_two_separate_lifecycle_commands_land_the_body_and_the_next_controller_l
             executor.spin_once(timeout_sec=0.1)
             assert time.monotonic() < deadline, elevation[-5:]
     finally:
-        client.close()
+        ros.close()
     run.interrupt()
     out = run.wait(60)
     assert run.proc.returncode == 130, out

@@ -196,6 +196,36 @@ def wait_until_acknowledged(node: Node, timeout_s: float = 2.0) -> None:
             return
 
 
+class SampleCpu:
+    """The CPU time of the process per sample, from its first sample to its last.
+
+    Start-up and shutdown are left out, so the figure is the node's own cost of a sample
+    (what ``heli-sil bench`` reports per node). ``tick()`` once per sample handled.
+    """
+
+    MARK = "cpu per sample:"  # the line the benchmarks read
+
+    def __init__(self) -> None:
+        self.samples = 0
+        self._first: float | None = None
+        self._last = 0.0
+
+    def tick(self) -> None:
+        """One sample handled."""
+        now = time.process_time()
+        if self._first is None:
+            self._first = now
+        self._last = now
+        self.samples += 1
+
+    def line(self, name: str) -> str:
+        """``cpu per sample: <name> <us> us over <n> samples`` (nothing measured: n = 0)."""
+        if self._first is None or self.samples < 2:
+            return f"{self.MARK} {name} nan us over {self.samples} samples"
+        per = (self._last - self._first) / (self.samples - 1)
+        return f"{self.MARK} {name} {per * 1e6:.1f} us over {self.samples} samples"
+
+
 def run_node(factory: Callable[[], Node], spin: Callable[[Node], int | None] | None = None
              ) -> int:
     """Jazzy main(): init, build, spin until Ctrl-C or shutdown, clean up; exit code.
@@ -216,6 +246,9 @@ def run_node(factory: Callable[[], Node], spin: Callable[[Node], int | None] | N
         code = 2
     finally:
         if node is not None:
+            cpu = getattr(node, "cpu", None)
+            if isinstance(cpu, SampleCpu):
+                print(cpu.line(node.get_name()), flush=True)
             wait_until_acknowledged(node)
             node.destroy_node()
         rclpy.try_shutdown()

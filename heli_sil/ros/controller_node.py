@@ -48,6 +48,7 @@ from heli_sil.contract.graph import (
 from heli_sil.ros.common import (
     DIAGNOSTICS_PERIOD_S,
     MatchedPublisher,
+    SampleCpu,
     declare_min_subscribers,
     diagnostic_array,
     graph_qos,
@@ -81,6 +82,7 @@ class ControllerNode(LifecycleNode):
         self._pending: tuple[int, np.ndarray] | None = None
         self._references: dict[int, Reference] = {}
         self.answered = 0
+        self.cpu = SampleCpu()
         self.refused_states: Counter[str] = Counter()  # /joint_states refused, per reason
         self._compute_s: list[float] = []
         # loop timing as this node sees it (wall time): gaps between /joint_states arrivals and
@@ -265,6 +267,7 @@ class ControllerNode(LifecycleNode):
         return self._params.loaded
 
     def _on_state(self, msg: JointState) -> None:
+        self.cpu.tick()
         angles, reason = parse_state(list(msg.name), list(msg.position))
         if angles is None:
             self.refused_states[reason] += 1

@@ -27,9 +27,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from heli_sil.contract.graph import RECORDER_QOS_DEPTH, TOPIC_TYPES
+from heli_sil.contract.graph import JOINT_STATES, RECORDER_QOS_DEPTH, TOPIC_TYPES
 from heli_sil.evaluation.bag import BagWriter, qos_profile_dict
-from heli_sil.ros.common import graph_qos, make_executor
+from heli_sil.ros.common import SampleCpu, graph_qos, make_executor
 
 
 def leading_stamp_ns(cdr: bytes) -> int:
@@ -77,6 +77,7 @@ class RecorderNode(Node):
         json.loads(run_info)  # reject invalid JSON at start-up
         self.writer = BagWriter(Path(bag_dir), custom_data={"heli_sil_run_info": run_info})
         self.last_message_wall = time.monotonic()
+        self.cpu = SampleCpu()  # per /joint_states sample: all of a sample's messages
         self._added: set[str] = set()
         self._classes = {t: message_class(TOPIC_TYPES[t]) for t in topics}
         for topic in topics:
@@ -97,6 +98,8 @@ class RecorderNode(Node):
 
     def _on_message(self, topic: str, data: bytes) -> None:
         self.last_message_wall = time.monotonic()
+        if topic == JOINT_STATES:
+            self.cpu.tick()
         t = leading_stamp_ns(data)
         if topic not in self._added:
             self.writer.add_topic(topic, TOPIC_TYPES[topic], self._offered_qos(topic))
@@ -135,6 +138,7 @@ def main() -> int:
         node.writer.close()
         counts = node.writer.message_counts()
         node.get_logger().info(f"bag closed: {sum(counts.values())} messages {counts}")
+        print(node.cpu.line(node.get_name()), flush=True)
         executor.remove_node(node)
         node.destroy_node()
         rclpy.try_shutdown()

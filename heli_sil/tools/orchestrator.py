@@ -233,6 +233,8 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
             values["duration_s"] = req.duration_s
         values.update(req.overrides)
         per_node = reader_counts(spec)
+        for node_values in per_node.values():  # what the user sets wins over what derives
+            node_values.update({k: v for k, v in req.overrides.items() if k in node_values})
         if req.foxglove_port is not None:
             per_node[FOXGLOVE.name]["port"] = req.foxglove_port
         controller_name = spec.controllers()[0].name
