@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from heli_core import kernels
 from heli_core.config import require
 from heli_core.params import HeliParams
 
@@ -101,25 +101,24 @@ class Friction:
 NO_FRICTION = Friction()
 
 
-def _mass_entries(xp: Any, rig: Rig, s_th: Any, c_th: Any, s_ph: Any, c_ph: Any
-                  ) -> tuple[Any, Any, Any, Any, Any]:
-    """(M11, M22, M33, M13, M23); M12 = 0. Works on floats (xp = math) and arrays (numpy)."""
-    p, a = rig.motor_inertia_kg_m2, rig.arm_inertia_kg_m2
-    s_ph2, c_th2 = s_ph * s_ph, c_th * c_th
-    return (a + 2 * p * s_ph2, 2 * p + 0 * s_ph, a * c_th2 + 2 * p * (1.0 - c_th2 * s_ph2),
-            2 * p * s_ph * c_ph * c_th, 2 * p * s_th)
+def _consts(rig: Rig, friction: Friction | None = None) -> Array:
+    """The kernels' constant vector (heli_core.kernels.constants)."""
+    return kernels.constants(rig, NO_FRICTION if friction is None else friction)
+
+
+def _flat(a: Array, width: int) -> Array:
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float),
+                                                np.shape(a)[:-1] + (width,)).reshape(-1, width))
 
 
 def mass_matrix(rig: Rig, q: Array) -> Array:
-    """Inertia matrix M(q), shape (..., 3, 3)."""
-    th, ph = q[..., THETA], q[..., PHI]
-    m11, m22, m33, m13, m23 = _mass_entries(np, rig, np.sin(th), np.cos(th), np.sin(ph),
-                                            np.cos(ph))
-    m = np.zeros(q.shape[:-1] + (3, 3))
-    m[..., 0, 0], m[..., 1, 1], m[..., 2, 2] = m11, m22, m33
-    m[..., 0, 2] = m[..., 2, 0] = m13
-    m[..., 1, 2] = m[..., 2, 1] = m23
-    return m
+    """Inertia matrix M(q), shape (..., 3, 3) (entries: heli_core.kernels.mass_entries)."""
+    c, flat = _consts(rig), _flat(q, 3)
+    m = np.zeros((len(flat), 3, 3))
+    for i, (th, ph, _) in enumerate(flat):
+        m11, m22, m33, m13, m23 = kernels.mass_entries(c, th, ph)
+        m[i] = ((m11, 0.0, m13), (0.0, m22, m23), (m13, m23, m33))
+    return m.reshape(np.shape(q)[:-1] + (3, 3))
 
 
 def mass_matrix_partials(rig: Rig, q: Array) -> Array:
@@ -183,147 +182,52 @@ def input_map(rig: Rig, q: Array) -> Array:
     return kf * t
 
 
-def _coriolis_entries(rig: Rig, s_th: Any, c_th: Any, s_ph: Any, c_ph: Any, dth: Any,
-                      dph: Any, dps: Any) -> tuple[Any, Any, Any]:
-    """H = C(q, q') q' in closed form (MODEL_NOTES §2 with A = m_w Lw^2 + (2m + m_d) La^2).
-
-    tests/test_model.py checks it against the Christoffel-symbol matrix of coriolis_matrix.
-    """
-    p, a = rig.motor_inertia_kg_m2, rig.arm_inertia_kg_m2
-    s2ph, s2th = 2 * s_ph * c_ph, 2 * s_th * c_th
-    s_ph2, c_ph2, c_th2 = s_ph * s_ph, c_ph * c_ph, c_th * c_th
-    h1 = (2 * p * s2ph * dth * dph - 4 * p * s_ph2 * c_th * dph * dps
-          + 0.5 * s2th * (a - 2 * p * s_ph2) * dps * dps)
-    h2 = (-p * s2ph * dth * dth + 4 * p * s_ph2 * c_th * dth * dps
-          + p * s2ph * c_th2 * dps * dps)
-    h3 = (-p * s_th * s2ph * dth * dth + (2 * p * s_ph2 - a) * s2th * dth * dps
-          + 4 * p * c_th * c_ph2 * dth * dph - 2 * p * s2ph * c_th2 * dph * dps)
-    return h1, h2, h3
-
-
 def coriolis_vector(rig: Rig, q: Array, dq: Array) -> Array:
-    """H = C(q, q') q' (..., 3) from the closed form used by accelerations()."""
-    th, ph = q[..., THETA], q[..., PHI]
-    h = _coriolis_entries(rig, np.sin(th), np.cos(th), np.sin(ph), np.cos(ph), dq[..., 0],
-                          dq[..., 1], dq[..., 2])
-    return np.stack(np.broadcast_arrays(*h), axis=-1)
+    """H = C(q, q') q' (..., 3) in closed form (heli_core.kernels.coriolis).
 
-
-def _forces(xp: Any, rig: Rig, friction: Friction, s_th: Any, c_th: Any, s_ph: Any, c_ph: Any,
-            dth: Any, dph: Any, dps: Any, v_front: Any, v_rear: Any, d1: Any, d2: Any, d3: Any
-            ) -> tuple[Any, Any, Any]:
-    """R = T(q) Kf V - C q' - G - F - tau_d entry by entry: eq. (1) reads M q'' = R."""
-    la, lh, kf = rig.arm_body_m, rig.arm_motor_m, rig.thrust_per_volt_n_per_v
-    v_sum, v_diff = v_front + v_rear, v_front - v_rear
-    h1, h2, h3 = _coriolis_entries(rig, s_th, c_th, s_ph, c_ph, dth, dph, dps)
-    fv, fc, vs = (friction.viscous_n_m_s_per_rad, friction.coulomb_n_m,
-                  friction.coulomb_velocity_scale_rad_s)
-    r1 = (kf * la * c_ph * v_sum - h1 - rig.gravity_moment_n_m * c_th
-          - fv[0] * dth - fc[0] * xp.tanh(dth / vs) - d1)
-    r2 = kf * lh * v_diff - h2 - fv[1] * dph - fc[1] * xp.tanh(dph / vs) - d2
-    r3 = (kf * (-la * s_ph * c_th * v_sum + lh * s_th * v_diff) - h3
-          - fv[2] * dps - fc[2] * xp.tanh(dps / vs) - d3)
-    return r1, r2, r3
-
-
-def _accelerations(xp: Any, rig: Rig, friction: Friction, th: Any, ph: Any, dth: Any,
-                   dph: Any, dps: Any, v_front: Any, v_rear: Any, d1: Any, d2: Any, d3: Any
-                   ) -> tuple[Any, Any, Any]:
-    """Eq. (1) solved for q'' entry by entry; xp is math (floats) or numpy (arrays)."""
-    s_th, c_th, s_ph, c_ph = xp.sin(th), xp.cos(th), xp.sin(ph), xp.cos(ph)
-    r1, r2, r3 = _forces(xp, rig, friction, s_th, c_th, s_ph, c_ph, dth, dph, dps, v_front,
-                         v_rear, d1, d2, d3)
-    # M = [[m11, 0, m13], [0, m22, m23], [m13, m23, m33]]: eliminate with the Schur complement
-    m11, m22, m33, m13, m23 = _mass_entries(xp, rig, s_th, c_th, s_ph, c_ph)
-    a3 = (r3 - m13 * r1 / m11 - m23 * r2 / m22) / (m33 - m13 * m13 / m11 - m23 * m23 / m22)
-    return (r1 - m13 * a3) / m11, (r2 - m23 * a3) / m22, a3
-
-
-def _batch_inputs(q: Array, dq: Array, volts: Array, disturbance_n_m: Array | None
-                  ) -> tuple[Any, ...]:
-    dist = np.zeros(3) if disturbance_n_m is None else np.asarray(disturbance_n_m)
-    return (q[..., THETA], q[..., PHI], dq[..., 0], dq[..., 1], dq[..., 2], volts[..., 0],
-            volts[..., 1], dist[..., 0], dist[..., 1], dist[..., 2])
-
-
-def accelerations(rig: Rig, friction: Friction, q: Array, dq: Array, volts: Array,
-                  disturbance_n_m: Array | None = None) -> Array:
-    """Q'' from paper eq. (1). ``volts`` (..., 2) as applied (saturation is the plant's job).
-
-    One state (shape (3,)) is evaluated with Python floats, a batch with numpy: the same
-    expressions either way (numpy's per-call cost dominates 3-vectors).
+    The tests check it against the Christoffel-symbol matrix of coriolis_matrix.
     """
-    if np.ndim(q) == 1 and np.ndim(dq) == 1 and np.ndim(volts) == 1:
-        d = (0.0, 0.0, 0.0) if disturbance_n_m is None else tuple(
-            np.asarray(disturbance_n_m, dtype=float).tolist())
-        return np.array(_accelerations(math, rig, friction, *np.asarray(q, float)[:2].tolist(),
-                                       *np.asarray(dq, float).tolist(),
-                                       *np.asarray(volts, float).tolist(), *d))
-    out = _accelerations(np, rig, friction, *_batch_inputs(q, dq, volts, disturbance_n_m))
-    return np.stack(np.broadcast_arrays(*out), axis=-1)
-
-
-def _locked(xp: Any, rig: Rig, friction: Friction, th: Any, ph: Any, dth: Any, dph: Any,
-            dps: Any, v_front: Any, v_rear: Any, d1: Any, d2: Any, d3: Any, lock_th: Any,
-            lock_ph: Any) -> tuple[Any, ...]:
-    """(theta'', phi'', psi'', lambda_theta, lambda_phi) with the locked joints held.
-
-    ``xp`` is math (floats, the locks Python bools) or numpy (arrays, the locks bool arrays).
-    """
-    s_th, c_th, s_ph, c_ph = xp.sin(th), xp.cos(th), xp.sin(ph), xp.cos(ph)
-    r1, r2, r3 = _forces(xp, rig, friction, s_th, c_th, s_ph, c_ph, dth, dph, dps, v_front,
-                         v_rear, d1, d2, d3)
-    m11, m22, m33, m13, m23 = _mass_entries(xp, rig, s_th, c_th, s_ph, c_ph)
-    # the rows of the free joints with q_i'' = 0 for the held ones (Schur complements)
-    k1 = 0.0 if xp is math and lock_th else m13 * m13 / m11
-    k2 = 0.0 if xp is math and lock_ph else m23 * m23 / m22
-    if xp is not math:
-        k1, k2 = np.where(lock_th, 0.0, k1), np.where(lock_ph, 0.0, k2)
-    f1 = 0.0 if xp is math and lock_th else m13 * r1 / m11
-    f2 = 0.0 if xp is math and lock_ph else m23 * r2 / m22
-    if xp is not math:
-        f1, f2 = np.where(lock_th, 0.0, f1), np.where(lock_ph, 0.0, f2)
-    a3 = (r3 - f1 - f2) / (m33 - k1 - k2)
-    a1 = (r1 - m13 * a3) / m11
-    a2 = (r2 - m23 * a3) / m22
-    if xp is math:
-        a1, a2 = (0.0 if lock_th else a1), (0.0 if lock_ph else a2)
-        lam1 = m11 * a1 + m13 * a3 - r1 if lock_th else 0.0
-        lam2 = m22 * a2 + m23 * a3 - r2 if lock_ph else 0.0
-    else:
-        a1, a2 = np.where(lock_th, 0.0, a1), np.where(lock_ph, 0.0, a2)
-        lam1 = np.where(lock_th, m11 * a1 + m13 * a3 - r1, 0.0)
-        lam2 = np.where(lock_ph, m22 * a2 + m23 * a3 - r2, 0.0)
-    return a1, a2, a3, lam1, lam2
+    c, fq, fdq = _consts(rig), _flat(q, 3), _flat(dq, 3)
+    out = np.array([kernels.coriolis(c, a[0], a[1], b[0], b[1], b[2])
+                    for a, b in zip(fq, fdq, strict=True)])
+    return out.reshape(np.broadcast_shapes(np.shape(q), np.shape(dq)))
 
 
 def locked_accelerations(rig: Rig, friction: Friction, q: Array, dq: Array, volts: Array,
                          disturbance_n_m: Array | None, locked: NDArray[np.bool_]
                          ) -> tuple[Array, Array]:
-    """(q'', contact torque) with the ``locked`` coordinates held by a stop.
+    """(q'', contact torque) with the ``locked`` coordinates held by a stop (..., 3) each.
 
     A joint resting on a stop is a constraint q_i'' = 0 while it lasts: M q'' = R + e_i
     lambda_i, so the free coordinates solve their rows of M with q_i'' = 0, and
     lambda_i = (M q'')_i - R_i is the torque the stop exerts (positive pushes q_i up). Only
-    theta and phi have stops (``locked[..., PSI]`` is ignored). Shapes (..., 3).
+    theta and phi have stops (``locked[..., PSI]`` is ignored). heli_core.kernels.accel.
     """
-    if np.ndim(q) == 1 and np.ndim(dq) == 1 and np.ndim(volts) == 1:
-        d = (0.0, 0.0, 0.0) if disturbance_n_m is None else tuple(
-            np.asarray(disturbance_n_m, dtype=float).tolist())
-        th, ph = np.asarray(q, float)[:2].tolist()
-        dth, dph, dps = np.asarray(dq, float).tolist()
-        vf, vr = np.asarray(volts, float).tolist()
-        out = _locked(math, rig, friction, th, ph, dth, dph, dps, vf, vr, d[0], d[1], d[2],
-                      bool(locked[THETA]), bool(locked[PHI]))
-        return np.array(out[:3]), np.array([out[3], out[4], 0.0])
-    th, ph, dth, dph, dps, vf, vr, d1, d2, d3 = _batch_inputs(
-        np.asarray(q, float), np.asarray(dq, float), np.asarray(volts, float), disturbance_n_m)
-    out = _locked(np, rig, friction, th, ph, dth, dph, dps, vf, vr, d1, d2, d3,
-                  locked[..., THETA], locked[..., PHI])
-    ddq = np.stack(np.broadcast_arrays(*out[:3]), axis=-1)
-    zero = np.zeros(np.shape(ddq)[:-1])
-    reaction = np.stack(np.broadcast_arrays(out[3], out[4], zero), axis=-1)
-    return ddq, reaction
+    shape = np.broadcast_shapes(np.shape(q), np.shape(dq), np.shape(volts)[:-1] + (3,),
+                                np.shape(locked))
+    c = _consts(rig, friction)
+    n = int(np.prod(shape[:-1], dtype=int))
+    fq, fdq = (np.broadcast_to(a, shape).reshape(n, 3) for a in (np.asarray(q, float),
+                                                                  np.asarray(dq, float)))
+    fu = np.broadcast_to(np.asarray(volts, float), shape[:-1] + (2,)).reshape(n, 2)
+    fd = (np.zeros((n, 3)) if disturbance_n_m is None else
+          np.broadcast_to(np.asarray(disturbance_n_m, float), shape).reshape(n, 3))
+    fl = np.broadcast_to(locked, shape).reshape(n, 3)
+    acc, reaction = np.zeros((n, 3)), np.zeros((n, 3))
+    for i in range(n):
+        a1, a2, a3, l1, l2 = kernels.accel(c, fq[i, 0], fq[i, 1], fdq[i, 0], fdq[i, 1],
+                                           fdq[i, 2], fu[i, 0], fu[i, 1], fd[i, 0], fd[i, 1],
+                                           fd[i, 2], bool(fl[i, 0]), bool(fl[i, 1]))
+        acc[i], reaction[i, :2] = (a1, a2, a3), (l1, l2)
+    return acc.reshape(shape), reaction.reshape(shape)
+
+
+def accelerations(rig: Rig, friction: Friction, q: Array, dq: Array, volts: Array,
+                  disturbance_n_m: Array | None = None) -> Array:
+    """Q'' from paper eq. (1). ``volts`` (..., 2) as applied (saturation is the plant's job)."""
+    acc, _ = locked_accelerations(rig, friction, q, dq, volts, disturbance_n_m,
+                                  np.zeros(3, dtype=bool))
+    return acc
 
 
 def energy(rig: Rig, q: Array, dq: Array) -> Array:

@@ -20,10 +20,12 @@ and the output equals the PD part (the paper relies on this).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from heli_core.config import require
@@ -70,6 +72,14 @@ class NnpdGains:
         for name in ("e_modification", "robust_gain", "weight_bound"):
             require(getattr(self, name) >= 0, f"{name} must be >= 0")
         require(self.saturation_volts > 0, "saturation_volts must be > 0")
+        object.__setattr__(self, "kernel_parameters", np.array([
+            *self.lambda_per_s, *self.kd_n_m_s_per_rad, self.kp_roll_volts_per_rad,
+            self.kd_roll_volts_s_per_rad, self.roll_ref_rad_per_rad_s, self.f_gain, self.g_gain,
+            self.e_modification, self.robust_gain, self.weight_bound, self.derivative.a,
+            self.derivative.b, self.saturation_volts,
+            self.thrust_per_volt_n_per_v * self.arm_body_m], dtype=float))
+
+    kernel_parameters: Array = field(init=False, repr=False, compare=False)  # for _step
 
 
 @dataclass(frozen=True)
@@ -102,31 +112,116 @@ class NnpdOutput:
     filtered_error: Array  # (..., 2) r
 
 
+@njit(cache=True)
+def _forward(w: Array, v: Array, x: Array, z: Array, sig_aug: Array, f_hat: Array) -> None:
+    """Eqs. (15)-(19): f_hat = W^T [1, sigma(V^T x)] into z, sig_aug (with the bias), f_hat."""
+    n_in, n_h = v.shape
+    sig_aug[0] = 1.0
+    for h in range(n_h):
+        acc = 0.0
+        for n in range(n_in):
+            acc += v[n, h] * x[n]
+        z[h] = acc
+        sig_aug[h + 1] = 1.0 / (1.0 + math.exp(-acc))  # eq. (16)
+    for m in range(2):
+        acc = 0.0
+        for h in range(n_h + 1):
+            acc += w[h, m] * sig_aug[h]
+        f_hat[m] = acc
+
+
+@njit(cache=True)
+def _rates(f_gain: float, g_gain: float, k_e: float, w: Array, v: Array, x: Array, r0: float,
+           r1: float, z: Array, sig_aug: Array, dw: Array, dv: Array) -> None:
+    """(W', V') of eqs. (34)-(35) into dw, dv, with F = f_gain I, G = g_gain I, k = k_e.
+
+    W' = F (sigma - sigma' V^T x) r^T - k ||r|| F W;  V' = G x (sigma'^T W r)^T - k ||r|| G V,
+    sigma' = diag(sigma)(I - diag(sigma)) (eq. 23); the bias unit has zero slope.
+    """
+    n_in, n_h = v.shape
+    r_norm = math.sqrt(r0 * r0 + r1 * r1)
+    for h in range(n_h + 1):
+        corrected = sig_aug[h]
+        if h > 0:
+            sg = sig_aug[h]
+            corrected -= sg * (1.0 - sg) * z[h - 1]
+        dw[h, 0] = f_gain * (corrected * r0 - k_e * r_norm * w[h, 0])
+        dw[h, 1] = f_gain * (corrected * r1 - k_e * r_norm * w[h, 1])
+    for h in range(n_h):
+        sg = sig_aug[h + 1]
+        back = sg * (1.0 - sg) * (w[h + 1, 0] * r0 + w[h + 1, 1] * r1)  # (sigma'^T W r)_h
+        for n in range(n_in):
+            dv[n, h] = g_gain * (x[n] * back - k_e * r_norm * v[n, h])
+
+
+@njit(cache=True)
+def _step(prm: Array, angles: Array, rp: Array, rv: Array, ra: Array, prev_in: Array,
+          prev_rate: Array, w: Array, v: Array, dt: float, volts: Array, nn_volts: Array,
+          f_out: Array, r_out: Array) -> None:
+    """One sample of B runs, state (prev_in, prev_rate, w, v) updated in place.
+
+    prm: Lambda (2), Kd (2), Kp_phi, Kd_phi, Kd_psi (roll reference), F, G, k, k_z, Z_M,
+    filter a, filter b, saturation, Kf La. The equations are this module's docstring.
+    """
+    n_b, n_in, n_h = v.shape[0], v.shape[1], v.shape[2]
+    x, z, sig_aug, f_hat = np.empty(n_in), np.empty(n_h), np.empty(n_h + 1), np.empty(2)
+    dw, dv = np.empty((n_h + 1, 2)), np.empty((n_in, n_h))
+    rates = np.empty(3)
+    for b in range(n_b):
+        for i in range(3):  # the rate filter w s / (s + w), Tustin
+            rates[i] = prm[12] * prev_rate[b, i] + prm[13] * (angles[b, i] - prev_in[b, i])
+            prev_in[b, i], prev_rate[b, i] = angles[b, i], rates[i]
+        theta, phi = angles[b, 0], angles[b, 1]
+        e0, e1 = rp[b, 0] - angles[b, 0], rp[b, 1] - angles[b, 2]  # (4)
+        de0, de1 = rv[b, 0] - rates[0], rv[b, 1] - rates[2]
+        r0, r1 = de0 + prm[0] * e0, de1 + prm[1] * e1  # (5)
+        x[0], x[1], x[2], x[3], x[4] = 1.0, e0, e1, de0, de1
+        x[5], x[6], x[7], x[8], x[9], x[10] = rp[b, 0], rp[b, 1], rv[b, 0], rv[b, 1], ra[b, 0], \
+            ra[b, 1]
+        _forward(w[b], v[b], x, z, sig_aug, f_hat)
+        z_norm = math.sqrt(np.sum(w[b] ** 2) + np.sum(v[b] ** 2))
+        robust = prm[10] * (z_norm + prm[11])  # tau_r = -k_z (||Z||_F + Z_M) r, eq. (33)
+        tau0 = f_hat[0] + prm[2] * r0 + robust * r0  # eq. (9)
+        tau1 = f_hat[1] + prm[3] * r1 + robust * r1
+        c0, c1 = prm[15] * math.cos(phi), -prm[15] * math.sin(phi) * math.cos(theta)  # T_bar
+        norm2 = c0 * c0 + c1 * c1
+        v_sum = (c0 * tau0 + c1 * tau1) / norm2  # eq. (10), pseudo-inverse of a column
+        nn_volts[b] = (c0 * f_hat[0] + c1 * f_hat[1]) / norm2
+        roll_ref = prm[6] * r1  # eq. (14)
+        v_diff = prm[4] * (-roll_ref - phi) - prm[5] * rates[1]  # eq. (12)
+        sat = prm[14]
+        volts[b, 0] = min(max(0.5 * (v_sum + v_diff), -sat), sat)
+        volts[b, 1] = min(max(0.5 * (v_sum - v_diff), -sat), sat)
+        f_out[b, 0], f_out[b, 1], r_out[b, 0], r_out[b, 1] = f_hat[0], f_hat[1], r0, r1
+        _rates(prm[7], prm[8], prm[9], w[b], v[b], x, r0, r1, z, sig_aug, dw, dv)
+        for h in range(n_h + 1):  # forward Euler over the sample, after the output
+            w[b, h, 0] += dt * dw[h, 0]
+            w[b, h, 1] += dt * dw[h, 1]
+        for n in range(n_in):
+            for h in range(n_h):
+                v[b, n, h] += dt * dv[n, h]
+
+
 def sigmoid(z: Array) -> Array:
     """Eq. (16)."""
     return np.asarray(1.0 / (1.0 + np.exp(-z)))
 
 
 def nn_forward(w: Array, v: Array, x: Array) -> tuple[Array, Array, Array]:
-    """(f_hat, sigma_aug, z) for input x (..., 11): f_hat = W^T [1, sigma(V^T x)]."""
-    z = np.einsum("...nh,...n->...h", v, x)
-    sig = sigmoid(z)
-    sig_aug = np.concatenate([np.ones(sig.shape[:-1] + (1,)), sig], axis=-1)
-    return np.einsum("...hm,...h->...m", w, sig_aug), sig_aug, z
+    """(f_hat, sigma_aug, z) for one input x (11,): f_hat = W^T [1, sigma(V^T x)]."""
+    z, sig_aug, f_hat = np.empty(v.shape[-1]), np.empty(v.shape[-1] + 1), np.empty(2)
+    _forward(np.asarray(w, float), np.asarray(v, float), np.asarray(x, float), z, sig_aug,
+             f_hat)
+    return f_hat, sig_aug, z
 
 
 def weight_rates(g: NnpdGains, w: Array, v: Array, x: Array, r: Array) -> tuple[Array, Array]:
-    """(W', V') of eqs. (34)-(35) with F = f_gain I, G = g_gain I."""
+    """(W', V') of eqs. (34)-(35) for one run, with F = f_gain I, G = g_gain I."""
+    w, v, x = (np.asarray(a, dtype=float) for a in (w, v, x))
     _, sig_aug, z = nn_forward(w, v, x)
-    sig = sig_aug[..., 1:]
-    dsig = sig * (1.0 - sig)  # diagonal of sigma' (eq. 23)
-    # sigma_hat - sigma_hat' V^T x; the bias unit has zero slope.
-    corrected = sig_aug - np.concatenate([np.zeros(z.shape[:-1] + (1,)), dsig * z], axis=-1)
-    r_norm = np.linalg.norm(r, axis=-1)[..., None, None]
-    dw = g.f_gain * (np.einsum("...h,...m->...hm", corrected, r)
-                     - g.e_modification * r_norm * w)
-    back = dsig * np.einsum("...hm,...m->...h", w, r)[..., 1:]  # sigma'^T W r
-    dv = g.g_gain * (np.einsum("...n,...h->...nh", x, back) - g.e_modification * r_norm * v)
+    dw, dv = np.empty_like(w), np.empty_like(v)
+    _rates(g.f_gain, g.g_gain, g.e_modification, w, v, x, float(r[0]), float(r[1]), z,
+           sig_aug, dw, dv)
     return dw, dv
 
 
@@ -145,33 +240,35 @@ def t_bar(g: NnpdGains, theta: Array, phi: Array) -> Array:
     return np.stack([kf_la * np.cos(phi), -kf_la * np.sin(phi) * np.cos(theta)], axis=-1)
 
 
+def _batch(a: Array, width: tuple[int, ...]) -> Array:
+    """A writable contiguous float64 copy shaped (B, *width)."""
+    return np.array(np.broadcast_to(np.asarray(a, dtype=float), np.shape(a)[:np.ndim(a) -
+                    len(width)] + width).reshape((-1, *width)))
+
+
 def nnpd_step(g: NnpdGains, s: NnpdState, angles_rad: Array, ref_pos: Array, ref_vel: Array,
               ref_acc: Array, dt_s: float) -> tuple[NnpdState, NnpdOutput]:
-    """One sample: measured [theta, phi, psi], reference [theta, psi] with two derivatives."""
-    rates_state, rates = derivative_step(g.derivative, s.rates, angles_rad)
-    theta, phi = angles_rad[..., 0], angles_rad[..., 1]
-    q_bar = np.stack([angles_rad[..., 0], angles_rad[..., 2]], axis=-1)
-    dq_bar = np.stack([rates[..., 0], rates[..., 2]], axis=-1)
-    e = ref_pos - q_bar
-    de = ref_vel - dq_bar
-    r = de + g.lambda_per_s * e
-    x = nn_input(e, de, ref_pos, ref_vel, ref_acc)
-    f_hat, _, _ = nn_forward(s.w, s.v, x)
-    z_norm = np.sqrt(np.sum(s.w**2, axis=(-2, -1)) + np.sum(s.v**2, axis=(-2, -1)))
-    tau_robust = -g.robust_gain * (z_norm + g.weight_bound)[..., None] * r
-    tau_bar = f_hat + g.kd_n_m_s_per_rad * r - tau_robust
-    column = t_bar(g, theta, phi)
-    t_norm2 = np.sum(column**2, axis=-1)
-    v_sum = np.sum(column * tau_bar, axis=-1) / t_norm2  # pseudo-inverse of a column
-    nn_volts = np.sum(column * f_hat, axis=-1) / t_norm2
-    roll_ref = g.roll_ref_rad_per_rad_s * r[..., 1]
-    v_diff = (g.kp_roll_volts_per_rad * (-roll_ref - phi)
-              - g.kd_roll_volts_s_per_rad * rates[..., 1])
-    volts = np.stack([(v_sum + v_diff) / 2.0, (v_sum - v_diff) / 2.0], axis=-1)
-    volts = np.clip(volts, -g.saturation_volts, g.saturation_volts)
-    dw, dv = weight_rates(g, s.w, s.v, x, r)
-    new_state = NnpdState(rates_state, s.w + dt_s * dw, s.v + dt_s * dv)
-    return new_state, NnpdOutput(volts, f_hat, nn_volts, r)
+    """One sample: measured [theta, phi, psi], reference [theta, psi] with two derivatives.
+
+    Shapes (..., 3) and (..., 2); the compiled _step does the arithmetic, one run at a time.
+    """
+    batch = np.shape(angles_rad)[:-1]
+    angles = _batch(angles_rad, (3,))
+    n = len(angles)
+    rp, rv, ra = (np.array(np.broadcast_to(np.asarray(a, float), (n, 2)))
+                  for a in (np.reshape(ref_pos, (-1, 2)), np.reshape(ref_vel, (-1, 2)),
+                            np.reshape(ref_acc, (-1, 2))))
+    prev_in, prev_rate = _batch(s.rates.previous_input, (3,)), _batch(s.rates.previous_rate,
+                                                                       (3,))
+    w, v = _batch(s.w, np.shape(s.w)[-2:]), _batch(s.v, np.shape(s.v)[-2:])
+    volts, nn_volts, f_hat, r = np.empty((n, 2)), np.empty(n), np.empty((n, 2)), np.empty((n, 2))
+    _step(g.kernel_parameters, angles, rp, rv, ra, prev_in, prev_rate, w, v, dt_s, volts,
+          nn_volts, f_hat, r)
+    state = NnpdState(DerivativeState(prev_in.reshape(batch + (3,)),
+                                      prev_rate.reshape(batch + (3,))),
+                      w.reshape(batch + w.shape[1:]), v.reshape(batch + v.shape[1:]))
+    return state, NnpdOutput(volts.reshape(batch + (2,)), f_hat.reshape(batch + (2,)),
+                             nn_volts.reshape(batch), r.reshape(batch + (2,)))
 
 
 def nnpd_bumpless_state(g: NnpdGains, s: NnpdState, angles_rad: Array, ref_pos: Array,

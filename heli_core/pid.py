@@ -8,10 +8,11 @@ x_ref when ``feed_reference_rates`` is set (a tracking LQR), else x_ref holds on
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from heli_core.config import require
@@ -36,6 +37,14 @@ class PidGains:
         require(bool(np.all(np.isfinite(self.k))), "K must be finite")
         require(np.shape(self.trim_volts) == (2,), "trim_volts must have 2 entries")
         require(self.saturation_volts > 0.0, "saturation_volts must be > 0")
+        object.__setattr__(self, "k", np.ascontiguousarray(self.k, dtype=float))
+        object.__setattr__(self, "trim_volts", np.ascontiguousarray(self.trim_volts,
+                                                                    dtype=float))
+        object.__setattr__(self, "kernel_parameters", np.array(
+            [self.derivative.a, self.derivative.b, self.saturation_volts,
+             1.0 if self.feed_reference_rates else 0.0]))
+
+    kernel_parameters: Array = field(init=False, repr=False, compare=False)  # for _step
 
     @property
     def integrator_limit_rad_s(self) -> Array:
@@ -58,32 +67,63 @@ class PidState:
         return cls(DerivativeState.at_rest(angles), np.zeros(angles.shape[:-1] + (2,)))
 
 
-def _error(g: PidGains, angles_rad: Array, rates: Array, ref_pos: Array, ref_vel: Array
-           ) -> Array:
-    """x_hat - x_ref over the first six internal states (..., 6); rates fed when configured."""
-    ff = 1.0 if g.feed_reference_rates else 0.0
-    return np.concatenate([
-        angles_rad[..., 0:1] - ref_pos[..., 0:1],
-        angles_rad[..., 1:2],
-        angles_rad[..., 2:3] - ref_pos[..., 1:2],
-        rates[..., 0:1] - ff * ref_vel[..., 0:1],
-        rates[..., 1:2],
-        rates[..., 2:3] - ff * ref_vel[..., 1:2],
-    ], axis=-1)
+@njit(cache=True)
+def _error(ff: float, angles: Array, rates: Array, rp: Array, rv: Array, out: Array) -> None:
+    """x_hat - x_ref over the first six internal states into out (6,); rates fed when ff."""
+    out[0] = angles[0] - rp[0]
+    out[1] = angles[1]
+    out[2] = angles[2] - rp[1]
+    out[3] = rates[0] - ff * rv[0]
+    out[4] = rates[1]
+    out[5] = rates[2] - ff * rv[1]
+
+
+@njit(cache=True)
+def _step(k: Array, trim: Array, limit: Array, prm: Array, angles: Array, rp: Array,
+          rv: Array, prev_in: Array, prev_rate: Array, integrals: Array, dt: float,
+          volts: Array) -> None:
+    """One sample of B runs, state updated in place: u = u_trim - K (x_hat - x_ref).
+
+    prm: filter a, filter b, saturation, feed-forward of the reference rates (1 or 0).
+    """
+    err, rates = np.empty(6), np.empty(3)
+    for b in range(angles.shape[0]):
+        for i in range(3):  # the rate filter w s / (s + w), Tustin
+            rates[i] = prm[0] * prev_rate[b, i] + prm[1] * (angles[b, i] - prev_in[b, i])
+            prev_in[b, i], prev_rate[b, i] = angles[b, i], rates[i]
+        _error(prm[3], angles[b], rates, rp[b], rv[b], err)
+        for j in range(2):
+            u = trim[j] - k[j, 6] * integrals[b, 0] - k[j, 7] * integrals[b, 1]
+            for i in range(6):
+                u -= k[j, i] * err[i]
+            volts[b, j] = min(max(u, -prm[2]), prm[2])
+        integrals[b, 0] = min(max(integrals[b, 0] + dt * err[0], -limit[0]), limit[0])
+        integrals[b, 1] = min(max(integrals[b, 1] + dt * err[2], -limit[1]), limit[1])
+
+
+def _batch(a: Array, width: int) -> Array:
+    """A writable contiguous float64 copy shaped (B, width)."""
+    return np.array(np.asarray(a, dtype=float).reshape(-1, width))
 
 
 def pid_step(g: PidGains, s: PidState, angles_rad: Array, ref_pos: Array, ref_vel: Array,
              dt_s: float) -> tuple[PidState, Array]:
-    """One sample: measured [theta, phi, psi] and reference [theta, psi] (pos, vel) -> volts."""
-    rates_state, rates = derivative_step(g.derivative, s.rates, angles_rad)
-    err = np.concatenate([_error(g, angles_rad, rates, ref_pos, ref_vel), s.integrals_rad_s],
-                         axis=-1)
-    volts = g.trim_volts - np.einsum("ij,...j->...i", g.k, err)
-    volts = np.clip(volts, -g.saturation_volts, g.saturation_volts)
-    position_error = np.stack([err[..., 0], err[..., 2]], axis=-1)
-    limit = g.integrator_limit_rad_s
-    integrals = np.clip(s.integrals_rad_s + dt_s * position_error, -limit, limit)
-    return PidState(rates_state, integrals), volts
+    """One sample: measured [theta, phi, psi] and reference [theta, psi] (pos, vel) -> volts.
+
+    Shapes (..., 3) and (..., 2); the compiled _step does the arithmetic, one run at a time.
+    """
+    batch = np.shape(angles_rad)[:-1]
+    angles = _batch(angles_rad, 3)
+    n = len(angles)
+    rp, rv = (np.array(np.broadcast_to(np.asarray(a, float).reshape(-1, 2), (n, 2)))
+              for a in (ref_pos, ref_vel))
+    prev_in, prev_rate = _batch(s.rates.previous_input, 3), _batch(s.rates.previous_rate, 3)
+    integrals, volts = _batch(np.broadcast_to(s.integrals_rad_s, (n, 2)), 2), np.empty((n, 2))
+    _step(g.k, g.trim_volts, g.integrator_limit_rad_s, g.kernel_parameters, angles, rp, rv,
+          prev_in, prev_rate, integrals, dt_s, volts)
+    return (PidState(DerivativeState(prev_in.reshape(batch + (3,)),
+                                     prev_rate.reshape(batch + (3,))),
+                     integrals.reshape(batch + (2,))), volts.reshape(batch + (2,)))
 
 
 def pid_bumpless_state(g: PidGains, s: PidState, angles_rad: Array, ref_pos: Array,
@@ -96,8 +136,9 @@ def pid_bumpless_state(g: PidGains, s: PidState, angles_rad: Array, ref_pos: Arr
     filter, which has followed the earlier measurements, is kept.
     """
     _, rates = derivative_step(g.derivative, s.rates, angles_rad)  # what the step will see
-    err6 = _error(g, np.asarray(angles_rad, float), rates, np.asarray(ref_pos, float),
-                  np.asarray(ref_vel, float))
+    err6 = np.empty(6)
+    _error(g.kernel_parameters[3], np.asarray(angles_rad, float), np.asarray(rates, float),
+           np.asarray(ref_pos, float), np.asarray(ref_vel, float), err6)
     rhs = g.trim_volts - g.k[:, :6] @ err6 - np.asarray(volts_now, dtype=float)
     integrals = np.linalg.solve(g.k[:, 6:8], rhs)
     limit = g.integrator_limit_rad_s

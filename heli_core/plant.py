@@ -16,10 +16,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from heli_core.config import require
-from heli_core.integrate import rk4_step
 from heli_core.model import Friction, Rig
 from heli_core.params import HeliParams
-from heli_core.stops import Integrator, Stops, substep
+from heli_core.stops import Stops, substep
 
 Array = NDArray[np.float64]
 
@@ -83,18 +82,15 @@ class PlantFault(RuntimeError):
 
 
 def step_state(cfg: PlantConfig, rig: Rig, x: Array, volts_applied: Array,
-               disturbance_n_m: Array, stops: Stops | None = None,
-               integrator: Integrator = rk4_step) -> Array:
+               disturbance_n_m: Array, stops: Stops | None = None) -> Array:
     """Advance x = [q, q'] (..., 6) by one sample with held inputs and the stops.
 
-    The one plant step: Plant, the batch runner and the benchmark's solve_ivp baseline
-    (which passes its own ``integrator``) all come through here.
+    The one plant step (compiled: heli_core.kernels): Plant and the batch runner come
+    through here; the benchmark's solve_ivp baseline shares its physics.
     """
     stops = cfg.stops if stops is None else stops
-    h = cfg.sample_time_s / cfg.substeps
-    for _ in range(cfg.substeps):
-        x = substep(rig, cfg.friction, x, volts_applied, disturbance_n_m, h, stops, integrator)
-    return x
+    return substep(rig, cfg.friction, x, volts_applied, disturbance_n_m,
+                   cfg.sample_time_s / cfg.substeps, stops, cfg.substeps)
 
 
 def check_state(x: Array, stops: Stops, time_s: float) -> None:
@@ -116,12 +112,9 @@ def check_state(x: Array, stops: Stops, time_s: float) -> None:
 class Plant:
     """Sampled plant with its own simulated clock: ``step(volts)`` advances one sample."""
 
-    def __init__(self, cfg: PlantConfig, q0_rad: Array, rng: np.random.Generator,
-                 integrator: Integrator = rk4_step) -> None:
-        """``integrator``: RK4 (the plant's); the benchmark's baseline passes solve_ivp's."""
+    def __init__(self, cfg: PlantConfig, q0_rad: Array, rng: np.random.Generator) -> None:
         self.cfg = cfg
         self.rng = rng
-        self.integrator = integrator
         self.step_index = 0
         q0 = np.asarray(q0_rad, dtype=float)
         self.x = np.concatenate([q0, np.zeros_like(q0)], axis=-1)
@@ -157,7 +150,7 @@ class Plant:
         tau_d = (draw_disturbance(self.cfg, self.rng, self.x.shape[:-1])
                  if disturbance_n_m is None else disturbance_n_m)
         rig = self._rig_after if self.cfg.mass_step_active(self.time_s) else self._rig_before
-        x = step_state(self.cfg, rig, self.x, applied, tau_d, self._stops, self.integrator)
+        x = step_state(self.cfg, rig, self.x, applied, tau_d, self._stops)
         check_state(x, self._stops, self.time_s + self.cfg.sample_time_s)
         self.x = x
         self.step_index += 1

@@ -20,6 +20,7 @@ from sensor_msgs.msg import JointState
 
 from heli_core.plant import Plant
 from heli_core.seeding import rng_streams
+from heli_sil.contract import cdr
 from heli_sil.contract import graph as g
 from heli_sil.contract import plant as report
 from heli_sil.contract.commands import CommandArbiter
@@ -53,7 +54,8 @@ class PlantNode(Node):
         self.create_timer(ros.DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self._clock_pub = self.create_publisher(Clock, g.CLOCK, qos)
         self._state_pub = self.create_publisher(JointState, g.JOINT_STATES, qos)
-        self._command_sub = self.create_subscription(JointState, g.VOLTAGES, self._on_command, qos)
+        self._command_sub = self.create_subscription(JointState, g.VOLTAGES, self._on_command, qos,
+                                                     raw=True)  # CDR in and out: contract.cdr
         self._matches = {"/joint_states": (self._state_pub, ros.declare_min_subscribers(self)),
                          "/clock": (self._clock_pub, int(p["min_clock_subscribers"])),
                          "/voltages": (self._command_sub, int(p["min_command_publishers"]))}
@@ -71,21 +73,18 @@ class PlantNode(Node):
             self.samples.stamp_ns(self.loop.plant.step_index), f"{g.PLANT.name}: plant", level,
             message, values))
 
-    def _on_command(self, msg: JointState) -> None:
-        ok, reason = self.arbiter.receive(self.samples.index(ros.stamp_ns(msg.header.stamp)),
-                                          list(msg.name), list(msg.effort))
-        if not ok:
-            self._log(self.loop.once(f"reject-{reason}", f"rejected a command ({reason}): "
-                                     f"names {list(msg.name)}, effort {list(msg.effort)}; "
-                                     "not applied"))
+    def _on_command(self, data: bytes) -> None:
+        refused = report.receive_command(self.arbiter, self.samples, data)
+        if refused is not None:
+            self._log(self.loop.once(f"reject-{refused[0]}", refused[1]))
 
     def _publish_state(self, k: int) -> None:
         stamp = self.samples.stamp_ns(k)
         self.arbiter.published(k)
-        self._clock_pub.publish(Clock(clock=ros.to_time(stamp)))
-        self._state_pub.publish(ros.joint_state(stamp, g.JOINT_NAMES,
-                                                position=self.loop.plant.angles_rad))
-        self.loop.schedule.states += 1
+        q = self.loop.plant.angles_rad.tolist()  # the state first: it is what the loop waits on
+        self._state_pub.publish(cdr.encode_joint_state(stamp, g.JOINT_NAMES, position=q))
+        self._clock_pub.publish(cdr.encode_clock(stamp))
+        self.loop.schedule.published(k, time.monotonic())
         self.cpu.tick()
 
     def _step(self, k: int) -> bool:

@@ -7,13 +7,13 @@ reference is published exactly once, stamped with its simulated time.
 
 from __future__ import annotations
 
-import numpy as np
-from builtin_interfaces.msg import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 from heli_core.scenario import LoadedScenario
+from heli_sil.contract import cdr
+from heli_sil.contract.cdr import leading_stamp_ns
 from heli_sil.contract.graph import (
     CLOCK,
     NODE_PARAMETERS,
@@ -29,8 +29,6 @@ from heli_sil.ros.common import (
     declare_min_subscribers,
     graph_qos,
     run_node,
-    stamp_ns,
-    to_time,
 )
 from heli_sil.ros.params import ScenarioParameters
 
@@ -50,15 +48,16 @@ class ReferenceNode(Node):
             self, self.create_publisher(JointTrajectory, REFERENCE, graph_qos()),
             declare_min_subscribers(self))
         # deep queue: with a controller that ignores /reference nothing holds the plant back
-        self.create_subscription(Clock, CLOCK, self._on_clock, graph_qos(RECORDER_QOS_DEPTH))
+        self.create_subscription(Clock, CLOCK, self._on_clock, graph_qos(RECORDER_QOS_DEPTH),
+                                 raw=True)  # CDR in and out (heli_sil.contract.cdr)
 
     def _apply(self, loaded: LoadedScenario) -> None:
         self._reference = loaded.reference()
         self._samples = SampleClock(loaded.scenario.sample_time_s)
 
-    def _on_clock(self, msg: Clock) -> None:
+    def _on_clock(self, data: bytes) -> None:
         self.cpu.tick()
-        k = self._samples.index(stamp_ns(msg.clock))
+        k = self._samples.index(leading_stamp_ns(data))
         # every sample since the last one published, so a missed tick leaves no gap
         for j in range(self._next_index, k + 2):
             self._publish(j)
@@ -66,16 +65,9 @@ class ReferenceNode(Node):
 
     def _publish(self, k: int) -> None:
         pos, vel, acc = self._reference.sample(self._samples.time_s(k))
-        msg = JointTrajectory()
-        msg.header.stamp = to_time(self._samples.stamp_ns(k))
-        msg.joint_names = list(REFERENCE_JOINTS)
-        point = JointTrajectoryPoint()
-        point.positions = [float(v) for v in np.asarray(pos)]
-        point.velocities = [float(v) for v in np.asarray(vel)]
-        point.accelerations = [float(v) for v in np.asarray(acc)]
-        point.time_from_start = Duration(sec=0, nanosec=0)
-        msg.points = [point]
-        self._pub.publish(msg)
+        self._pub.publish(cdr.encode_joint_trajectory(
+            self._samples.stamp_ns(k), REFERENCE_JOINTS,
+            [(pos.tolist(), vel.tolist(), acc.tolist(), 0)]))
 
 
 def main() -> int:

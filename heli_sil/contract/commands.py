@@ -110,6 +110,11 @@ class CommandArbiter:
             self._newest = (k, volts)
         return True, ""
 
+    def malformed(self) -> bool:
+        """A /voltages message that is not a JointState's CDR: rejected (``malformed``)."""
+        self.counters.rejected["malformed"] += 1
+        return False
+
     def has_answer(self, k: int) -> bool:
         """Lockstep: whether the answer to state k has arrived."""
         return k in self._answers

@@ -13,8 +13,9 @@ import numpy as np
 
 from heli_core.config import ConfigError
 from heli_core.plant import Plant, PlantFault
+from heli_sil.contract import cdr
 from heli_sil.contract.commands import CommandArbiter, CommandCounters, Decision, Event
-from heli_sil.contract.graph import RESTING_MARK
+from heli_sil.contract.graph import RESTING_MARK, SampleClock
 
 # The plant node's own settings (besides the scenario's): name -> (default, description).
 SETTINGS: dict[str, tuple[object, str]] = {
@@ -62,6 +63,24 @@ class ScheduleCounters:
     periods_s: list[float] = field(default_factory=list)  # real time: between publications
     overruns: int = 0  # the plant itself fell more than a period behind and slipped
     slipped_s: float = 0.0  # wall time lost to those overruns
+    steady: list[float] = field(default_factory=list)  # wall time of states STEADY_FROM, last
+
+    def published(self, k: int, now_s: float) -> None:
+        """State k went out at ``now_s`` (wall): counts it, times the steady part of a run."""
+        self.states += 1
+        if k == STEADY_FROM:
+            self.steady = [now_s, now_s]
+        elif k > STEADY_FROM and self.steady:
+            self.steady[1] = now_s
+
+    def steady_rate(self) -> float | None:
+        """Samples per wall second after the start-up (from state STEADY_FROM on)."""
+        if len(self.steady) < 2 or self.steady[1] <= self.steady[0]:
+            return None
+        return (self.states - 1 - STEADY_FROM) / (self.steady[1] - self.steady[0])
+
+
+STEADY_FROM = 100  # the first samples carry the graph's warm-up (matching, first answers)
 
 
 class Pacer:
@@ -139,6 +158,9 @@ def summary_line(simulated_s: float, wall_s: float, sample_time_s: float,
             f"{c.missing} missing, {c.late} late, {c.timeout_samples} samples at 0 V "
             f"(timeout), rejected {dict(c.rejected) or 0}; {simulated_s:.2f} s simulated in "
             f"{wall_s:.2f} s wall ({simulated_s / wall_s:.1f}x real time)")
+    rate = schedule.steady_rate()
+    if rate is not None:
+        text += f"; steady {rate:.0f} samples/s (from state {STEADY_FROM} on)"
     if schedule.periods_s:
         j = jitter_ms(schedule.periods_s, sample_time_s)
         text += (f"; loop period jitter p50 {np.percentile(j, 50):.3f} ms, "
@@ -147,6 +169,21 @@ def summary_line(simulated_s: float, wall_s: float, sample_time_s: float,
     if fault_time_s is not None:
         text += f"; stopped by a fault at t = {fault_time_s:.2f} s"
     return text
+
+
+def receive_command(arbiter: CommandArbiter, samples: SampleClock, data: bytes
+                    ) -> tuple[str, str] | None:
+    """Hand a /voltages message's CDR to the rules: None, or (reason, what to log once)."""
+    try:
+        msg = cdr.decode_joint_state(data)
+    except cdr.CdrError as err:
+        arbiter.malformed()
+        return "malformed", f"rejected a command (malformed: {err}); not applied"
+    ok, reason = arbiter.receive(samples.index(msg.stamp_ns), list(msg.name), list(msg.effort))
+    if ok:
+        return None
+    return reason, (f"rejected a command ({reason}): names {list(msg.name)}, effort "
+                    f"{list(msg.effort)}; not applied")
 
 
 class Once:

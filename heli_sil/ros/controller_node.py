@@ -30,6 +30,7 @@ from heli_core.design import Design, design
 from heli_core.law import Controller, Reference, make_law
 from heli_core.scenario import LoadedScenario
 from heli_core.seeding import rng_streams
+from heli_sil.contract import cdr
 from heli_sil.contract.graph import (
     CONTROLLERS,
     DIAGNOSTICS,
@@ -52,9 +53,7 @@ from heli_sil.ros.common import (
     declare_min_subscribers,
     diagnostic_array,
     graph_qos,
-    joint_state,
     publish_unless_shut_down,
-    stamp_ns,
 )
 from heli_sil.ros.params import ScenarioParameters
 
@@ -147,9 +146,13 @@ class ControllerNode(LifecycleNode):
             self, self.create_lifecycle_publisher(JointState, NN_VOLTAGES, graph_qos()),
             self._min_nn_subscribers) if NN_VOLTAGES in CONTROLLERS[self.kind].publishes
             else None)
-        self.create_subscription(JointState, JOINT_STATES, self._on_state, graph_qos())
-        self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, graph_qos())
-        self.create_subscription(JointState, VOLTAGES, self._on_command_seen, graph_qos(100))
+        # raw CDR in and out (heli_sil.contract.cdr): no rclpy message objects per sample
+        self.create_subscription(JointState, JOINT_STATES, self._on_state, graph_qos(),
+                                 raw=True)
+        self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, graph_qos(),
+                                 raw=True)
+        self.create_subscription(JointState, VOLTAGES, self._on_command_seen, graph_qos(100),
+                                 raw=True)
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -195,9 +198,15 @@ class ControllerNode(LifecycleNode):
         self.get_logger().info("inactive: following the measurements only")
         return super().on_deactivate(state)
 
-    def _on_command_seen(self, msg: JointState) -> None:
+    def _on_command_seen(self, data: bytes) -> None:
+        if self._active:
+            return  # our own commands: _try_answer keeps track of them without a decode
+        try:
+            msg = cdr.decode_joint_state(data)
+        except cdr.CdrError:
+            return  # the plant counts malformed commands
         volts, _ = parse_command(list(msg.name), list(msg.effort))
-        stamp = stamp_ns(msg.header.stamp)
+        stamp = msg.stamp_ns
         if volts is not None and stamp > self._last_answered:
             self._last_answered = stamp
             self._last_command = np.array(volts)
@@ -266,9 +275,13 @@ class ControllerNode(LifecycleNode):
         """The scenario as the parameters currently say."""
         return self._params.loaded
 
-    def _on_state(self, msg: JointState) -> None:
+    def _on_state(self, data: bytes) -> None:
         self.cpu.tick()
-        angles, reason = parse_state(list(msg.name), list(msg.position))
+        try:
+            msg = cdr.decode_joint_state(data)
+            angles, reason = parse_state(list(msg.name), list(msg.position))
+        except cdr.CdrError as err:
+            msg, angles, reason = cdr.JointStateData(0, "", (), (), (), ()), None, str(err)
         if angles is None:
             self.refused_states[reason] += 1
             self.get_logger().error(f"refused a joint state ({reason}): names {list(msg.name)}, "
@@ -289,7 +302,7 @@ class ControllerNode(LifecycleNode):
             self._controller.observe(self._pending[1])
             if self._active:
                 self._superseded += 1
-        self._pending = (stamp_ns(msg.header.stamp), angles)
+        self._pending = (msg.stamp_ns, angles)
         self._state_arrival = (self._pending[0], now)
         self._last_stamp = self._pending[0]  # diagnostics carry the newest state's time
         self._scheduled_swap(self._pending[0])
@@ -320,19 +333,23 @@ class ControllerNode(LifecycleNode):
         self.trigger_activate()
         self.get_logger().info(f"scheduled swap: activated at t = {t_s:.2f} s")
 
-    def _on_reference(self, msg: JointTrajectory) -> None:
-        if not msg.points:
-            return
-        p = msg.points[0]
-        names = list(msg.joint_names)
-        parts = [by_name(names, list(v), REFERENCE_JOINTS)
-                 for v in (p.positions, p.velocities, p.accelerations)]
-        if any(part is None for part in parts):
-            self.get_logger().warn(f"ignoring reference with joints {names}",
+    def _on_reference(self, data: bytes) -> None:
+        try:
+            msg = cdr.decode_joint_trajectory(data)
+        except cdr.CdrError as err:
+            self.get_logger().warn(f"ignoring a malformed reference: {err}",
                                    throttle_duration_sec=5.0)
             return
-        pos, vel, acc = (np.asarray(part) for part in parts)
-        self._references[stamp_ns(msg.header.stamp)] = Reference(pos, vel, acc)
+        names = list(msg.joint_names)
+        for p in msg.points:  # point j is for the sample at stamp + time_from_start
+            parts = [by_name(names, list(v), REFERENCE_JOINTS)
+                     for v in (p.positions, p.velocities, p.accelerations)]
+            if any(part is None for part in parts):
+                self.get_logger().warn(f"ignoring reference with joints {names}",
+                                       throttle_duration_sec=5.0)
+                return
+            pos, vel, acc = (np.asarray(part) for part in parts)
+            self._references[msg.stamp_ns + p.time_from_start_ns] = Reference(pos, vel, acc)
         self._try_answer()
 
     def _try_answer(self) -> None:
@@ -356,9 +373,11 @@ class ControllerNode(LifecycleNode):
         if np.any(np.abs(volts) >= self.loaded.scenario.saturation_volts):
             self._saturated += 1
         name = self.get_name()
-        self._pub.publish(joint_state(stamp, MOTOR_NAMES, effort=volts, frame_id=name))
+        self._pub.publish(cdr.encode_joint_state(stamp, MOTOR_NAMES, effort=volts.tolist(),
+                                                 frame_id=name))
+        self._last_answered, self._last_command = stamp, np.array(volts)
         if self._nn_pub is not None:
-            half = 0.5 * self._controller.nn_volts
-            self._nn_pub.publish(joint_state(stamp, MOTOR_NAMES, effort=np.array([half, half]),
-                                             frame_id=name))
+            half = 0.5 * float(self._controller.nn_volts)
+            self._nn_pub.publish(cdr.encode_joint_state(stamp, MOTOR_NAMES, effort=(half, half),
+                                                        frame_id=name))
         self.answered += 1

@@ -15,10 +15,11 @@ import foxglove
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
+from heli_sil.contract.cdr import leading_stamp_ns
 from heli_sil.contract.graph import TOPIC_TYPES
 from heli_sil.evaluation.bag import message_definition
 from heli_sil.ros.common import graph_qos, run_node
-from heli_sil.ros.recorder import leading_stamp_ns, message_class
+from heli_sil.ros.recorder import message_class
 
 
 class FoxgloveBridge(Node):

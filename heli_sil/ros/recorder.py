@@ -14,7 +14,6 @@ from __future__ import annotations
 import importlib
 import json
 import signal
-import struct
 import sys
 import time
 from pathlib import Path
@@ -27,22 +26,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from heli_sil.contract.cdr import leading_stamp_ns
 from heli_sil.contract.graph import JOINT_STATES, RECORDER_QOS_DEPTH, TOPIC_TYPES
 from heli_sil.evaluation.bag import BagWriter, qos_profile_dict
 from heli_sil.ros.common import SampleCpu, graph_qos, make_executor
-
-
-def leading_stamp_ns(cdr: bytes) -> int:
-    """The stamp every graph topic starts with (Clock.clock or Header.stamp), read from CDR.
-
-    After the 4-byte encapsulation header come int32 sec and uint32 nanosec, in the byte order
-    the header's second byte names (1: little endian). Cheaper than deserialising each message.
-    """
-    if len(cdr) < 12:
-        raise ValueError(f"a {len(cdr)}-byte message cannot hold a stamp")
-    order = "<" if cdr[1] & 1 else ">"
-    sec, nanosec = struct.unpack_from(order + "iI", cdr, 4)
-    return int(sec) * 1_000_000_000 + int(nanosec)
 
 
 def message_class(type_name: str) -> Any:

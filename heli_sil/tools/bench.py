@@ -89,88 +89,133 @@ def pingpong_rate(round_trips: int, domain_id: int) -> tuple[float, float]:
         rclpy.try_shutdown(context=context)
 
 
-def bench_lockstep(duration_s: float, round_trips: int) -> str:
-    """Run both measurements; returns the report text."""
+def graph_run(controller: str, mode: str, duration_s: float) -> str:
+    """The output of one graph run of the paper scenario (RuntimeError if it failed)."""
     from heli_core.scenario import load_scenario
+    loaded = load_scenario()
+    with tempfile.TemporaryDirectory(prefix="heli-sil-bench-") as tmp:
+        out = io.StringIO()
+        req = RunRequest(controller=controller, mode=mode, seed=0, scenario_file=loaded.path,
+                         bag_dir=Path(tmp) / "bag", duration_s=duration_s, domain_id=None,
+                         run_info=run_info(loaded, 0, controller=controller, mode=mode))
+        code = run_graph(req, out=out)
+        text = out.getvalue()
+    if code != 0:
+        raise RuntimeError(f"the graph run failed:\n{text}")
+    return text
 
+
+def node_cpu(text: str) -> dict[str, float]:
+    """{node: CPU us per sample} from a run's output (heli_sil.ros.common.SampleCpu)."""
+    return {m.group(1): float(m.group(2)) for m in re.finditer(
+        r"cpu per sample: (\S+) ([\d.]+|nan) us over \d+ samples", text)}
+
+
+def cpu_table(runs: dict[str, dict[str, float]]) -> str:
+    """Per node and run, CPU us per sample (start-up excluded)."""
+    nodes = sorted({n for r in runs.values() for n in r})
+    lines = ["CPU per sample (us, each node's own process, start-up excluded):",
+             f"  {'node':<18}" + "".join(f"{name:>14}" for name in runs)]
+    for n in nodes:
+        lines.append(f"  {n:<18}" + "".join(f"{r.get(n, float('nan')):>14.1f}"
+                                            for r in runs.values()))
+    lines.append(f"  {'whole graph':<18}" + "".join(f"{sum(r.values()):>14.1f}"
+                                                   for r in runs.values()))
+    return "\n".join(lines)
+
+
+def bench_lockstep(duration_s: float, round_trips: int) -> str:
+    """Ping-pong rate and the lockstep graph's steady rate (NNPD and PID), in one run."""
     lease = DomainLease()
     domain = lease.domain_id
     lease.release()
     rate, median_ms = pingpong_rate(round_trips, domain)
-    loaded = load_scenario()
-    with tempfile.TemporaryDirectory(prefix="heli-sil-bench-") as tmp:
-        out = io.StringIO()
-        req = RunRequest(controller="nnpd", mode="lockstep", seed=0,
-                         scenario_file=loaded.path, bag_dir=Path(tmp) / "bag",
-                         duration_s=duration_s, domain_id=None,
-                         run_info=run_info(loaded, 0, controller="nnpd", mode="lockstep"))
-        code = run_graph(req, out=out)
-        text = out.getvalue()
-    m = re.search(r"([\d.]+) s simulated in ([\d.]+) s wall", text)
-    if code != 0 or m is None:
-        raise RuntimeError(f"the graph run failed:\n{text}")
-    sim, wall = float(m.group(1)), float(m.group(2))
-    speed = sim / wall
-    steps_per_s = speed / loaded.scenario.sample_time_s
-    return (f"ping-pong (2 processes, reliable, EventsExecutor): {rate:.0f} round trips/s, "
-            f"median {median_ms:.3f} ms\n"
-            f"lockstep graph (5 nodes, NNPD, {sim:.0f} s simulated): {speed:.1f}x real time = "
-            f"{steps_per_s:.0f} samples/s\n"
-            f"ratio samples/s : round trips/s = {steps_per_s / rate:.2f}")
+    lines = [f"ping-pong (2 processes, reliable, EventsExecutor): {rate:.0f} round trips/s, "
+             f"median {median_ms:.3f} ms"]
+    cpus = {}
+    for controller in ("nnpd", "pid"):
+        text = graph_run(controller, "lockstep", duration_s)
+        m = re.search(r"steady (\d+) samples/s", text)
+        if m is None:
+            raise RuntimeError(f"no steady rate in the run's output:\n{text}")
+        steady = float(m.group(1))
+        lines.append(f"lockstep graph, {controller.upper()}, {duration_s:g} s simulated: "
+                     f"{steady:.0f} samples/s in steady state = {steady / 100:.1f}x real time; "
+                     f"ratio to the ping-pong rate {steady / rate:.2f}")
+        cpus[f"lockstep {controller}"] = node_cpu(text)
+    return "\n".join(lines + [cpu_table(cpus)])
 
 
 if __name__ == "__main__":
     sys.exit(echo_main() if sys.argv[1:] == ["echo"] else 2)
 
 
-def solve_ivp_step(f: Any, x: Array, dt: Any) -> Array:
-    """The baseline's integrator: scipy's RK45 at rtol 1e-8 over dt, for each state."""
-    from scipy.integrate import solve_ivp
-    x = np.asarray(x, dtype=float)
-    if x.ndim == 1:
-        return np.asarray(solve_ivp(lambda _t, y: f(y), (0.0, float(dt)), x, rtol=1e-8,
-                                    atol=1e-10).y[:, -1]) if float(dt) > 0 else x
-    spans = np.broadcast_to(np.asarray(dt, dtype=float), x.shape[:-1] + (1,))[..., 0]
-    out = x.copy()
-    for i in np.ndindex(x.shape[:-1]):
-        if spans[i] <= 0.0:
-            continue
+def solve_ivp_sample(c: Array, lo: Array, hi: Array, x: Array, volts: Array, tau_d: Array,
+                     span_s: float) -> Array:
+    """One sample the plain way: scipy's RK45 (rtol 1e-8), its own event location.
 
-        def g(_t: float, y: Array, i: tuple[int, ...] = i) -> Array:
-            full = x.copy()
-            full[i] = y
-            return np.asarray(f(full)[i])
-        out[i] = solve_ivp(g, (0.0, float(spans[i])), x[i], rtol=1e-8, atol=1e-10).y[:, -1]
-    return out
+    The physics (eq. 1, impacts, resting contact) is the kernels'.
+    """
+    from scipy.integrate import solve_ivp
+
+    from heli_core import kernels
+    x, t = np.array(x, dtype=float), 0.0
+    for _ in range(kernels.MAX_EVENTS_PER_SUBSTEP):
+        kernels.resolve_impacts(c, lo, hi, x)
+        held = kernels.held_joints(c, lo, hi, x, volts, tau_d)
+
+        def f(_t: float, y: Array, held: tuple[bool, bool] = held) -> Array:
+            a = kernels.accel(c, y[0], y[1], y[3], y[4], y[5], volts[0], volts[1], tau_d[0],
+                              tau_d[1], tau_d[2], held[0], held[1])
+            return np.array([0.0 if held[0] else y[3], 0.0 if held[1] else y[4], y[5],
+                             a[0], a[1], a[2]])
+        events = []
+        for j in (0, 1):
+            if not held[j]:
+                for bound, direction in ((lo[j], -1.0), (hi[j], 1.0)):
+                    def hit(_t: float, y: Array, j: int = j, bound: float = bound) -> float:
+                        return float(y[j] - bound)
+                    hit.terminal, hit.direction = True, direction  # type: ignore[attr-defined]
+                    events.append(hit)
+        sol = solve_ivp(f, (t, span_s), x, rtol=1e-8, atol=1e-10, events=events)
+        x, t = sol.y[:, -1].copy(), float(sol.t[-1])
+        if sol.status != 1:  # reached the end of the sample
+            break
+        for j in (0, 1):  # the joint that reached its stop: exactly on it
+            x[j] = min(max(x[j], lo[j]), hi[j])
+    kernels.resolve_impacts(c, lo, hi, x)
+    return x
 
 
 def solve_ivp_run(loaded: Any, kind: str, seed: int) -> tuple[float, float]:
-    """One closed-loop run the plain way: scipy's solve_ivp per sample, same model and laws.
+    """One closed-loop run the plain way: scipy's solve_ivp per sample.
 
-    The plant is the project's own (stops, events, impacts); only its integrator differs:
-    one adaptive RK45 solve per sample instead of 4 fixed RK4 sub-steps.
+    The same model, stops and laws; only the 4 compiled RK4 sub-steps are replaced.
     """
-    import dataclasses
-
+    from heli_core import kernels
     from heli_core.design import design
     from heli_core.law import Controller, Reference, make_law
-    from heli_core.plant import Plant
+    from heli_core.plant import draw_disturbance, saturate
     from heli_core.seeding import rng_streams
 
     s = loaded.scenario
-    one_solve = dataclasses.replace(loaded.plant_config(), substeps=1)
+    cfg = loaded.plant_config()
+    consts = [kernels.constants(rig, cfg.friction) for rig in loaded.rigs()]
     plant_rng, controller_rng = rng_streams(seed)
-    plant = Plant(one_solve, np.deg2rad(s.initial_posture_deg), plant_rng, solve_ivp_step)
-    controller = Controller(make_law(kind, design(loaded), s), plant.angles_rad,
-                            controller_rng)
+    x = np.concatenate([np.deg2rad(s.initial_posture_deg), np.zeros(3)])
+    controller = Controller(make_law(kind, design(loaded), s), x[:3], controller_rng)
     n = s.n_samples
-    ref_pos, ref_vel, ref_acc = loaded.reference().sample(np.arange(n) * s.sample_time_s)
+    times = np.arange(n) * s.sample_time_s
+    ref_pos, ref_vel, ref_acc = loaded.reference().sample(times)
+    stops = cfg.stops
     err = np.zeros(2)
     for k in range(n):
-        q = plant.angles_rad
-        err += np.abs(ref_pos[k] - q[[0, 2]])
-        plant.step(controller.step(q, Reference(ref_pos[k], ref_vel[k], ref_acc[k]),
-                                   s.sample_time_s))
+        err += np.abs(ref_pos[k] - x[[0, 2]])
+        volts = saturate(controller.step(x[:3], Reference(ref_pos[k], ref_vel[k], ref_acc[k]),
+                                         s.sample_time_s), cfg.saturation_volts)
+        tau_d = draw_disturbance(cfg, plant_rng)
+        c = consts[1] if cfg.mass_step_active(times[k]) else consts[0]
+        x = solve_ivp_sample(c, stops.lower, stops.upper, x, volts, tau_d, s.sample_time_s)
     mae = np.rad2deg(err / n)
     return float(mae[0]), float(mae[1])
 

@@ -1,0 +1,223 @@
+"""CDR bytes of the graph's hot messages, without building rclpy message objects.
+
+A rclpy publisher takes bytes (``publish(bytes)``) and a raw subscription hands them over, so
+the nodes can skip the Python <-> C message conversion that dominated their cost per sample
+(py-spy: ``Publisher.publish`` 30-36 % of the plant and the controllers). The wire types stay
+the standard messages: anything that reads ROS 2 reads these bytes (tests compare every codec
+with rclpy's serializer and the bags with rosbags).
+
+Layout: the 4-byte encapsulation header (CDR, little endian: 00 01 00 00), then the fields in
+order with classic CDR alignment counted from the end of that header: 4 for int32/uint32 and
+sequence lengths, 8 for float64. A string is a uint32 length (with its terminating NUL), the
+bytes and the NUL. Unlike ``rclpy.serialization.serialize_message``, nothing is padded after
+the last field (it pads an empty trailing float64 sequence to 8, which the rosbags reader
+rejects); the bytes are what a raw subscription receives.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE
+
+
+class CdrError(ValueError):
+    """Bytes that are not the expected message."""
+
+
+class _Writer:
+    def __init__(self) -> None:
+        self.parts: list[bytes] = [ENCAPSULATION]
+        self.size = 0  # bytes after the encapsulation header
+
+    def align(self, n: int) -> None:
+        pad = -self.size % n
+        if pad:
+            self.parts.append(b"\x00" * pad)
+            self.size += pad
+
+    def raw(self, data: bytes) -> None:
+        self.parts.append(data)
+        self.size += len(data)
+
+    def uint32(self, value: int) -> None:
+        self.align(4)
+        self.raw(struct.pack("<I", value))
+
+    def time(self, stamp_ns: int) -> None:
+        self.align(4)
+        self.raw(struct.pack("<iI", stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000))
+
+    def string(self, text: str) -> None:
+        data = text.encode("utf-8") + b"\x00"
+        self.uint32(len(data))
+        self.raw(data)
+
+    def strings(self, texts: Sequence[str]) -> None:
+        self.uint32(len(texts))
+        for t in texts:
+            self.string(t)
+
+    def doubles(self, values: Sequence[float]) -> None:
+        self.uint32(len(values))
+        if len(values):
+            self.align(8)
+            self.raw(struct.pack(f"<{len(values)}d", *values))
+
+    def bytes(self) -> bytes:
+        return b"".join(self.parts)
+
+
+class _Reader:
+    def __init__(self, data: bytes) -> None:
+        if len(data) < 4 or data[:2] != b"\x00\x01":
+            raise CdrError("not little-endian CDR (encapsulation "
+                           f"{data[:4].hex() if len(data) >= 4 else data.hex()})")
+        self.data, self.pos = memoryview(data)[4:], 0
+
+    def align(self, n: int) -> None:
+        self.pos += -self.pos % n
+
+    def take(self, fmt: str, size: int) -> tuple:  # type: ignore[type-arg]
+        if self.pos + size > len(self.data):
+            raise CdrError(f"message cut off at byte {self.pos + 4}")
+        values = struct.unpack_from(fmt, self.data, self.pos)
+        self.pos += size
+        return values
+
+    def uint32(self) -> int:
+        self.align(4)
+        return int(self.take("<I", 4)[0])
+
+    def time(self) -> int:
+        self.align(4)
+        sec, nanosec = self.take("<iI", 8)
+        return int(sec) * 1_000_000_000 + int(nanosec)
+
+    def string(self) -> str:
+        n = self.uint32()
+        if n == 0 or self.pos + n > len(self.data):
+            raise CdrError(f"bad string of length {n} at byte {self.pos + 4}")
+        text = bytes(self.data[self.pos:self.pos + n - 1]).decode("utf-8")
+        self.pos += n
+        return text
+
+    def strings(self) -> list[str]:
+        return [self.string() for _ in range(self.uint32())]
+
+    def doubles(self) -> tuple[float, ...]:
+        n = self.uint32()
+        if n == 0:
+            return ()
+        self.align(8)
+        return self.take(f"<{n}d", 8 * n)
+
+
+@dataclass(frozen=True)
+class JointStateData:
+    """sensor_msgs/JointState as plain values."""
+
+    stamp_ns: int
+    frame_id: str
+    name: tuple[str, ...]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
+
+
+def encode_joint_state(stamp_ns: int, names: Sequence[str], position: Sequence[float] = (),
+                       velocity: Sequence[float] = (), effort: Sequence[float] = (),
+                       frame_id: str = "") -> bytes:
+    """CDR of a sensor_msgs/JointState."""
+    w = _Writer()
+    w.time(stamp_ns)
+    w.string(frame_id)
+    w.strings(names)
+    for values in (position, velocity, effort):
+        w.doubles(values)
+    return w.bytes()
+
+
+def decode_joint_state(data: bytes) -> JointStateData:
+    """The values of a sensor_msgs/JointState's CDR."""
+    r = _Reader(data)
+    stamp = r.time()
+    frame = r.string()
+    return JointStateData(stamp, frame, tuple(r.strings()), r.doubles(), r.doubles(),
+                          r.doubles())
+
+
+def encode_clock(stamp_ns: int) -> bytes:
+    """CDR of a rosgraph_msgs/Clock."""
+    w = _Writer()
+    w.time(stamp_ns)
+    return w.bytes()
+
+
+@dataclass(frozen=True)
+class TrajectoryPointData:
+    """trajectory_msgs/JointTrajectoryPoint as plain values."""
+
+    positions: tuple[float, ...]
+    velocities: tuple[float, ...]
+    accelerations: tuple[float, ...]
+    effort: tuple[float, ...]
+    time_from_start_ns: int
+
+
+@dataclass(frozen=True)
+class JointTrajectoryData:
+    """trajectory_msgs/JointTrajectory as plain values."""
+
+    stamp_ns: int
+    frame_id: str
+    joint_names: tuple[str, ...]
+    points: tuple[TrajectoryPointData, ...]
+
+
+def encode_joint_trajectory(stamp_ns: int, joint_names: Sequence[str],
+                            points: Sequence[tuple[Sequence[float], Sequence[float],
+                                                   Sequence[float], int]],
+                            frame_id: str = "") -> bytes:
+    """CDR of a trajectory_msgs/JointTrajectory.
+
+    Points are (positions, velocities, accelerations, time_from_start in ns), no effort.
+    """
+    w = _Writer()
+    w.time(stamp_ns)
+    w.string(frame_id)
+    w.strings(joint_names)
+    w.uint32(len(points))
+    for positions, velocities, accelerations, from_start_ns in points:
+        for values in (positions, velocities, accelerations, ()):
+            w.doubles(values)
+        w.time(from_start_ns)  # builtin_interfaces/Duration: int32 sec, uint32 nanosec
+    return w.bytes()
+
+
+def decode_joint_trajectory(data: bytes) -> JointTrajectoryData:
+    """The values of a trajectory_msgs/JointTrajectory's CDR."""
+    r = _Reader(data)
+    stamp = r.time()
+    frame = r.string()
+    names = tuple(r.strings())
+    points = []
+    for _ in range(r.uint32()):
+        pos, vel, acc, eff = r.doubles(), r.doubles(), r.doubles(), r.doubles()
+        points.append(TrajectoryPointData(pos, vel, acc, eff, r.time()))
+    return JointTrajectoryData(stamp, frame, names, tuple(points))
+
+
+def leading_stamp_ns(data: bytes) -> int:
+    """The stamp every graph topic starts with (Clock.clock or Header.stamp), read from CDR.
+
+    After the 4-byte encapsulation header come int32 sec and uint32 nanosec, in the byte order
+    the header's second byte names (1: little endian). Cheaper than deserialising each message.
+    """
+    if len(data) < 12:
+        raise ValueError(f"a {len(data)}-byte message cannot hold a stamp")
+    order = "<" if data[1] & 1 else ">"
+    sec, nanosec = struct.unpack_from(order + "iI", data, 4)
+    return int(sec) * 1_000_000_000 + int(nanosec)
