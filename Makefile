@@ -15,9 +15,11 @@ $(STAMP): requirements.lock pyproject.toml
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.lock
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	@touch $(VENV)/COLCON_IGNORE  # `colcon build` in ros_ws must not crawl the environment
+	$(PY) -m heli_core.compile  # the Numba kernels into their cache (no node compiles at start)
 	@touch $@
 
 run: env
+	$(PY) -m heli_core.compile
 	$(VENV)/bin/heli-sil paper
 
 test: env lint typecheck unit
@@ -29,6 +31,7 @@ typecheck: env
 	$(VENV)/bin/mypy heli_core
 
 unit: env
+	$(PY) -m heli_core.compile  # quick when the kernels' cache is current
 	$(VENV)/bin/pytest -q -rR --reruns 2  # graph tests are timing-sensitive on 2 shared cores
 
 # Regenerate the pins from requirements.in in a scratch environment.
