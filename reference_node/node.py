@@ -1,24 +1,23 @@
-"""ReferenceNode: on /clock t_k, publish the reference for t_k and t_{k+1} (one sample ahead).
+"""ReferenceNode: publishes the circle for every sample of the run, at start, in chunks.
 
-Publishing one sample ahead keeps the reference off the lockstep critical path: when the
-state for t_{k+1} reaches a controller, its reference is already there. Each sample's
-reference is published exactly once, stamped with its simulated time.
+The reference does not depend on the plant, so it goes out once (``CHUNK_SAMPLES`` points per
+JointTrajectory, point j for the sample at stamp + time_from_start) and is off every
+sample's path: no /clock to follow, no message per sample (it was one of the graph's costs
+per sample). Transient local: a controller started later gets the run too.
 """
 
 from __future__ import annotations
 
+import numpy as np
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
+from rclpy.qos import DurabilityPolicy
 from trajectory_msgs.msg import JointTrajectory
 
 from heli_core.scenario import LoadedScenario
 from heli_sil.contract import cdr
-from heli_sil.contract.cdr import leading_stamp_ns
 from heli_sil.contract.graph import (
-    CLOCK,
     NODE_PARAMETERS,
     NODE_READ_ONLY,
-    RECORDER_QOS_DEPTH,
     REFERENCE,
     REFERENCE_JOINTS,
     SampleClock,
@@ -32,42 +31,41 @@ from heli_sil.ros.common import (
 )
 from heli_sil.ros.params import ScenarioParameters
 
+CHUNK_SAMPLES = 500  # points per message (5 s): a 40 s run is 9 messages
 
 class ReferenceNode(Node):
-    """Wires the scenario's CircleReference to /clock and /reference."""
+    """Publishes the scenario's CircleReference for the whole run, in chunks."""
 
     def __init__(self) -> None:
         super().__init__("reference")
-        self._params = ScenarioParameters(self, NODE_PARAMETERS["reference"],
-                                          on_change=self._apply,
-                                          read_only=NODE_READ_ONLY["reference"])
-        self._apply(self._params.loaded)
-        self._next_index = 0
         self.cpu = SampleCpu()
-        self._pub = MatchedPublisher(
-            self, self.create_publisher(JointTrajectory, REFERENCE, graph_qos()),
+        self._pub = MatchedPublisher(self, self.create_publisher(
+            JointTrajectory, REFERENCE, graph_qos(durability=DurabilityPolicy.TRANSIENT_LOCAL)),
             declare_min_subscribers(self))
-        # deep queue: with a controller that ignores /reference nothing holds the plant back
-        self.create_subscription(Clock, CLOCK, self._on_clock, graph_qos(RECORDER_QOS_DEPTH),
-                                 raw=True)  # CDR in and out (heli_sil.contract.cdr)
+        self._params = ScenarioParameters(self, NODE_PARAMETERS["reference"],
+                                          on_change=self._publish_run,
+                                          read_only=NODE_READ_ONLY["reference"])
+        self._publish_run(self._params.loaded)
 
-    def _apply(self, loaded: LoadedScenario) -> None:
-        self._reference = loaded.reference()
-        self._samples = SampleClock(loaded.scenario.sample_time_s)
+    def _publish_run(self, loaded: LoadedScenario) -> None:
+        """The reference of every sample of the run, CHUNK_SAMPLES points a message.
 
-    def _on_clock(self, data: bytes) -> None:
-        self.cpu.tick()
-        k = self._samples.index(leading_stamp_ns(data))
-        # every sample since the last one published, so a missed tick leaves no gap
-        for j in range(self._next_index, k + 2):
-            self._publish(j)
-        self._next_index = max(self._next_index, k + 2)
-
-    def _publish(self, k: int) -> None:
-        pos, vel, acc = self._reference.sample(self._samples.time_s(k))
-        self._pub.publish(cdr.encode_joint_trajectory(
-            self._samples.stamp_ns(k), REFERENCE_JOINTS,
-            [(pos.tolist(), vel.tolist(), acc.tolist(), 0)]))
+        Point j of a message is for the sample at its stamp + time_from_start. Published
+        again whole after an accepted parameter change (controllers keep the newest per
+        sample); transient local, so a controller that joins later still gets the run.
+        """
+        s = loaded.scenario
+        clock = SampleClock(s.sample_time_s)
+        n = s.n_samples + 1  # the state after the last step has one too
+        pos, vel, acc = loaded.reference().sample(np.arange(n, dtype=np.float64)
+                                                  * s.sample_time_s)
+        for start in range(0, n, CHUNK_SAMPLES):
+            stop = min(n, start + CHUNK_SAMPLES)
+            self._pub.publish(cdr.encode_joint_trajectory(
+                clock.stamp_ns(start), REFERENCE_JOINTS,
+                [(pos[k].tolist(), vel[k].tolist(), acc[k].tolist(),
+                  clock.stamp_ns(k - start)) for k in range(start, stop)]))
+            self.cpu.tick(stop - start)
 
 
 def main() -> int:

@@ -12,7 +12,7 @@ import pytest
 from heli_core import law as laws
 from heli_core.simulate import simulate
 from heli_sil.contract import graph
-from heli_sil.tools.orchestrator import RunRequest, graph_spec, reader_counts
+from heli_sil.tools.orchestrator import RunRequest, graph_spec, derived_settings
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -23,13 +23,16 @@ def request(**kw):
     return RunRequest(**{**base, **kw})
 
 
-def test_reader_counts_follow_from_who_subscribes_what():
+def test_derived_settings_follow_from_who_subscribes_what():
     spec = graph_spec(request(swap_to="nnpd", swap_at_s=3.0, foxglove_port=8765))
-    counts = reader_counts(spec)
-    # /joint_states: both controllers, the recorder, the bridge; /clock: reference, recorder,
-    # bridge; /voltages: plant, recorder, bridge and the other controller's watch
-    assert counts["heli_plant"] == {"min_subscribers": 4, "min_clock_subscribers": 3,
+    counts = derived_settings(spec)
+    # /joint_states: both controllers, the recorder, the bridge; /clock: the bridge alone (the
+    # reference publishes the run at start, the recorder leaves /clock out); /voltages: plant,
+    # recorder, bridge and the other controller's watch
+    assert counts["heli_plant"] == {"min_subscribers": 4, "min_clock_subscribers": 1,
                                     "min_command_publishers": 2}
+    assert counts["recorder"]["topics"] == ["/diagnostics", "/joint_states",
+                                            "/nnpd/nn_voltages", "/reference", "/voltages"]
     assert counts["pid_controller"] == {"min_subscribers": 4, "min_nn_subscribers": 2}
     assert counts["reference"] == {"min_subscribers": 4}
     assert "/nnpd/nn_voltages" in spec.published()
@@ -42,10 +45,10 @@ def test_reader_counts_follow_from_who_subscribes_what():
 
 def test_a_users_controller_listens_to_joint_states_only():
     spec = graph_spec(request(controller="external", controller_cmd=["my_node"]))
-    counts = reader_counts(spec)
+    counts = derived_settings(spec)
     assert counts["reference"] == {"min_subscribers": 1}  # the recorder alone
     assert counts["heli_plant"]["min_subscribers"] == 2
-    assert "external_controller" not in [k for k, v in counts.items() if v]
+    assert counts["external_controller"] == {}  # a user's controller has its own rules
     assert "/nnpd/nn_voltages" not in spec.published()
 
 
@@ -89,7 +92,7 @@ def test_a_third_controller_is_one_declaration_and_its_law(monkeypatch, paper):
     assert names == ["recorder", "reference", "hover_controller", "pid_controller",
                      "heli_plant"]
     assert spec.controllers()[0].executable == "hover_controller_node"
-    assert reader_counts(spec)["hover_controller"]["min_subscribers"] == 3
+    assert derived_settings(spec)["hover_controller"]["min_subscribers"] == 3
     from heli_sil.ros.swap import controller_nodes
     assert "hover_controller" in controller_nodes()
     assert graph.controller_decl("hover").parameters[:2] == ("lqr.", "hover.")

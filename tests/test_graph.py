@@ -49,13 +49,19 @@ def test_graph_run_all_nodes_exit_0_and_bag_is_complete(lockstep_nnpd_run):
     from mcap_ros2.reader import read_ros2_messages
     stamps: dict[str, list[int]] = {}
     for m in read_ros2_messages(str(bag / f"{bag.name}_0.mcap")):
-        s = m.ros_msg.clock if m.channel.topic == "/clock" else m.ros_msg.header.stamp
-        stamps.setdefault(m.channel.topic, []).append(s.sec * 10**9 + s.nanosec)
+        s = m.ros_msg.header.stamp
+        base = s.sec * 10**9 + s.nanosec
+        if m.channel.topic == "/reference":  # the run in chunks: point j at stamp + j T
+            stamps.setdefault("/reference", []).extend(
+                base + p.time_from_start.sec * 10**9 + p.time_from_start.nanosec
+                for p in m.ros_msg.points)
+        else:
+            stamps.setdefault(m.channel.topic, []).append(base)
     expected = [k * 10_000_000 for k in range(200)]
     assert sorted(stamps["/joint_states"]) == expected  # one state per sample
     assert sorted(stamps["/voltages"]) == expected  # one command per state
-    assert sorted(stamps["/clock"]) == expected
-    assert set(expected) <= set(stamps["/reference"])
+    assert sorted(stamps["/reference"]) == [k * 10_000_000 for k in range(201)]
+    assert "/clock" not in stamps  # derivable from the states' stamps: not recorded
 
 
 def test_lockstep_graph_equals_in_process_run(lockstep_nnpd_run):
@@ -251,8 +257,10 @@ def test_bad_commands_are_rejected_and_counted_while_the_run_continues(tmp_path)
 
 
 def test_ctrl_c_stops_the_whole_graph_cleanly(tmp_path):
-    run = GraphRun("--controller", "nnpd", "--duration", "120", "--bag", str(tmp_path / "intr"))
-    time.sleep(0.5)
+    domain = str(free_domain())
+    run = GraphRun("--controller", "nnpd", "--duration", "120", "--domain-id", domain,
+                   "--bag", str(tmp_path / "intr"))
+    wait_until_answering(domain, "nnpd_controller", 20)  # running, not starting up
     run.interrupt()
     out = run.wait(60)
     assert run.proc.returncode == 130, out

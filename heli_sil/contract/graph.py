@@ -89,9 +89,10 @@ PLANT = NodeDecl("heli_plant", "heli_plant_node", Role.PLANT,
                  publishes=(CLOCK, JOINT_STATES, DIAGNOSTICS), subscribes=(VOLTAGES,),
                  parameters=_PLANT_SETTINGS, read_only=_PLANT_SETTINGS)
 REFERENCE_NODE = NodeDecl("reference", "reference_node", Role.REFERENCE,
-                          publishes=(REFERENCE,), subscribes=(CLOCK,),
-                          parameters=("reference.", "initial_posture_deg", "sample_time_s"),
-                          read_only=("sample_time_s",))
+                          publishes=(REFERENCE,), subscribes=(),
+                          parameters=("reference.", "initial_posture_deg", "sample_time_s",
+                                      "duration_s"),
+                          read_only=("sample_time_s", "duration_s"))
 RECORDER = NodeDecl("recorder", "heli_recorder", Role.RECORDER, subscribes=(ALL_PUBLISHED,),
                     holds_first_messages=False)
 FOXGLOVE = NodeDecl("foxglove_bridge", "heli_foxglove_bridge", Role.BRIDGE,
@@ -136,14 +137,21 @@ class GraphSpec:
     nodes: tuple[NodeDecl, ...]
 
     def published(self) -> list[str]:
-        """Every topic some node of this run publishes (what the recorder records)."""
+        """Every topic some node of this run publishes."""
         return sorted({t for d in self.nodes for t in d.publishes})
+
+    def recorded(self) -> list[str]:
+        """What the recorder records: every published topic but /clock.
+
+        The states' stamps give /clock again (``ros2 bag play --clock`` makes it from a bag).
+        """
+        return [t for t in self.published() if t != CLOCK]
 
     def readers(self, topic: str, besides: NodeDecl | None = None) -> int:
         """How many nodes of this run subscribe to ``topic`` (other than ``besides``)."""
         return sum(1 for d in self.nodes if d is not besides and (
-            topic in d.subscribes or (ALL_PUBLISHED in d.subscribes
-                                      and topic in self.published())))
+            topic in d.subscribes or (ALL_PUBLISHED in d.subscribes and topic in (
+                self.recorded() if d.role is Role.RECORDER else self.published()))))
 
     def writers(self, topic: str) -> int:
         """How many nodes of this run publish ``topic``."""
@@ -164,13 +172,16 @@ class GraphSpec:
 
 def topic_table_markdown() -> str:
     """The topic table of docs/graph.md, derived from the declarations (a test compares)."""
-    every = (PLANT, REFERENCE_NODE, *CONTROLLERS.values())
+    every = GraphSpec((PLANT, REFERENCE_NODE, *CONTROLLERS.values(), RECORDER))
     lines = ["| topic | type | published by | subscribed by | QoS |", "|---|---|---|---|---|"]
     for topic in TOPIC_TYPES:
-        pubs = [d.name for d in every if topic in d.publishes]
-        subs = [d.name for d in every if topic in d.subscribes] + [RECORDER.name]
+        pubs = [d.name for d in every.nodes if topic in d.publishes]
+        subs = [d.name for d in every.nodes if topic in d.subscribes or (
+            d is RECORDER and topic in every.recorded())]
+        durability = "transient local" if topic == REFERENCE else "volatile"
         lines.append(f"| `{topic}` | `{TOPIC_TYPES[topic]}` | {', '.join(pubs)} | "
-                     f"{', '.join(subs)} | reliable, volatile, keep-last {QOS_DEPTH} |")
+                     f"{', '.join(subs) or '(any tool)'} | reliable, {durability}, keep-last "
+                     f"{QOS_DEPTH} |")
     return "\n".join(lines)
 
 

@@ -135,11 +135,13 @@ def _collect(path: Path) -> _Collected:
                     q = by_name(list(msg.name), list(msg.position), JOINT_NAMES)
                     if q is not None:
                         out.states.setdefault(stamp_ns(msg.header.stamp), q)
-                elif channel.topic == REFERENCE and msg.points:
-                    r = by_name(list(msg.joint_names), list(msg.points[0].positions),
-                              REFERENCE_JOINTS)
-                    if r is not None:
-                        out.refs.setdefault(stamp_ns(msg.header.stamp), r)
+                elif channel.topic == REFERENCE:
+                    base = stamp_ns(msg.header.stamp)
+                    for point in msg.points:  # point j: the sample at stamp + time_from_start
+                        r = by_name(list(msg.joint_names), list(point.positions),
+                                    REFERENCE_JOINTS)
+                        if r is not None:
+                            out.refs.setdefault(base + stamp_ns(point.time_from_start), r)
                 elif channel.topic == VOLTAGES:
                     volts, _ = parse_command(list(msg.name), list(msg.effort))
                     stamp = stamp_ns(msg.header.stamp)

@@ -26,11 +26,14 @@ from heli_sil.contract.graph import stamp_ns as stamp_ns  # re-exported for the 
 Array = NDArray[np.float64]
 
 
-def graph_qos(depth: int = QOS_DEPTH) -> QoSProfile:
-    """Reliable, volatile, keep-last: the QoS of every topic (heli_sil.contract.graph)."""
+def graph_qos(depth: int = QOS_DEPTH,
+              durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
+    """Reliable, keep-last: the QoS of every topic (heli_sil.contract.graph).
+
+    Volatile, but for /reference, whose publisher is transient local (volatile readers match).
+    """
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
 
 
 def to_time(ns: int) -> Time:
@@ -210,13 +213,13 @@ class SampleCpu:
         self._first: float | None = None
         self._last = 0.0
 
-    def tick(self) -> None:
-        """One sample handled."""
+    def tick(self, samples: int = 1) -> None:
+        """``samples`` handled (a node that handles many at once, the reference, says so)."""
         now = time.process_time()
         if self._first is None:
             self._first = now
         self._last = now
-        self.samples += 1
+        self.samples += samples
 
     def line(self, name: str) -> str:
         """``cpu per sample: <name> <us> us over <n> samples`` (nothing measured: n = 0)."""

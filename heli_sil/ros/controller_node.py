@@ -42,7 +42,6 @@ from heli_sil.contract.graph import (
     REFERENCE,
     REFERENCE_JOINTS,
     VOLTAGES,
-    by_name,
     parse_command,
     parse_state,
 )
@@ -79,7 +78,7 @@ class ControllerNode(LifecycleNode):
         self.add_on_set_parameters_callback(self._guard_gain)
         self._controller: Controller | None = None
         self._pending: tuple[int, np.ndarray] | None = None
-        self._references: dict[int, Reference] = {}
+        self._references: dict[int, tuple[list[np.ndarray], int]] = {}  # stamp: (arrays, row)
         self.answered = 0
         self.cpu = SampleCpu()
         self.refused_states: Counter[str] = Counter()  # /joint_states refused, per reason
@@ -341,27 +340,32 @@ class ControllerNode(LifecycleNode):
                                    throttle_duration_sec=5.0)
             return
         names = list(msg.joint_names)
-        for p in msg.points:  # point j is for the sample at stamp + time_from_start
-            parts = [by_name(names, list(v), REFERENCE_JOINTS)
-                     for v in (p.positions, p.velocities, p.accelerations)]
-            if any(part is None for part in parts):
-                self.get_logger().warn(f"ignoring reference with joints {names}",
-                                       throttle_duration_sec=5.0)
-                return
-            pos, vel, acc = (np.asarray(part) for part in parts)
-            self._references[msg.stamp_ns + p.time_from_start_ns] = Reference(pos, vel, acc)
+        if any(j not in names for j in REFERENCE_JOINTS) or not msg.points:
+            self.get_logger().warn(f"ignoring reference with joints {names}",
+                                   throttle_duration_sec=5.0)
+            return
+        columns = [names.index(j) for j in REFERENCE_JOINTS]
+        try:  # point j is for the sample at stamp + time_from_start; arrays, not objects
+            parts = [np.array([getattr(p, f) for p in msg.points], dtype=float)[:, columns]
+                     for f in ("positions", "velocities", "accelerations")]
+        except (IndexError, ValueError):
+            self.get_logger().warn("ignoring a reference whose points lack values",
+                                   throttle_duration_sec=5.0)
+            return
+        for j, p in enumerate(msg.points):  # a later publication overwrites (a live change)
+            self._references[msg.stamp_ns + p.time_from_start_ns] = (parts, j)
         self._try_answer()
 
     def _try_answer(self) -> None:
         if not self._active or self._pending is None or self._controller is None:
             return
         stamp, angles = self._pending
-        ref = self._references.get(stamp)
-        if ref is None:
+        found = self._references.pop(stamp, None)  # the run's references came at once
+        if found is None:
             return
+        (pos, vel, acc), j = found
+        ref = Reference(pos[j], vel[j], acc[j])
         self._pending = None
-        for old in [s for s in self._references if s <= stamp]:
-            del self._references[old]
         start = time.perf_counter()
         if self._taking_over:
             self._taking_over = False

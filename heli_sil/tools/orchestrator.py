@@ -228,11 +228,11 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
         # One file for all nodes; each declares what it uses (undeclared values are ignored).
         values: dict[str, object] = {
             "scenario_file": str(req.scenario_file), "seed": req.seed, "mode": req.mode,
-            "bag_dir": str(req.bag_dir), "topics": spec.published(), "run_info": req.run_info}
+            "bag_dir": str(req.bag_dir), "run_info": req.run_info}
         if req.duration_s is not None:
             values["duration_s"] = req.duration_s
         values.update(req.overrides)
-        per_node = reader_counts(spec)
+        per_node = derived_settings(spec)
         for node_values in per_node.values():  # what the user sets wins over what derives
             node_values.update({k: v for k, v in req.overrides.items() if k in node_values})
         if req.foxglove_port is not None:
@@ -312,8 +312,8 @@ def graph_spec(req: RunRequest) -> GraphSpec:
     return GraphSpec(tuple(nodes))
 
 
-def reader_counts(spec: GraphSpec) -> dict[str, dict[str, object]]:
-    """Each node's match counts, from who reads what (no first message may miss a reader).
+def derived_settings(spec: GraphSpec) -> dict[str, dict[str, object]]:
+    """Each node's settings that follow from the graph: match counts, recorded topics.
 
     A publisher holds its first messages until all its readers are matched: a count short
     of them would let state 0 or reference 0 miss a controller, and the plant would wait.
@@ -327,6 +327,9 @@ def reader_counts(spec: GraphSpec) -> dict[str, dict[str, object]]:
         if d.holds_first_messages:  # ours; a user's controller has its own rule
             counts[d.name] = {"min_subscribers": spec.readers(VOLTAGES, d),
                               "min_nn_subscribers": spec.readers(NN_VOLTAGES, d)}
+    counts[RECORDER.name]["topics"] = spec.recorded()
+    if FOXGLOVE in spec.nodes:
+        counts[FOXGLOVE.name]["topics"] = spec.published()
     return counts
 
 
