@@ -309,6 +309,19 @@ def step(c: Array, lo: Array, hi: Array, x: Array, u: Array, d: Array, h: float,
             substep(c, lo, hi, x[b], u[b], d[b], h)
 
 
+@njit(cache=True)
+def first_bad(x: Array, lo: Array, hi: Array, tolerance: float) -> tuple[int, int]:
+    """(run, 1 non-finite | 2 beyond a stop) of the first bad state of x (B, 6); (-1, 0)."""
+    for b in range(x.shape[0]):
+        for i in range(6):
+            if not math.isfinite(x[b, i]):
+                return b, 1
+        for i in range(3):
+            if x[b, i] < lo[i] - tolerance or x[b, i] > hi[i] + tolerance:
+                return b, 2
+    return -1, 0
+
+
 def constants(rig: object, friction: object) -> Array:
     """The constant vector ``c`` of a Rig and a Friction (heli_core.model)."""
     fv = friction.viscous_n_m_s_per_rad  # type: ignore[attr-defined]
@@ -328,6 +341,7 @@ def warm() -> None:
     x = np.array([[-0.4, 0.0, 0.0, -1.0, 0.5, 0.2]])
     step(c, lo, hi, x, np.zeros((1, 2)), np.zeros((1, 3)), 0.0025, 4)
     impact(c, x[0], True, False, np.empty(3), np.empty(2))
+    first_bad(x, lo, hi, 1e-9)
 
 
 if __name__ == "__main__":

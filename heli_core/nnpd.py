@@ -242,8 +242,7 @@ def t_bar(g: NnpdGains, theta: Array, phi: Array) -> Array:
 
 def _batch(a: Array, width: tuple[int, ...]) -> Array:
     """A writable contiguous float64 copy shaped (B, *width)."""
-    return np.array(np.broadcast_to(np.asarray(a, dtype=float), np.shape(a)[:np.ndim(a) -
-                    len(width)] + width).reshape((-1, *width)))
+    return np.array(a, dtype=float).reshape((-1, *width))
 
 
 def nnpd_step(g: NnpdGains, s: NnpdState, angles_rad: Array, ref_pos: Array, ref_vel: Array,
@@ -255,9 +254,9 @@ def nnpd_step(g: NnpdGains, s: NnpdState, angles_rad: Array, ref_pos: Array, ref
     batch = np.shape(angles_rad)[:-1]
     angles = _batch(angles_rad, (3,))
     n = len(angles)
-    rp, rv, ra = (np.array(np.broadcast_to(np.asarray(a, float), (n, 2)))
-                  for a in (np.reshape(ref_pos, (-1, 2)), np.reshape(ref_vel, (-1, 2)),
-                            np.reshape(ref_acc, (-1, 2))))
+    rp, rv, ra = (_batch(a, (2,)) if np.size(a) == 2 * n else
+                  np.array(np.broadcast_to(np.reshape(a, (-1, 2)), (n, 2)), dtype=float)
+                  for a in (ref_pos, ref_vel, ref_acc))
     prev_in, prev_rate = _batch(s.rates.previous_input, (3,)), _batch(s.rates.previous_rate,
                                                                        (3,))
     w, v = _batch(s.w, np.shape(s.w)[-2:]), _batch(s.v, np.shape(s.v)[-2:])

@@ -43,14 +43,17 @@ class PidGains:
         object.__setattr__(self, "kernel_parameters", np.array(
             [self.derivative.a, self.derivative.b, self.saturation_volts,
              1.0 if self.feed_reference_rates else 0.0]))
+        gain = np.max(np.abs(self.k[:, 6:8]), axis=0)  # derived once: the gains are frozen
+        object.__setattr__(self, "_limit", np.where(
+            gain > 0.0, self.saturation_volts / np.maximum(gain, 1e-300), np.inf))
 
     kernel_parameters: Array = field(init=False, repr=False, compare=False)  # for _step
+    _limit: Array = field(init=False, repr=False, compare=False)
 
     @property
     def integrator_limit_rad_s(self) -> Array:
         """Anti-windup clamp: the integral whose term alone reaches saturation (per integral)."""
-        gain = np.max(np.abs(self.k[:, 6:8]), axis=0)
-        return np.where(gain > 0.0, self.saturation_volts / np.maximum(gain, 1e-300), np.inf)
+        return self._limit
 
 
 @dataclass(frozen=True)
@@ -103,7 +106,7 @@ def _step(k: Array, trim: Array, limit: Array, prm: Array, angles: Array, rp: Ar
 
 def _batch(a: Array, width: int) -> Array:
     """A writable contiguous float64 copy shaped (B, width)."""
-    return np.array(np.asarray(a, dtype=float).reshape(-1, width))
+    return np.array(a, dtype=float).reshape(-1, width)
 
 
 def pid_step(g: PidGains, s: PidState, angles_rad: Array, ref_pos: Array, ref_vel: Array,
@@ -115,7 +118,8 @@ def pid_step(g: PidGains, s: PidState, angles_rad: Array, ref_pos: Array, ref_ve
     batch = np.shape(angles_rad)[:-1]
     angles = _batch(angles_rad, 3)
     n = len(angles)
-    rp, rv = (np.array(np.broadcast_to(np.asarray(a, float).reshape(-1, 2), (n, 2)))
+    rp, rv = (_batch(a, 2) if np.size(a) == 2 * n else
+              np.array(np.broadcast_to(np.asarray(a, float).reshape(-1, 2), (n, 2)))
               for a in (ref_pos, ref_vel))
     prev_in, prev_rate = _batch(s.rates.previous_input, 3), _batch(s.rates.previous_rate, 3)
     integrals, volts = _batch(np.broadcast_to(s.integrals_rad_s, (n, 2)), 2), np.empty((n, 2))

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from heli_core import kernels
 from heli_core.config import require
 from heli_core.model import Friction, Rig
 from heli_core.params import HeliParams
@@ -95,18 +96,17 @@ def step_state(cfg: PlantConfig, rig: Rig, x: Array, volts_applied: Array,
 
 def check_state(x: Array, stops: Stops, time_s: float) -> None:
     """Raise PlantFault unless every state in ``x`` (..., 6) is finite and inside the stops."""
-    x = np.asarray(x)
-    bad = ~np.all(np.isfinite(x), axis=-1) | np.any(stops.outside(x[..., :3]), axis=-1)
-    if not np.any(bad):
+    flat = np.ascontiguousarray(np.asarray(x, dtype=float).reshape(-1, 6))
+    run, kind = kernels.first_bad(flat, stops.lower, stops.upper, 1e-9)
+    if run < 0:
         return
-    if np.ndim(x) > 1:
-        run = int(np.flatnonzero(bad.reshape(-1))[0])
-        state, where = x.reshape(-1, 6)[run], f" (run {run} of the batch)"
-    else:
-        state, where = x, ""
-    kind = "non-finite state" if not np.all(np.isfinite(state)) else "state beyond the stops"
-    raise PlantFault(time_s, state, f"{kind}{where}: q = {state[:3].tolist()} rad, "
+    state, where = flat[run], f" (run {run} of the batch)" if np.ndim(x) > 1 else ""
+    what = "non-finite state" if kind == 1 else "state beyond the stops"
+    raise PlantFault(time_s, state, f"{what}{where}: q = {state[:3].tolist()} rad, "
                      f"q' = {state[3:].tolist()} rad/s")
+
+
+DRAW_BLOCK = 1000  # samples of tau_d drawn at once (the same stream as one draw per sample)
 
 
 class Plant:
@@ -118,9 +118,12 @@ class Plant:
         self.step_index = 0
         q0 = np.asarray(q0_rad, dtype=float)
         self.x = np.concatenate([q0, np.zeros_like(q0)], axis=-1)
-        self._rig_before = Rig.from_params(cfg.params)
-        self._rig_after = Rig.from_params(cfg.params, cfg.mass_step_added_kg)
         self._stops = cfg.stops
+        # the compiled step's constants before and after the mass step, built once
+        self._consts = tuple(kernels.constants(Rig.from_params(cfg.params, m), cfg.friction)
+                             for m in (0.0, cfg.mass_step_added_kg))
+        self._draws = np.empty((0,) + self.x.shape[:-1] + (3,))
+        self._next_draw = 0
         check_state(self.x, self._stops, 0.0)
 
     @property
@@ -139,6 +142,15 @@ class Plant:
         """What the encoders measure: q (..., 3)."""
         return np.asarray(self.x[..., :3].copy())
 
+    def _disturbance(self) -> Array:
+        """Tau_d of the sample, from a block drawn ahead (``DRAW_BLOCK`` samples at a time)."""
+        if self._next_draw >= len(self._draws):
+            self._draws = draw_disturbance(self.cfg, self.rng,
+                                           (DRAW_BLOCK,) + self.x.shape[:-1])
+            self._next_draw = 0
+        self._next_draw += 1
+        return np.asarray(self._draws[self._next_draw - 1])
+
     def step(self, volts_cmd: Array, disturbance_n_m: Array | None = None) -> Array:
         """Apply a command over one sample; returns the saturated volts actually applied.
 
@@ -146,12 +158,18 @@ class Plant:
         (a batch of runs draws each run's stream itself). PlantFault leaves the state as it
         was before the step.
         """
-        applied = saturate(np.asarray(volts_cmd, dtype=float), self.cfg.saturation_volts)
-        tau_d = (draw_disturbance(self.cfg, self.rng, self.x.shape[:-1])
-                 if disturbance_n_m is None else disturbance_n_m)
-        rig = self._rig_after if self.cfg.mass_step_active(self.time_s) else self._rig_before
-        x = step_state(self.cfg, rig, self.x, applied, tau_d, self._stops)
-        check_state(x, self._stops, self.time_s + self.cfg.sample_time_s)
+        cfg = self.cfg
+        applied = saturate(np.asarray(volts_cmd, dtype=float), cfg.saturation_volts)
+        tau_d = self._disturbance() if disturbance_n_m is None else disturbance_n_m
+        c = self._consts[1] if cfg.mass_step_active(self.time_s) else self._consts[0]
+        x = np.array(self.x, dtype=float).reshape(-1, 6)
+        n = len(x)
+        u = np.array(np.broadcast_to(applied, self.x.shape[:-1] + (2,)), dtype=float)
+        d = np.array(np.broadcast_to(tau_d, self.x.shape[:-1] + (3,)), dtype=float)
+        kernels.step(c, self._stops.lower, self._stops.upper, x, u.reshape(n, 2),
+                     d.reshape(n, 3), cfg.sample_time_s / cfg.substeps, cfg.substeps)
+        x = x.reshape(self.x.shape)
+        check_state(x, self._stops, self.time_s + cfg.sample_time_s)
         self.x = x
         self.step_index += 1
         return applied

@@ -54,6 +54,7 @@ class PlantNode(Node):
         self.create_timer(ros.DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self._clock_pub = self.create_publisher(Clock, g.CLOCK, qos)
         self._state_pub = self.create_publisher(JointState, g.JOINT_STATES, qos)
+        self._state_cdr = cdr.JointStateEncoder(g.JOINT_NAMES, "position")
         self._command_sub = self.create_subscription(JointState, g.VOLTAGES, self._on_command, qos,
                                                      raw=True)  # CDR in and out: contract.cdr
         self._matches = {"/joint_states": (self._state_pub, ros.declare_min_subscribers(self)),
@@ -82,7 +83,7 @@ class PlantNode(Node):
         stamp = self.samples.stamp_ns(k)
         self.arbiter.published(k)
         q = self.loop.plant.angles_rad.tolist()  # the state first: it is what the loop waits on
-        self._state_pub.publish(cdr.encode_joint_state(stamp, g.JOINT_NAMES, position=q))
+        self._state_pub.publish(self._state_cdr.encode(stamp, q))
         self._clock_pub.publish(cdr.encode_clock(stamp))
         self.loop.schedule.published(k, time.monotonic())
         self.cpu.tick()

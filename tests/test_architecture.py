@@ -12,7 +12,7 @@ import pytest
 from heli_core import law as laws
 from heli_core.simulate import simulate
 from heli_sil.contract import graph
-from heli_sil.tools.orchestrator import RunRequest, graph_spec, derived_settings
+from heli_sil.tools.orchestrator import RunRequest, derived_settings, graph_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 

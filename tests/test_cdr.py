@@ -82,3 +82,28 @@ def test_rosbags_reads_the_bytes_strictly():
 def test_broken_bytes_are_a_clear_error(bad):
     with pytest.raises(cdr.CdrError):
         cdr.decode_joint_state(bad)
+
+
+@pytest.mark.parametrize("names,field,frame", [
+    (("pitch", "roll", "yaw"), "position", ""),
+    (("front_motor", "rear_motor"), "effort", "nnpd_controller"),
+    (("front_motor", "rear_motor"), "effort", "pid_controller"),
+])
+def test_the_fixed_layout_encoder_writes_the_same_bytes(names, field, frame):
+    enc = cdr.JointStateEncoder(names, field, frame)
+    values = (0.25, -1.5, 3.0)[:len(names)]
+    assert enc.encode(STAMP, values) == cdr.encode_joint_state(
+        STAMP, names, frame_id=frame, **{field: values})
+
+
+def test_the_layout_fast_path_decodes_as_the_general_reader():
+    from heli_sil.contract.cdr import _decode_joint_state
+    first = cdr.encode_joint_state(STAMP, ("pitch", "roll", "yaw"), position=(1.0, 2.0, 3.0))
+    cdr.decode_joint_state(first)  # learns the layout
+    for position in ((0.5, -0.25, 7.0), (float("nan"), 0.0, 1e300)):
+        data = cdr.encode_joint_state(STAMP + 7, ("pitch", "roll", "yaw"), position=position)
+        fast, slow = cdr.decode_joint_state(data), _decode_joint_state(data)
+        assert fast.stamp_ns == slow.stamp_ns and fast.name == slow.name
+        np.testing.assert_array_equal(fast.position, slow.position)
+    other = cdr.encode_joint_state(STAMP, ("yaw", "pitch", "roll"), position=(3.0, 1.0, 2.0))
+    assert cdr.decode_joint_state(other).name == ("yaw", "pitch", "roll")  # not mistaken

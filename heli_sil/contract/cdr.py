@@ -140,8 +140,77 @@ def encode_joint_state(stamp_ns: int, names: Sequence[str], position: Sequence[f
     return w.bytes()
 
 
+class JointStateEncoder:
+    """encode_joint_state for one fixed layout, with two struct packs (the hot paths).
+
+    ``names`` and ``frame_id`` are fixed; the values go in ``field`` (position or effort),
+    the other sequences empty. The bytes equal encode_joint_state's (a test compares).
+    """
+
+    _STAMP = struct.Struct("<iI")
+
+    def __init__(self, names: Sequence[str], field: str, frame_id: str = "") -> None:
+        if field not in ("position", "effort"):
+            raise ValueError(f"field must be position or effort, got {field!r}")
+        self.n = len(names)
+        w = _Writer()
+        w.time(0)
+        w.string(frame_id)
+        w.strings(names)
+        if field == "effort":
+            w.uint32(0)
+            w.uint32(0)
+        w.uint32(self.n)
+        if self.n:
+            w.align(8)
+        head = w.bytes()
+        self._middle = head[4 + 8:]  # after the encapsulation header and the stamp
+        self._values = struct.Struct(f"<{self.n}d")
+        self._tail = bytes(8) if field == "position" else b""  # two empty sequences
+
+    def encode(self, stamp_ns: int, values: Sequence[float]) -> bytes:
+        """The message's CDR."""
+        return b"".join((ENCAPSULATION, self._STAMP.pack(stamp_ns // 1_000_000_000,
+                                                        stamp_ns % 1_000_000_000),
+                         self._middle, self._values.pack(*values), self._tail))
+
+
+_LAYOUTS: dict[bytes, tuple[struct.Struct, str, tuple[str, ...], str]] = {}
+
+
 def decode_joint_state(data: bytes) -> JointStateData:
-    """The values of a sensor_msgs/JointState's CDR."""
+    """The values of a sensor_msgs/JointState's CDR.
+
+    A layout seen before (the same frame_id, names and field, the graph's case) is read with
+    one struct unpack; anything else goes through the general reader.
+    """
+    for middle, (values, field, names, frame) in _LAYOUTS.items():
+        end = 12 + len(middle) + values.size
+        if data[12:12 + len(middle)] == middle and data[:4] == ENCAPSULATION and len(
+                data) >= end:
+            stamp = JointStateEncoder._STAMP.unpack_from(data, 4)
+            got = values.unpack_from(data, 12 + len(middle))
+            if data[end:] == (bytes(8) if field == "position" else b""):
+                return JointStateData(stamp[0] * 1_000_000_000 + stamp[1], frame, names,
+                                      got if field == "position" else (), (),
+                                      got if field == "effort" else ())
+    msg = _decode_joint_state(data)
+    _learn(msg)
+    return msg
+
+
+def _learn(msg: JointStateData) -> None:
+    """Remember the layout of a message with one non-empty sequence (at most 8 layouts)."""
+    filled = [f for f in ("position", "velocity", "effort") if getattr(msg, f)]
+    if len(_LAYOUTS) >= 8 or filled not in (["position"], ["effort"]):
+        return
+    enc = JointStateEncoder(msg.name, filled[0], msg.frame_id)
+    if len(getattr(msg, filled[0])) == enc.n:
+        _LAYOUTS[enc._middle] = (enc._values, filled[0], tuple(msg.name), msg.frame_id)
+
+
+def _decode_joint_state(data: bytes) -> JointStateData:
+    """The general reader of a sensor_msgs/JointState's CDR."""
     r = _Reader(data)
     stamp = r.time()
     frame = r.string()

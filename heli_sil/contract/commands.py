@@ -140,8 +140,8 @@ class CommandArbiter:
             for old in [j for j in self._answers if j < k]:
                 del self._answers[old]
         self._stepped = max(self._stepped, k)
-        # answers to old states only matter for spotting duplicates: keep a window
-        self._answered = {j for j in self._answered if j > k - DUPLICATE_WINDOW}
+        if k % DUPLICATE_WINDOW == 0:  # answers to old states only matter for duplicates
+            self._answered = {j for j in self._answered if j > k - DUPLICATE_WINDOW}
         if not answered:
             self.counters.missing += 1
         age = np.inf if latest is None else float(k - latest[0])

@@ -80,6 +80,7 @@ class ControllerNode(LifecycleNode):
         self._pending: tuple[int, np.ndarray] | None = None
         self._references: dict[int, tuple[list[np.ndarray], int]] = {}  # stamp: (arrays, row)
         self.answered = 0
+        self._command_cdr = cdr.JointStateEncoder(MOTOR_NAMES, "effort", self.get_name())
         self.cpu = SampleCpu()
         self.refused_states: Counter[str] = Counter()  # /joint_states refused, per reason
         self._compute_s: list[float] = []
@@ -376,12 +377,9 @@ class ControllerNode(LifecycleNode):
             self._answer_waits_s.append(time.monotonic() - self._state_arrival[1])
         if np.any(np.abs(volts) >= self.loaded.scenario.saturation_volts):
             self._saturated += 1
-        name = self.get_name()
-        self._pub.publish(cdr.encode_joint_state(stamp, MOTOR_NAMES, effort=volts.tolist(),
-                                                 frame_id=name))
+        self._pub.publish(self._command_cdr.encode(stamp, volts.tolist()))
         self._last_answered, self._last_command = stamp, np.array(volts)
         if self._nn_pub is not None:
             half = 0.5 * float(self._controller.nn_volts)
-            self._nn_pub.publish(cdr.encode_joint_state(stamp, MOTOR_NAMES, effort=(half, half),
-                                                        frame_id=name))
+            self._nn_pub.publish(self._command_cdr.encode(stamp, (half, half)))
         self.answered += 1
