@@ -162,13 +162,13 @@ class Plant:
         applied = saturate(np.asarray(volts_cmd, dtype=float), cfg.saturation_volts)
         tau_d = self._disturbance() if disturbance_n_m is None else disturbance_n_m
         c = self._consts[1] if cfg.mass_step_active(self.time_s) else self._consts[0]
-        x = np.array(self.x, dtype=float).reshape(-1, 6)
-        n = len(x)
+        x_rows = np.array(self.x, dtype=float).reshape(-1, 6)
+        n = len(x_rows)
         u = np.array(np.broadcast_to(applied, self.x.shape[:-1] + (2,)), dtype=float)
         d = np.array(np.broadcast_to(tau_d, self.x.shape[:-1] + (3,)), dtype=float)
-        kernels.step(c, self._stops.lower, self._stops.upper, x, u.reshape(n, 2),
+        kernels.step(c, self._stops.lower, self._stops.upper, x_rows, u.reshape(n, 2),
                      d.reshape(n, 3), cfg.sample_time_s / cfg.substeps, cfg.substeps)
-        x = x.reshape(self.x.shape)
+        x = x_rows.reshape(self.x.shape)
         check_state(x, self._stops, self.time_s + cfg.sample_time_s)
         self.x = x
         self.step_index += 1
