@@ -102,6 +102,7 @@ pid_controller:
     seed: 0
 reference:
   ros__parameters:
+    duration_s: 40.0
     initial_posture_deg:
     - -27.0
     - 0.0
