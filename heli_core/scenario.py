@@ -206,7 +206,23 @@ class LoadedScenario:
         before, after = self.rigs()
         return before.hover_volts(), after.hover_volts()
 
-    def tracking_need(self) -> tuple[Array, Array]:
+    def rule_times_s(self) -> Array:
+        """The run's sample times the rules look at: all of them, up to the circle's repeat.
+
+        After its lead-in the circle repeats every ``period_s``, and so does what it needs
+        within each mass regime (before and after the step): one period after the later of
+        the regime's start and the lead-in's end covers the rest of the regime. A run of
+        hours is checked as fast as one of a minute.
+        """
+        s, ref = self.scenario, self.scenario.reference
+        times = np.arange(s.n_samples, dtype=np.float64) * s.sample_time_s
+        keep = np.zeros(len(times), dtype=bool)
+        for start, end in ((0.0, s.mass_step.time_s), (s.mass_step.time_s, np.inf)):
+            covered = max(start, ref.lead_in_s) + ref.period_s + s.sample_time_s
+            keep |= (times >= start) & (times < end) & (times < covered)
+        return times[keep]
+
+    def tracking_need(self, times: Array | None = None) -> tuple[Array, Array]:
         """(volts per motor, roll in rad) the reference needs at each sample, quasi-static.
 
         Eq. (1) along q_r = [theta_r, 0, psi_r] (mass step included from its time on) gives
@@ -216,7 +232,7 @@ class LoadedScenario:
         The roll's own dynamics and V_d are left out (slow circles: a few degrees of roll).
         """
         s, p = self.scenario, self.parameters.params
-        times = np.arange(s.n_samples, dtype=np.float64) * s.sample_time_s
+        times = self.rule_times_s() if times is None else times
         pos, vel, acc = self.reference().sample(times)
         zero = np.zeros_like(times)
         q = np.stack([pos[:, 0], zero, pos[:, 1]], axis=-1)
@@ -284,8 +300,7 @@ class LoadedScenario:
                       f"{limit:.2f}] V ({s.saturation_volts} V saturation less "
                       f"{s.hover_margin_fraction:.0%} margin)"))
         # 3. authority left to track: the reference inside the stops, its need inside margins
-        pos, _, _ = self.reference().sample(np.arange(s.n_samples, dtype=np.float64)
-                                            * s.sample_time_s)
+        pos, _, _ = self.reference().sample(self.rule_times_s())
         theta_lo, theta_hi = float(pos[:, 0].min()), float(pos[:, 0].max())
         volts, roll = self.tracking_need()
         roll_limit = (1.0 - s.hover_margin_fraction) * p.roll_stop_deg

@@ -1,31 +1,31 @@
 """PlantNode: owns simulated time, publishes /clock and /joint_states, applies /voltages.
 
-Scheduling and I/O only (docs/graph.md): the physics is heli_core.plant; the command rules, one
-sample's step, the pacing and the reports are pure code in heli_sil.contract. ``lockstep`` steps
-state k once its answer came (or after ``lockstep_wait_s``, 1/20 of it once a sample went
-unanswered); ``realtime`` runs at 100 Hz. A PlantFault stops the plant: exit code 3.
+Scheduling and I/O only (docs/graph.md): physics in heli_core.plant; command rules, a sample's
+step, pacing, reports in heli_sil.contract; a session's orders in PlantSession. ``lockstep``
+steps state k once its answer came (or after ``lockstep_wait_s``, 1/20 of it after an
+unanswered sample); ``realtime`` runs at 100 Hz. A PlantFault stops the plant: exit code 3.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from typing import Any
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from heli_core.plant import Plant
-from heli_core.seeding import rng_streams
+from heli_core.scenario import LoadedScenario
+from heli_plant_node.session import PlantSession
 from heli_sil.contract import cdr
 from heli_sil.contract import graph as g
 from heli_sil.contract import plant as report
-from heli_sil.contract.commands import CommandArbiter
 from heli_sil.ros import common as ros
 from heli_sil.ros.params import ScenarioParameters
+from heli_sil.ros.session import Tally, declare_session
 
 EXIT_FAULT = 3  # the plant stopped on a PlantFault
 
@@ -35,49 +35,44 @@ class PlantNode(Node):
 
     def __init__(self) -> None:
         super().__init__(g.PLANT.name)
-        self._params = ScenarioParameters(self, g.PLANT.parameters, read_only=g.PLANT.read_only)
-        p = {name: self.declare_parameter(name, default, ParameterDescriptor(
-            description=text, read_only=True)).value
-            for name, (default, text) in report.SETTINGS.items()}
-        report.check_settings(p)
-        self.mode, self.p = str(p["mode"]), p
-        s = self._params.loaded.scenario
-        self.samples, self.n_samples = g.SampleClock(s.sample_time_s), s.n_samples
-        plant = Plant(self._params.loaded.plant_config(), np.deg2rad(s.initial_posture_deg),
-                      rng_streams(s.seed)[0])
-        self.arbiter = CommandArbiter(p["command_timeout_s"] / s.sample_time_s,
-                                      realtime=self.mode == "realtime")
-        self.loop = report.SampleLoop(plant, self.arbiter, report.ScheduleCounters(),
-                                      float(p["fault_injection.nonfinite_state_at_s"]))
-        self._run_start, self.cpu, qos = time.monotonic(), ros.SampleCpu(), ros.graph_qos()
+        self.params = ScenarioParameters(self, g.PLANT.parameters, read_only=g.PLANT.read_only)
+        p = ros.declare_settings(self, report.SETTINGS)
+        self.session, self.tally = declare_session(self), Tally(subscribed=(g.VOLTAGES,))
+        self.start_run(self.params.loaded, p)
+        self.cpu, qos = ros.SampleCpu(), ros.graph_qos()
         self._diag_pub = self.create_publisher(DiagnosticArray, g.DIAGNOSTICS, qos)
-        self.create_timer(ros.DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+        self.create_timer(ros.DIAGNOSTICS_PERIOD_S, self.publish_diagnostics)
         self._clock_pub = self.create_publisher(Clock, g.CLOCK, qos)
         self._state_pub = self.create_publisher(JointState, g.JOINT_STATES, qos)
         self._state_cdr = cdr.JointStateEncoder(g.JOINT_NAMES, "position")
         self._command_sub = self.create_subscription(JointState, g.VOLTAGES, self._on_command, qos,
                                                      raw=True)  # CDR in and out: contract.cdr
-        self._matches = {"/joint_states": (self._state_pub, ros.declare_min_subscribers(self)),
-                         "/clock": (self._clock_pub, int(p["min_clock_subscribers"])),
-                         "/voltages": (self._command_sub, int(p["min_command_publishers"]))}
+        self.matches = {"/joint_states": (self._state_pub, ros.declare_min_subscribers(self)),
+                        "/clock": (self._clock_pub, int(p["min_clock_subscribers"])),
+                        "/voltages": (self._command_sub, int(p["min_command_publishers"]))}
+        self.publishing = not self.session  # diagnostics: only while a run is on (session)
 
-    def _log(self, warnings: list[str], errors: tuple[str, ...] | list[str] = ()) -> None:
-        for text in warnings:
-            self.get_logger().warn(text)
-        for text in errors:
-            self.get_logger().error(text)
+    def start_run(self, loaded: LoadedScenario, p: dict[str, Any]) -> None:
+        """The state of one run (contract.plant.new_run): plant, command rules, counters."""
+        self.mode, self.p, self._run_start = str(p["mode"]), p, time.monotonic()
+        self.samples, self.n_samples, self.arbiter, self.loop = report.new_run(loaded, p)
 
-    def _publish_diagnostics(self) -> None:
+    def publish_diagnostics(self) -> None:
+        """The plant's /diagnostics status (in a session, only while a run is on)."""
+        if not self.publishing:
+            return
         level, message, values = report.status(self.mode, time.monotonic() - self._run_start,
                                                self.loop)
+        self.tally.published[g.DIAGNOSTICS] += 1
         ros.publish_unless_shut_down(self, self._diag_pub, ros.diagnostic_status(
             self.samples.stamp_ns(self.loop.plant.step_index), f"{g.PLANT.name}: plant", level,
             message, values))
 
     def _on_command(self, data: bytes) -> None:
+        self.tally.received[g.VOLTAGES] += 1
         refused = report.receive_command(self.arbiter, self.samples, data)
         if refused is not None:
-            self._log(self.loop.once(f"reject-{refused[0]}", refused[1]))
+            ros.log_lines(self, self.loop.once(f"reject-{refused[0]}", refused[1]))
 
     def _publish_state(self, k: int) -> None:
         stamp = self.samples.stamp_ns(k)
@@ -85,45 +80,51 @@ class PlantNode(Node):
         q = self.loop.plant.angles_rad.tolist()  # the state first: it is what the loop waits on
         self._state_pub.publish(self._state_cdr.encode(stamp, q))
         self._clock_pub.publish(cdr.encode_clock(stamp))
+        self.tally.published.update((g.JOINT_STATES, g.CLOCK))
         self.loop.schedule.published(k, time.monotonic())
         self.cpu.tick()
 
     def _step(self, k: int) -> bool:
         going_on, warnings, errors = self.loop.step(k)
-        self._log(warnings, errors)
+        ros.log_lines(self, warnings, errors)
         if not going_on:
-            self._publish_diagnostics()  # the ERROR status now, not at the next tick
+            self.publish_diagnostics()  # the ERROR status now, not at the next tick
         return going_on
 
     def run(self) -> int:
-        """The whole run, then a summary line; the exit code (EXIT_FAULT after a fault)."""
+        """The run, its summary line, the exit code (EXIT_FAULT after a fault); a session's."""
         executor = ros.make_executor()
         executor.add_node(self)
-        ros.wait_for_matches(self, executor, self._matches, float(self.p["startup_timeout_s"]))
+        try:
+            if self.session:  # runs on the conductor's orders (heli_sil.contract.session)
+                return PlantSession(self).serve(executor)
+            ros.wait_for_matches(self, executor, self.matches, self.p["startup_timeout_s"])
+            self.run_samples(executor, lambda: not self.context.ok())
+            return EXIT_FAULT if self.loop.fault is not None else 0
+        finally:
+            executor.remove_node(self)
+
+    def run_samples(self, executor: Executor, stopped: Callable[[], bool]) -> str:
+        """Step the run's samples until its end, a fault or ``stopped()``; its outcome."""
         self.get_logger().info(f"graph ready; running {self.n_samples} samples in {self.mode}")
         self._run_start = time.monotonic()
         sample = self._lockstep_sample if self.mode == "lockstep" else self._realtime_sample
         pacer = report.Pacer(self.samples.sample_time_s, self._run_start, self.loop.schedule)
+        outcome = "complete"
         for k in range(self.n_samples):
-            if not self.context.ok():  # SIGINT: end where it is (the summary follows)
+            if stopped():  # SIGINT or a stop order: end where it is (the summary follows)
                 print(f"interrupted at t = {self.samples.time_s(k):.2f} s", flush=True)
+                outcome = "stopped"
                 break
             if not sample(k, executor, pacer):
                 break
-        fault = self.loop.fault
-        self.get_logger().info(report.summary_line(
-            self.loop.plant.time_s, time.monotonic() - self._run_start,
-            self.samples.sample_time_s, self.arbiter.counters, self.loop.schedule,
-            None if fault is None else fault.time_s))
-        executor.remove_node(self)
-        return EXIT_FAULT if fault is not None else 0
+        self.summary = report.summary_of(self.loop, time.monotonic() - self._run_start)
+        self.get_logger().info(self.summary)
+        return "fault" if self.loop.fault is not None else outcome
 
     def _lockstep_sample(self, k: int, executor: Executor, pacer: report.Pacer) -> bool:
         self._publish_state(k)
-        wait = float(self.p["lockstep_wait_s"])
-        patience = (float(self.p["startup_timeout_s"]) if k == 0 else wait
-                    if self.arbiter.last_answered == k - 1 else wait / 20.0)
-        deadline = time.monotonic() + patience
+        deadline = time.monotonic() + report.lockstep_patience_s(k, self.arbiter, self.p)
         while not self.arbiter.has_answer(k) and self.context.ok():
             if (remaining := deadline - time.monotonic()) <= 0:
                 break
@@ -133,9 +134,8 @@ class PlantNode(Node):
     def _realtime_sample(self, k: int, executor: Executor, pacer: report.Pacer) -> bool:
         slipped, step_at = pacer.publish(k, time.monotonic())
         if slipped:
-            self._log(self.loop.once("overrun", f"the plant fell {slipped * 1e3:.0f} ms behind "
-                                     f"at t = {self.samples.time_s(k):.2f} s and slipped its "
-                                     "schedule"))
+            ros.log_lines(self, self.loop.once("overrun", report.overrun_text(
+                slipped, self.samples.time_s(k))))
         self._publish_state(k)
         executor.spin_once(timeout_sec=0.0)  # take in what arrived, even when late
         while (remaining := step_at - time.monotonic()) > 0 and self.context.ok():

@@ -104,3 +104,20 @@ def test_paper_scenario_meets_every_rule(paper):
     assert 0.0 < before < after < 4.0
     assert paper.added_mass_kg() == pytest.approx(0.178 * 0.037637 / 0.6604, rel=1e-3)
     assert all(ok for _, ok, _ in paper.consistency())
+
+
+def test_the_rules_look_at_one_period_per_mass_regime_and_miss_nothing():
+    import numpy as np
+
+    from heli_core.scenario import with_overrides
+    loaded = with_overrides(load_scenario(), {"duration_s": 300.0})
+    s = loaded.scenario
+    every = np.arange(s.n_samples, dtype=np.float64) * s.sample_time_s
+    few = loaded.rule_times_s()
+    assert len(few) < len(every) / 5
+    for a, b in zip(loaded.tracking_need(few), loaded.tracking_need(every), strict=True):
+        assert np.abs(a).max() == pytest.approx(np.abs(b).max(), rel=1e-12)
+    pos_few = loaded.reference().sample(few)[0]
+    pos_all = loaded.reference().sample(every)[0]
+    assert pos_few.min(axis=0) == pytest.approx(pos_all.min(axis=0), rel=1e-12)
+    assert pos_few.max(axis=0) == pytest.approx(pos_all.max(axis=0), rel=1e-12)

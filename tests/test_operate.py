@@ -237,8 +237,9 @@ def test_a_swap_through_the_lifecycle_services_on_a_running_graph(tmp_path):
     lease.release()
     bag = tmp_path / "live_swap"
     # both controllers up; the scheduled swap lies beyond the run, so only the test swaps
-    run = GraphRun("--controller", "pid", "--swap-at", "1000", "--swap-to", "nnpd",
-                   "--duration", "150", "--domain-id", str(domain), "--bag", str(bag))
+    # long enough for any machine; the test ends it (Ctrl-C) once the PID acts again
+    run = GraphRun("--controller", "pid", "--swap-at", "100000", "--swap-to", "nnpd",
+                   "--duration", "50000", "--domain-id", str(domain), "--bag", str(bag))
     # swap only once the PID is acting (it holds its first commands until every expected
     # subscriber is matched, which can take a moment on a loaded machine)
     wait_until_answering(str(domain), "pid_controller", 1)
@@ -260,12 +261,14 @@ def test_a_swap_through_the_lifecycle_services_on_a_running_graph(tmp_path):
             assert future.result().success
     finally:
         ros.close()
-    time.sleep(2.0)
+    wait_until_answering(str(domain), "nnpd_controller", 1)
     back = subprocess.run([str(BIN / "heli-sil"), "swap", "--to", "pid", "--domain-id",
                            str(domain)], capture_output=True, text=True, timeout=60)
     assert back.returncode == 0 and "nnpd_controller -> pid_controller" in back.stdout
+    wait_until_answering(str(domain), "pid_controller", 1)  # active again (it says so)
+    run.interrupt()
     out = run.wait(120)
-    assert run.proc.returncode == 0, out
+    assert run.proc.returncode == 130, out
     traj = read_trajectory(bag)
     sources = [s for i, s in enumerate(traj.source) if i == 0 or s != traj.source[i - 1]]
     assert sources[:3] == ["pid_controller", "nnpd_controller", "pid_controller"], sources
@@ -404,7 +407,7 @@ def test_colcon_builds_a_workspace_that_runs_on_its_own(tmp_path):
               start("reference_node", "reference_node", "-p min_subscribers:=2"),
               start("pid_controller_node", "pid_controller_node", "-p min_subscribers:=2")]
     plant = start("heli_plant_node", "heli_plant_node", "-p duration_s:=1.0",
-                  "-p min_subscribers:=2", "-p min_clock_subscribers:=2")
+                  "-p min_subscribers:=2", "-p min_clock_subscribers:=1")  # the recorder
     out = plant.communicate(timeout=120)[0]
     for proc in others[1:] + others[:1]:  # the recorder last: it drains
         proc.send_signal(signal.SIGINT)

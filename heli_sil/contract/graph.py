@@ -89,7 +89,8 @@ PLANT = NodeDecl("heli_plant", "heli_plant_node", Role.PLANT,
                  publishes=(CLOCK, JOINT_STATES, DIAGNOSTICS), subscribes=(VOLTAGES,),
                  parameters=_PLANT_SETTINGS, read_only=_PLANT_SETTINGS)
 REFERENCE_NODE = NodeDecl("reference", "reference_node", Role.REFERENCE,
-                          publishes=(REFERENCE,), subscribes=(),
+                          # /clock only on runs longer than its horizon (reference_node)
+                          publishes=(REFERENCE,), subscribes=(CLOCK,),
                           parameters=("reference.", "initial_posture_deg", "sample_time_s",
                                       "duration_s"),
                           read_only=("sample_time_s", "duration_s"))

@@ -8,11 +8,14 @@ values and the run's summary line (one computation of the jitter for both).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from heli_core.config import ConfigError
 from heli_core.plant import Plant, PlantFault
+from heli_core.scenario import LoadedScenario
+from heli_core.seeding import rng_streams
 from heli_sil.contract import cdr
 from heli_sil.contract.commands import CommandArbiter, CommandCounters, Decision, Event
 from heli_sil.contract.graph import RESTING_MARK, SampleClock
@@ -169,6 +172,51 @@ def summary_line(simulated_s: float, wall_s: float, sample_time_s: float,
     if fault_time_s is not None:
         text += f"; stopped by a fault at t = {fault_time_s:.2f} s"
     return text
+
+
+def overrun_text(slipped_s: float, time_s: float) -> str:
+    """What the plant says (once) when its real-time schedule slipped."""
+    return (f"the plant fell {slipped_s * 1e3:.0f} ms behind at t = {time_s:.2f} s and "
+            "slipped its schedule")
+
+
+def summary_of(loop: SampleLoop, wall_s: float) -> str:
+    """The summary line of the run ``loop`` stepped in ``wall_s``."""
+    fault = loop.fault
+    return summary_line(loop.plant.time_s, wall_s, loop.plant.cfg.sample_time_s,
+                        loop.arbiter.counters, loop.schedule,
+                        None if fault is None else fault.time_s)
+
+
+def new_run(loaded: LoadedScenario, p: dict[str, Any]
+            ) -> tuple[SampleClock, int, CommandArbiter, SampleLoop]:
+    """One run's state from its scenario and the plant's settings (checked: ConfigError).
+
+    Its clock, its number of samples, the command rules and the sample loop with a new
+    Plant whose disturbance stream comes from the scenario's seed: the same state a freshly
+    started plant node has (a session's reset builds it again).
+    """
+    check_settings(p)
+    s = loaded.scenario
+    plant = Plant(loaded.plant_config(), np.deg2rad(s.initial_posture_deg),
+                  rng_streams(s.seed)[0])
+    arbiter = CommandArbiter(float(p["command_timeout_s"]) / s.sample_time_s,
+                             realtime=p["mode"] == "realtime")
+    loop = SampleLoop(plant, arbiter, ScheduleCounters(),
+                      float(p["fault_injection.nonfinite_state_at_s"]))
+    return SampleClock(s.sample_time_s), s.n_samples, arbiter, loop
+
+
+def lockstep_patience_s(k: int, arbiter: CommandArbiter, p: dict[str, Any]) -> float:
+    """Lockstep: how long state k waits for its answer (wall s).
+
+    The first state waits as long as the start-up may take; then ``lockstep_wait_s``, and
+    1/20 of it after a sample went unanswered (a silent controller does not stall the run).
+    """
+    wait = float(p["lockstep_wait_s"])
+    if k == 0:
+        return float(p["startup_timeout_s"])
+    return wait if arbiter.last_answered == k - 1 else wait / 20.0
 
 
 def receive_command(arbiter: CommandArbiter, samples: SampleClock, data: bytes

@@ -15,12 +15,11 @@ import json
 import os
 import shutil
 import sys
-import threading
+import time
 from concurrent.futures import (
     FIRST_COMPLETED,
     Future,
     ProcessPoolExecutor,
-    ThreadPoolExecutor,
     wait,
 )
 from dataclasses import asdict, dataclass
@@ -112,45 +111,70 @@ def _chunk_worker(scenario_file: str, overrides: tuple[tuple[str, Any], ...], co
              "mae_psi_deg": repr(float(m[1]))} for i, s, m in zip(runs, seeds, mae, strict=True)]
 
 
-def _graph_worker(loaded: LoadedScenario, settings: MonteCarloSettings, controller: str,
-                  run: int, seed: int, out_dir: Path, stop: threading.Event
-                  ) -> dict[str, Any] | None:
-    """In a thread: one run through the lockstep graph, MAE from its bag by the analyzer."""
+def bag_row(loaded: LoadedScenario, settings: MonteCarloSettings, controller: str, run: int,
+            seed: int, bag: Path) -> dict[str, Any]:
+    """A through-graph run's row: its MAE from its bag by the analyzer (every sample in it)."""
     from heli_sil.evaluation.analysis import read_trajectory
-    from heli_sil.tools.orchestrator import RunRequest, run_graph, run_info
-    bag = out_dir / "bags" / f"{controller}_{run:04d}"
-    if bag.exists():
-        shutil.rmtree(bag)  # an unfinished bag from an interrupted run: redo it
-    bag.parent.mkdir(parents=True, exist_ok=True)
-    req = RunRequest(controller=controller, mode="lockstep", seed=seed,
-                     scenario_file=Path(settings.scenario_file), bag_dir=bag,
-                     duration_s=settings.duration_s, domain_id=None,
-                     run_info=run_info(loaded, seed, controller=controller, mode="lockstep",
-                                       montecarlo_run=run),
-                     overrides=dict(settings.overrides))
-    log = bag.parent / f"{controller}_{run:04d}.log"
-    with log.open("w", encoding="utf-8") as fh:
-        code = run_graph(req, out=fh, stop=stop)
-    if code != 0:
-        if stop.is_set():
-            return None
-        raise RuntimeError(f"graph run {controller} #{run} (seed {seed}) failed, see {log}")
     traj = read_trajectory(bag)
-    s = loaded.scenario
-    expected = s.samples_in(settings.duration_s)
+    expected = loaded.scenario.samples_in(settings.duration_s)
     if len(traj.stamp_ns) != expected:  # a run counts only with every sample in its bag
-        if stop.is_set():
-            return None
         raise RuntimeError(f"graph run {controller} #{run}: bag {bag} holds "
-                           f"{len(traj.stamp_ns)} of {expected} samples, see {log}")
+                           f"{len(traj.stamp_ns)} of {expected} samples")
     th, ps = traj.mae_deg()
     return {"controller": controller, "run": run, "seed": seed, "mae_theta_deg": repr(th),
             "mae_psi_deg": repr(ps)}
 
 
+def _session_worker(index: int, settings: MonteCarloSettings, tasks: list[tuple[str, int, int]],
+                    out_dir: Path, results: Any, stop: Any) -> None:
+    """In a worker process: one graph that stays up (heli_sil.tools.session), its runs.
+
+    Sends ("row", row) per finished run, ("error", text) if the graph cannot go on, and
+    ("exit", index) last. The parent stops it through ``stop`` (Ctrl-C reaches only the
+    parent): the running run is stopped where it is and not counted.
+    """
+    import signal
+
+    from heli_sil.tools.orchestrator import run_info
+    from heli_sil.tools.session import PersistentGraph, SessionRun
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    loaded = load_scenario(settings.scenario_file)
+    bags = out_dir / "bags"
+    bags.mkdir(parents=True, exist_ok=True)
+    log = bags / f"graph_{index}.log"
+    try:
+        with log.open("w", encoding="utf-8") as fh, \
+                PersistentGraph(Path(settings.scenario_file), out=fh) as graph:
+            results.put(("up", index))
+            for controller, run, seed in tasks:
+                if stop.is_set():
+                    break
+                bag = bags / f"{controller}_{run:04d}"
+                if bag.exists():
+                    shutil.rmtree(bag)  # an unfinished bag from an interrupted run: redo it
+                result = graph.run(SessionRun(
+                    controller, seed, bag, run_info(loaded, seed, controller=controller,
+                                                    mode="lockstep", montecarlo_run=run),
+                    settings.duration_s, dict(settings.overrides), stop=stop))
+                if result.outcome == "stopped":
+                    break
+                if result.outcome != "complete":
+                    raise RuntimeError(f"graph run {controller} #{run} (seed {seed}) ended "
+                                       f"with a {result.outcome}: {result.summary}")
+                results.put(("row", bag_row(loaded, settings, controller, run, seed, bag)))
+    except BaseException as err:  # the parent reports it; the log holds the graph's output
+        results.put(("error", f"{type(err).__name__}: {err} (graph output: {log})"))
+    finally:
+        results.put(("exit", index))
+
+
 def run_montecarlo(settings: MonteCarloSettings, out_dir: Path, jobs: int, chunk: int = 250,
-                   progress: bool = True) -> tuple[dict[str, dict[str, Stat]], list[dict]]:
-    """Run (or resume) a Monte Carlo; returns the table and every run's row."""
+                   progress: bool = True, stats: dict[str, float] | None = None
+                   ) -> tuple[dict[str, dict[str, Stat]], list[dict]]:
+    """Run (or resume) a Monte Carlo; returns the table and every run's row.
+
+    Through the graph, ``stats`` (if given) gets the graphs' start-up and run wall times.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     meta_path, rows_path = out_dir / "montecarlo.json", out_dir / "runs.csv"
     if meta_path.exists():
@@ -182,7 +206,7 @@ def run_montecarlo(settings: MonteCarloSettings, out_dir: Path, jobs: int, chunk
             bar.update(len(new_rows))
 
         if settings.through_graph:
-            _run_graphs(settings, out_dir, jobs, pending, seeds, record)
+            _run_graphs(settings, out_dir, jobs, pending, seeds, record, stats)
         else:
             _run_in_process(settings, jobs, chunk, pending, seeds, record)
     t = table(rows, settings.controllers)
@@ -212,23 +236,57 @@ def _run_in_process(settings: MonteCarloSettings, jobs: int, chunk: int,
 
 
 def _run_graphs(settings: MonteCarloSettings, out_dir: Path, jobs: int,
-                pending: dict[str, list[int]], seeds: list[int], record: Any) -> None:
-    loaded = load_scenario(settings.scenario_file)
-    stop = threading.Event()
-    todo = [(c, i) for c, runs in pending.items() for i in runs]
-    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-        futures = [pool.submit(_graph_worker, loaded, settings, c, i, seeds[i], out_dir, stop)
-                   for c, i in todo]
-        try:
-            for f in _as_completed(futures):
-                row = f.result()
-                if row is not None:
-                    record([row])
-        except BaseException:
-            stop.set()  # stops the running graphs cleanly; queued ones are cancelled
-            for f in futures:
-                f.cancel()
-            raise
+                pending: dict[str, list[int]], seeds: list[int], record: Any,
+                stats: dict[str, float] | None = None) -> None:
+    """``jobs`` graphs that stay up, each with an interleaved share of the runs.
+
+    ``stats`` (if given) gets the wall time until every graph was up, and of the runs after.
+    """
+    import multiprocessing
+    import queue
+    todo = [(c, i, seeds[i]) for i in range(settings.runs) for c in settings.controllers
+            if i in pending[c]]
+    shares = [share for j in range(max(1, jobs)) if (share := todo[j::max(1, jobs)])]
+    if not shares:
+        return
+    ctx = multiprocessing.get_context("spawn")  # rclpy in a fresh interpreter per graph
+    results, stop = ctx.Queue(), ctx.Event()
+    workers = [ctx.Process(target=_session_worker, args=(j, settings, share, out_dir, results,
+                                                         stop), name=f"heli-sil-graph-{j}")
+               for j, share in enumerate(shares)]
+    started = time.monotonic()
+    for w in workers:
+        w.start()
+    running, error, up = len(workers), None, []
+    try:
+        while running:
+            try:
+                kind, value = results.get(timeout=0.2)
+            except queue.Empty:
+                if all(w.exitcode is not None for w in workers) and results.empty():
+                    error = error or "a graph worker died without a word (see its log)"
+                    break
+                continue
+            if kind == "row":
+                record([value])
+            elif kind == "up":
+                up.append(time.monotonic())
+            elif kind == "error":
+                error = error or value
+                stop.set()  # the other graphs finish their run and stop
+            else:
+                running -= 1
+    finally:
+        stop.set()
+        for w in workers:
+            w.join(timeout=60)
+            if w.is_alive():
+                w.terminate()
+    if error is not None:
+        raise RuntimeError(error)
+    if stats is not None and len(up) == len(workers):
+        stats["graphs_up_s"] = max(up) - started  # every graph started (in parallel)
+        stats["runs_s"] = time.monotonic() - max(up)  # the runs, once all were up
 
 
 def _as_completed(futures: list[Future[Any]]) -> Any:

@@ -129,13 +129,29 @@ def _array(stamp: int, name: str, level: bytes, message: str, values: dict[str, 
     return array
 
 
+def declare_settings(node: Node, settings: dict[str, tuple[object, str]]) -> dict[str, Any]:
+    """Declare ``{name: (default, description)}`` as read-only parameters; their values."""
+    from rcl_interfaces.msg import ParameterDescriptor
+    return {name: node.declare_parameter(name, default, ParameterDescriptor(
+        description=text, read_only=True)).value for name, (default, text) in settings.items()}
+
+
+def log_lines(node: Node, warnings: list[str], errors: tuple[str, ...] | list[str] = ()
+              ) -> None:
+    """Log each warning and error line (the pure code returns what to say)."""
+    for text in warnings:
+        node.get_logger().warn(text)
+    for text in errors:
+        node.get_logger().error(text)
+
+
 def wait_for_matches(node: Node, executor: Executor, wanted: dict[str, tuple[Any, int]],
                      timeout_s: float) -> None:
     """Spin until each endpoint of ``wanted`` ({label: (endpoint, count)}) is matched.
 
     A publisher counts its subscriptions, a subscription its publishers.
     """
-    deadline = time.monotonic() + timeout_s
+    deadline = time.monotonic() + float(timeout_s)
     while True:
         have = {label: (ep.get_subscription_count() if hasattr(ep, "get_subscription_count")
                         else ep.get_publisher_count(), want)

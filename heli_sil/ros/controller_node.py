@@ -45,6 +45,7 @@ from heli_sil.contract.graph import (
     parse_command,
     parse_state,
 )
+from heli_sil.contract.session import RunOrder
 from heli_sil.ros.common import (
     DIAGNOSTICS_PERIOD_S,
     MatchedPublisher,
@@ -55,6 +56,7 @@ from heli_sil.ros.common import (
     publish_unless_shut_down,
 )
 from heli_sil.ros.params import ScenarioParameters
+from heli_sil.ros.session import SessionLink, Tally, declare_session
 
 GAIN_PARAMETER = "lqr.gain"
 
@@ -76,22 +78,12 @@ class ControllerNode(LifecycleNode):
                         "psi, dtheta, dphi, dpsi, int_theta, int_psi), derived from lqr.* "
                         "[unit: V per state unit]"))
         self.add_on_set_parameters_callback(self._guard_gain)
-        self._controller: Controller | None = None
-        self._pending: tuple[int, np.ndarray] | None = None
-        self._references: dict[int, tuple[list[np.ndarray], int]] = {}  # stamp: (arrays, row)
-        self.answered = 0
         self._command_cdr = cdr.JointStateEncoder(MOTOR_NAMES, "effort", self.get_name())
         self.cpu = SampleCpu()
-        self.refused_states: Counter[str] = Counter()  # /joint_states refused, per reason
-        self._compute_s: list[float] = []
-        # loop timing as this node sees it (wall time): gaps between /joint_states arrivals and
-        # the wait from a state's arrival to its answer (the reference may come after it)
-        self._state_gaps_s: list[float] = []
-        self._answer_waits_s: list[float] = []
-        self._state_arrival: tuple[int, float] | None = None
-        self._superseded = 0  # states replaced by a newer one before they could be answered
-        self._saturated = 0
-        self._last_stamp = 0
+        self._clear_run()
+        self.session = declare_session(self)
+        self.tally = Tally(subscribed=(JOINT_STATES, REFERENCE, VOLTAGES))
+        self._publishing = not self.session  # diagnostics (in a session: while a run is on)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, graph_qos())
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self._min_subscribers = declare_min_subscribers(self)
@@ -121,12 +113,8 @@ class ControllerNode(LifecycleNode):
                 description=f"{what} this controller at the first state at or after this "
                             "simulated time (negative: never) [unit: s]",
                 read_only=True)).value) for what in ("activate", "deactivate")}
-        self._activation_wait_since: float | None = None
         self._starting = True  # autostart: the MatchedPublisher holds, nothing waits
         self._active = False
-        self._taking_over = False  # the first answer after activation starts bumplessly
-        self._last_answered = -1  # newest stamp any controller answered (seen on /voltages)
-        self._last_command: np.ndarray | None = None
         k = self._design.lqr.k
         self.get_logger().info(f"{kind} controller ready; LQR gain rows "
                                f"{np.round(k, 4).tolist()}")
@@ -135,6 +123,65 @@ class ControllerNode(LifecycleNode):
         if autostart == "active":
             self.trigger_activate()
         self._starting = False
+        if self.session:  # runs on a conductor's orders (heli_sil.contract.session)
+            SessionLink(self, self.tally, self._reset_run, go=self._go, end=self._end)
+
+    def _clear_run(self) -> None:
+        """The state of one run, as at start-up (a session's reset clears it again)."""
+        self._controller: Controller | None = None
+        self._pending: tuple[int, np.ndarray] | None = None
+        self._references: dict[int, tuple[list[np.ndarray], int]] = {}  # stamp: (arrays, row)
+        self.answered = 0
+        self.refused_states: Counter[str] = Counter()  # /joint_states refused, per reason
+        self._compute_s: list[float] = []
+        # loop timing as this node sees it (wall time): gaps between /joint_states arrivals and
+        # the wait from a state's arrival to its answer (the reference may come after it)
+        self._state_gaps_s: list[float] = []
+        self._answer_waits_s: list[float] = []
+        self._state_arrival: tuple[int, float] | None = None
+        self._superseded = 0  # states replaced by a newer one before they could be answered
+        self._saturated = 0
+        self._last_stamp = 0
+        self._activation_wait_since: float | None = None
+        self._taking_over = False  # the first answer after activation starts bumplessly
+        self._last_answered = -1  # newest stamp any controller answered (seen on /voltages)
+        self._last_command: np.ndarray | None = None
+
+    def _reset_run(self, order: RunOrder) -> None:
+        """A session's reset: the run's design, swap times and lifecycle state, fresh state.
+
+        Afterwards the node is what a freshly started one with the run's parameters is: the
+        law is built at the run's first state, an active controller takes over bumplessly.
+        """
+        settings = order.settings(self.get_name())
+        autostart = settings.get("autostart", "active")
+        if autostart not in ("active", "inactive"):
+            raise ConfigError(f"autostart must be active or inactive in a session, "
+                              f"got {autostart!r}")
+        self._params.for_run(order.scenario_file, settings)  # validated by a design
+        self._design = self._candidate
+        self._set_gain_parameter()
+        self._clear_run()
+        self._swap_at = {what: float(settings.get(f"swap.{what}_at_s", -1.0))
+                         for what in ("activate", "deactivate")}
+        if autostart == "inactive" and self._active:
+            self.trigger_deactivate()
+        elif autostart == "active":
+            self._starting = True
+            if self._active:
+                self._taking_over = True  # as on_activate does at a fresh start
+            else:
+                self.trigger_activate()
+            self._starting = False
+
+    def _go(self, order: RunOrder) -> None:
+        self._publishing = True
+
+    def _end(self, order: RunOrder) -> None:
+        """Stop publishing for the run: its last diagnostics, then silence until the next."""
+        if self._publishing:
+            self._publish_diagnostics()
+            self._publishing = False
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Create the endpoints (publishers stay silent until activated)."""
@@ -151,7 +198,7 @@ class ControllerNode(LifecycleNode):
                                  raw=True)
         self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, graph_qos(),
                                  raw=True)
-        self.create_subscription(JointState, VOLTAGES, self._on_command_seen, graph_qos(100),
+        self.create_subscription(JointState, VOLTAGES, self._on_command_seen, graph_qos(),
                                  raw=True)
         return TransitionCallbackReturn.SUCCESS
 
@@ -199,6 +246,7 @@ class ControllerNode(LifecycleNode):
         return super().on_deactivate(state)
 
     def _on_command_seen(self, data: bytes) -> None:
+        self.tally.received[VOLTAGES] += 1
         if self._active:
             return  # our own commands: _try_answer keeps track of them without a decode
         try:
@@ -236,14 +284,19 @@ class ControllerNode(LifecycleNode):
         self._design = self._candidate
         if self._controller is not None:
             self._controller.law = make_law(self.kind, self._design, loaded.scenario)
+        self._set_gain_parameter()
+        self.get_logger().info("parameters changed: gains redesigned")
+
+    def _set_gain_parameter(self) -> None:
         self._setting_gain = True
         try:
             self.set_parameters([Parameter(GAIN_PARAMETER, value=self._gain_list())])
         finally:
             self._setting_gain = False
-        self.get_logger().info("parameters changed: gains redesigned")
 
     def _publish_diagnostics(self) -> None:
+        if not self._publishing:
+            return
         dt = self.loaded.scenario.sample_time_s
         values: dict[str, object] = {"state": "active" if self._active else "inactive",
                                      "answered": self.answered,
@@ -266,6 +319,7 @@ class ControllerNode(LifecycleNode):
         if c is not None and self.kind == "nnpd":  # the NN's norms (the PID's own keys would
             values.update(c.law.diagnostics(c.state))  # change the documented set)
         refused = sum(self.refused_states.values())
+        self.tally.published[DIAGNOSTICS] += 1
         publish_unless_shut_down(self, self._diag_pub, diagnostic_array(
             self._last_stamp, f"{self.get_name()}: law", refused > 0,
             f"refused {dict(self.refused_states)} joint states" if refused else "ok", values))
@@ -277,6 +331,7 @@ class ControllerNode(LifecycleNode):
 
     def _on_state(self, data: bytes) -> None:
         self.cpu.tick()
+        self.tally.received[JOINT_STATES] += 1
         try:
             msg = cdr.decode_joint_state(data)
             angles, reason = parse_state(list(msg.name), list(msg.position))
@@ -334,6 +389,7 @@ class ControllerNode(LifecycleNode):
         self.get_logger().info(f"scheduled swap: activated at t = {t_s:.2f} s")
 
     def _on_reference(self, data: bytes) -> None:
+        self.tally.received[REFERENCE] += 1
         try:
             msg = cdr.decode_joint_trajectory(data)
         except cdr.CdrError as err:
@@ -378,8 +434,10 @@ class ControllerNode(LifecycleNode):
         if np.any(np.abs(volts) >= self.loaded.scenario.saturation_volts):
             self._saturated += 1
         self._pub.publish(self._command_cdr.encode(stamp, volts.tolist()))
+        self.tally.published[VOLTAGES] += 1
         self._last_answered, self._last_command = stamp, np.array(volts)
         if self._nn_pub is not None:
             half = 0.5 * float(self._controller.nn_volts)
             self._nn_pub.publish(self._command_cdr.encode(stamp, (half, half)))
+            self.tally.published[NN_VOLTAGES] += 1
         self.answered += 1

@@ -72,6 +72,7 @@ class ScenarioParameters:
                  read_only: Iterable[str] = (), validate: Callable[[LoadedScenario], None]
                  | None = None) -> None:
         self._node = node
+        self._base: tuple[tuple[str, int], LoadedScenario] | None = None  # for_run's file
         self._on_change = on_change
         self._validate = validate
         path = node.declare_parameter(
@@ -87,6 +88,22 @@ class ScenarioParameters:
                 name, defaults[name], base.reasons, any(name.startswith(p) for p in frozen)))
         self.loaded = self._check(base, {n: node.get_parameter(n).value for n in self.names})
         node.add_on_set_parameters_callback(self._on_set)
+
+    def for_run(self, scenario_file: str, values: dict[str, Any]) -> LoadedScenario:
+        """A session run's scenario, validated as at start-up (ConfigError); now ``loaded``.
+
+        ``scenario_file`` with the ``values`` of the leaves this node declares.
+
+        The node's ROS parameters keep their start-up values: a session's runs are described
+        by their orders and their bags' run_info (heli_sil.contract.session).
+        """
+        path = Path(scenario_file) if scenario_file else None
+        key = (scenario_file, path.stat().st_mtime_ns if path is not None else 0)
+        if self._base is None or self._base[0] != key:  # a session's runs share their file
+            self._base = (key, load_scenario(path, check=False))
+        self.loaded = self._check(self._base[1], {n: v for n, v in values.items()
+                                                  if n in self.names})
+        return self.loaded
 
     def _check(self, base: LoadedScenario, values: dict[str, Any]) -> LoadedScenario:
         loaded = with_overrides(base, {k: _plain(v) for k, v in values.items()})

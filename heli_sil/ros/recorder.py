@@ -26,10 +26,13 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from heli_core.config import ConfigError
 from heli_sil.contract.cdr import leading_stamp_ns
 from heli_sil.contract.graph import JOINT_STATES, RECORDER_QOS_DEPTH, TOPIC_TYPES
+from heli_sil.contract.session import RunOrder
 from heli_sil.evaluation.bag import BagWriter, qos_profile_dict
 from heli_sil.ros.common import SampleCpu, graph_qos, make_executor
+from heli_sil.ros.session import SessionLink, Tally, declare_session
 
 
 def message_class(type_name: str) -> Any:
@@ -56,22 +59,53 @@ class RecorderNode(Node):
             read_only=True)).value)
         self.max_drain_s = float(self.declare_parameter("max_drain_s", 3.0, ParameterDescriptor(
             description="bound on the drain after SIGINT [unit: s]", read_only=True)).value)
-        if not bag_dir:
+        session = declare_session(self)
+        if not bag_dir and not session:
             raise ValueError("parameter bag_dir is required")
         unknown = [t for t in topics if t not in TOPIC_TYPES]
         if unknown:
             raise ValueError(f"no known type for topic(s) {unknown}")
-        json.loads(run_info)  # reject invalid JSON at start-up
-        self.writer = BagWriter(Path(bag_dir), custom_data={"heli_sil_run_info": run_info})
+        self.writer: BagWriter | None = None  # in a session: between runs, none
+        self._added: set[str] = set()
+        if not session:
+            self._open(bag_dir, run_info)
         self.last_message_wall = time.monotonic()
         self.cpu = SampleCpu()  # per /joint_states sample: all of a sample's messages
-        self._added: set[str] = set()
+        self.tally = Tally(subscribed=tuple(topics))
+        self.outside_runs = 0  # a session's messages that came while no bag was open
         self._classes = {t: message_class(TOPIC_TYPES[t]) for t in topics}
         for topic in topics:
             self.create_subscription(self._classes[topic], topic,
                                      lambda data, topic=topic: self._on_message(topic, data),
                                      graph_qos(RECORDER_QOS_DEPTH), raw=True)
-        self.get_logger().info(f"recording {len(topics)} topics to {bag_dir}")
+        if session:  # a bag per run, on a conductor's orders (heli_sil.contract.session)
+            SessionLink(self, self.tally, lambda order: self._open(order.bag_dir, order.run_info),
+                        close=self._close)
+        self.get_logger().info(f"recording {len(topics)} topics to "
+                               f"{'a bag per run' if session else bag_dir}")
+
+    def _open(self, bag_dir: str, run_info: str) -> None:
+        """Start a bag (a session's run: the one before is finished first)."""
+        try:
+            json.loads(run_info)  # reject invalid JSON at start-up
+        except json.JSONDecodeError as err:
+            raise ConfigError(f"run_info is not JSON: {err}") from None
+        if self.writer is not None:
+            self.writer.close()
+        if not bag_dir or Path(bag_dir).exists():
+            raise ConfigError(f"the bag directory must be given and must not exist: "
+                              f"{bag_dir!r}")
+        self.writer = BagWriter(Path(bag_dir), custom_data={"heli_sil_run_info": run_info})
+        self._added = set()
+
+    def _close(self, order: RunOrder) -> str:
+        """A session's close: finish the run's bag; what it holds."""
+        if self.writer is None:
+            return "no bag open"
+        self.writer.close()
+        counts = self.writer.message_counts()
+        self.writer = None
+        return f"bag closed: {sum(counts.values())} messages {counts}"
 
     def _offered_qos(self, topic: str) -> list[dict[str, Any]]:
         profiles = []
@@ -85,8 +119,14 @@ class RecorderNode(Node):
 
     def _on_message(self, topic: str, data: bytes) -> None:
         self.last_message_wall = time.monotonic()
+        self.tally.received[topic] += 1
         if topic == JOINT_STATES:
             self.cpu.tick()
+        if self.writer is None:  # cannot happen in a session that follows the protocol
+            self.outside_runs += 1
+            self.get_logger().warn(f"{self.outside_runs} messages came while no run's bag was "
+                                   "open; not recorded", throttle_duration_sec=5.0)
+            return
         t = leading_stamp_ns(data)
         if topic not in self._added:
             self.writer.add_topic(topic, TOPIC_TYPES[topic], self._offered_qos(topic))
@@ -122,9 +162,10 @@ def main() -> int:
                and time.monotonic() - node.last_message_wall < node.drain_s):
             executor.spin_once(timeout_sec=0.05)
     finally:
-        node.writer.close()
-        counts = node.writer.message_counts()
-        node.get_logger().info(f"bag closed: {sum(counts.values())} messages {counts}")
+        if node.writer is not None:
+            node.writer.close()
+            counts = node.writer.message_counts()
+            node.get_logger().info(f"bag closed: {sum(counts.values())} messages {counts}")
         print(node.cpu.line(node.get_name()), flush=True)
         executor.remove_node(node)
         node.destroy_node()

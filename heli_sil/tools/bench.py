@@ -220,17 +220,41 @@ def solve_ivp_run(loaded: Any, kind: str, seed: int) -> tuple[float, float]:
     return float(mae[0]), float(mae[1])
 
 
+def session_overhead(loaded: Any, tmp: Path) -> dict[str, float]:
+    """One full-length NNPD run in a graph that stays up: its wall times (s) by phase.
+
+    A short run first, so the graph's matching is not counted; then ``run`` is the stepping
+    of the whole scenario, and reset, end, close and the bag's analysis are the overhead.
+    """
+    from heli_sil.evaluation.analysis import read_trajectory
+    from heli_sil.tools.session import PersistentGraph, SessionRun
+    with (tmp / "session.log").open("w") as log, PersistentGraph(loaded.path, out=log) as g:
+        g.run(SessionRun("nnpd", 1, tmp / "warm_up", duration_s=1.0))
+        result = g.run(SessionRun("nnpd", 2, tmp / "full"))
+    if result.outcome != "complete":
+        raise RuntimeError(f"the session run ended with a {result.outcome}: {result.summary}")
+    start = time.perf_counter()
+    read_trajectory(result.bag_dir).mae_deg()
+    return {**result.wall_s, "analysis": time.perf_counter() - start}
+
+
 def bench_montecarlo(runs: int, baseline_runs: int, graph_runs: int, jobs: int) -> str:
-    """In-process Monte Carlo vs a per-run solve_ivp loop; through-graph runs per minute."""
+    """In-process Monte Carlo vs a per-run solve_ivp loop; graphs that stay up.
+
+    Through the graph: a full-length run's per-run overhead (reset, end, close, analysis) as
+    a share of its stepping, and the throughput of ``jobs`` graphs next to ``jobs`` times one
+    graph's lockstep rate.
+    """
     from heli_core.law import law_names
     from heli_core.scenario import load_scenario
     from heli_core.seeding import run_seeds
     from heli_sil.evaluation.montecarlo import run_montecarlo, settings_for
 
     loaded = load_scenario()
-    with tempfile.TemporaryDirectory(prefix="heli-sil-bench-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="heli-sil-bench-") as tmp_dir:
+        tmp = Path(tmp_dir)
         start = time.perf_counter()
-        run_montecarlo(settings_for(None, runs, ("pid", "nnpd"), 0, False), Path(tmp) / "mc",
+        run_montecarlo(settings_for(None, runs, ("pid", "nnpd"), 0, False), tmp / "mc",
                        jobs=jobs, progress=False)
         mc_s = time.perf_counter() - start
         seeds = run_seeds(0, baseline_runs)
@@ -240,14 +264,28 @@ def bench_montecarlo(runs: int, baseline_runs: int, graph_runs: int, jobs: int) 
                 solve_ivp_run(loaded, kind, seed)
         per_run_s = (time.perf_counter() - start) / (2 * baseline_runs)
         baseline_s = per_run_s * 2 * runs
-        start = time.perf_counter()
+        phases = session_overhead(loaded, tmp)
+        stats: dict[str, float] = {}
         run_montecarlo(settings_for(None, graph_runs, ("pid", "nnpd"), 0, True),
-                       Path(tmp) / "graph", jobs=jobs, progress=False)
-        graph_s = time.perf_counter() - start
-    per_minute = 2 * graph_runs / graph_s * 60
-    return (f"in-process Monte Carlo, {runs} runs x 2 controllers, {jobs} workers: {mc_s:.1f} s\n"
-            f"solve_ivp loop (RK45, rtol 1e-8, per sample), measured on {2 * baseline_runs} "
-            f"runs: {per_run_s:.2f} s per run -> {baseline_s:.0f} s for {2 * runs} runs\n"
-            f"speed-up over the solve_ivp loop: {baseline_s / mc_s:.0f}x\n"
-            f"through the graph ({2 * graph_runs} runs, {jobs} graphs in parallel): "
-            f"{per_minute:.1f} runs/min -> {2 * runs / per_minute:.0f} min for {2 * runs} runs")
+                       tmp / "graph", jobs=jobs, progress=False, stats=stats)
+    overhead_s = phases["reset"] + phases["end"] + phases["close"] + phases["analysis"]
+    duration_s = loaded.scenario.duration_s
+    single_per_minute = 60.0 / phases["run"]
+    per_minute = 2 * graph_runs / stats["runs_s"] * 60
+    lines = [
+        f"in-process Monte Carlo, {runs} runs x 2 controllers, {jobs} workers: {mc_s:.1f} s",
+        f"solve_ivp loop (RK45, rtol 1e-8, per sample), measured on {2 * baseline_runs} runs: "
+        f"{per_run_s:.2f} s per run -> {baseline_s:.0f} s for {2 * runs} runs",
+        f"speed-up of the in-process Monte Carlo over the solve_ivp loop: "
+        f"{baseline_s / mc_s:.0f}x (goal >= 100x)",
+        f"graph that stays up, one {duration_s:g} s NNPD run: stepping {phases['run']:.2f} s; "
+        f"per-run overhead {overhead_s * 1e3:.0f} ms (reset {phases['reset'] * 1e3:.0f}, end "
+        f"{phases['end'] * 1e3:.0f}, bag close {phases['close'] * 1e3:.0f}, analysis "
+        f"{phases['analysis'] * 1e3:.0f} ms) = {overhead_s / phases['run'] * 100:.1f} % of the "
+        "run (goal <= 5 %)",
+        f"through {jobs} graphs that stay up, {2 * graph_runs} runs: {per_minute:.1f} runs/min "
+        f"after their start-up ({stats['graphs_up_s']:.1f} s, once); {jobs} x one graph's "
+        f"lockstep rate: {jobs * single_per_minute:.1f} runs/min; ratio "
+        f"{per_minute / (jobs * single_per_minute):.2f}",
+        f"-> {2 * runs} runs through the graph: {2 * runs / per_minute:.0f} min"]
+    return "\n".join(lines)

@@ -1,0 +1,201 @@
+"""Runs through a graph that stays up: the orders, the reports and the rule that ends a run.
+
+A persistent graph (``heli-sil montecarlo --through-graph``, ``bench montecarlo``) starts its
+processes once; each run only resets them. The conductor (heli_sil.tools.session) sends
+orders on ``/heli_sil/run`` and the nodes answer on ``/heli_sil/run_status``, both
+std_msgs/String holding JSON, so any ROS tool can watch a session (``ros2 topic echo``).
+
+One run, in order (each step waits for the one before):
+
+1. ``reset``: every node rebuilds its state for the run (scenario, seed, its own settings,
+   the recorder a new bag) and reports ``ready``.
+2. ``go``: the reference publishes the run's circle, the plant steps; diagnostics start.
+3. The plant reports ``done`` after its last sample (or a fault, or a ``stop`` order).
+4. ``end``: every node stops publishing for the run and reports ``done`` with its tally: the
+   messages it published and received, per topic. The conductor asks again until every
+   reader has received every message of the run (``missing`` is empty): the next run starts
+   with nothing of this one still in flight, so it cannot be touched by it.
+5. ``close``: the recorder finishes the bag and reports ``closed``.
+
+This module is plain code (no rclpy): the messages' JSON and the tally rule.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+RUN_TOPIC = "/heli_sil/run"  # the conductor's orders (transient local: a late node sees them)
+STATUS_TOPIC = "/heli_sil/run_status"  # the nodes' reports
+SESSION_TYPE = "std_msgs/msg/String"
+
+ACTIONS = ("reset", "go", "stop", "end", "close")
+STATES = ("ready", "done", "closed", "error")
+
+
+class SessionError(ValueError):
+    """An order or a report that does not follow the protocol."""
+
+
+@dataclass(frozen=True)
+class RunOrder:
+    """What the conductor asks of every node for run ``run_id``.
+
+    ``values`` are node parameters for every node (scenario leaves, ``seed``, ...), over the
+    scenario file; ``per_node`` those of single nodes (a controller's ``autostart``, the swap
+    times). Only ``reset`` needs them; other actions carry the run_id (``close`` also the bag).
+    """
+
+    run_id: int
+    action: str
+    scenario_file: str = ""
+    values: dict[str, Any] = field(default_factory=dict)
+    per_node: dict[str, dict[str, Any]] = field(default_factory=dict)
+    bag_dir: str = ""
+    run_info: str = "{}"
+
+    def settings(self, node: str) -> dict[str, Any]:
+        """The run's parameters as node ``node`` sees them: its own ones win."""
+        return {**self.values, **self.per_node.get(node, {})}
+
+    def to_json(self) -> str:
+        """The order as the JSON of a std_msgs/String."""
+        return json.dumps(asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> RunOrder:
+        """Parse an order, naming what is wrong with it (SessionError)."""
+        data = _object(text, "order")
+        try:
+            order = cls(**data)
+        except TypeError as err:
+            raise SessionError(f"order fields: {err}") from None
+        if not isinstance(order.run_id, int) or order.run_id < 0:
+            raise SessionError(f"order run_id must be an int >= 0, got {order.run_id!r}")
+        if order.action not in ACTIONS:
+            raise SessionError(f"order action must be one of {ACTIONS}, got {order.action!r}")
+        if order.action == "reset" and not isinstance(order.values, dict):
+            raise SessionError("a reset order's values must be an object")
+        return order
+
+
+@dataclass(frozen=True)
+class RunStatus:
+    """A node's report about run ``run_id``.
+
+    ``published``/``received`` count the node's messages of the run per topic (received:
+    every topic it subscribes, zeros too); ``detail`` is free text (the plant's summary line,
+    an error), ``outcome`` the plant's end: ``complete``, ``fault`` or ``stopped``. A ready
+    report says in ``matched`` how many publishers each of the node's subscriptions has
+    matched: a reliable reader drops what a writer it has not matched yet sends (and gets it
+    again only on the writer's next heartbeat, seconds later), so a run starts only once
+    every reader has matched every writer (``unmatched``).
+    """
+
+    node: str
+    run_id: int
+    state: str
+    published: dict[str, int] = field(default_factory=dict)
+    received: dict[str, int] = field(default_factory=dict)
+    detail: str = ""
+    outcome: str = ""
+    matched: dict[str, int] = field(default_factory=dict)
+
+    def to_json(self) -> str:
+        """The report as the JSON of a std_msgs/String."""
+        return json.dumps(asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> RunStatus:
+        """Parse a report (SessionError when it is not one)."""
+        data = _object(text, "report")
+        try:
+            status = cls(**data)
+        except TypeError as err:
+            raise SessionError(f"report fields: {err}") from None
+        if status.state not in STATES:
+            raise SessionError(f"report state must be one of {STATES}, got {status.state!r}")
+        return status
+
+
+def _object(text: str, what: str) -> dict[str, Any]:
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise SessionError(f"{what} is not JSON: {err}") from None
+    if not isinstance(data, dict):
+        raise SessionError(f"{what} must be a JSON object, got {type(data).__name__}")
+    return data
+
+
+@dataclass
+class Tally:
+    """The messages one node published and received in the current run, per topic."""
+
+    subscribed: tuple[str, ...] = ()
+    published: Counter[str] = field(default_factory=Counter)
+    received: Counter[str] = field(default_factory=Counter)
+
+    def reset(self) -> None:
+        """A new run: every count back to zero."""
+        self.published.clear()
+        self.received.clear()
+
+    def report(self, node: str, run_id: int, state: str, detail: str = "",
+               outcome: str = "") -> RunStatus:
+        """The tally as a report (``received`` lists every subscribed topic)."""
+        received = {t: self.received.get(t, 0) for t in self.subscribed}
+        received.update(self.received)
+        return RunStatus(node, run_id, state, dict(self.published), received, detail, outcome)
+
+
+def missing(reports: dict[str, RunStatus]) -> dict[str, dict[str, int]]:
+    """{reader: {topic: messages not yet received}} over the nodes' ``done`` reports.
+
+    Every message a node of the session published in the run must have reached every node
+    that subscribes its topic; a node that subscribes a topic nobody published counts zero.
+    """
+    sent: Counter[str] = Counter()
+    for r in reports.values():
+        sent.update(r.published)
+    out: dict[str, dict[str, int]] = {}
+    for name, r in reports.items():
+        short = {t: sent[t] - n for t, n in r.received.items() if n < sent[t]}
+        if short:
+            out[name] = short
+    return out
+
+
+def unmatched(reports: dict[str, RunStatus], writers: dict[str, int]
+              ) -> dict[str, dict[str, tuple[int, int]]]:
+    """{node: {topic: (matched, writers)}} of the readers that miss a writer of their topic.
+
+    ``writers`` is how many nodes publish each topic (GraphSpec.writers); topics it does not
+    name are not checked.
+    """
+    out: dict[str, dict[str, tuple[int, int]]] = {}
+    for name, r in reports.items():
+        short = {t: (n, writers[t]) for t, n in r.matched.items()
+                 if t in writers and n < writers[t]}
+        if short:
+            out[name] = short
+    return out
+
+
+def surplus(reports: dict[str, RunStatus]) -> dict[str, dict[str, int]]:
+    """{reader: {topic: messages received beyond what the session published}}.
+
+    Non-zero only when something outside the session publishes on its topics (a user's
+    node on the same domain): the run is then not what the orders describe.
+    """
+    sent: Counter[str] = Counter()
+    for r in reports.values():
+        sent.update(r.published)
+    out: dict[str, dict[str, int]] = {}
+    for name, r in reports.items():
+        extra = {t: n - sent[t] for t, n in r.received.items() if n > sent[t]}
+        if extra:
+            out[name] = extra
+    return out

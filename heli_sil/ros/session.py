@@ -1,0 +1,124 @@
+"""A node's side of a persistent graph: orders in, reports out (heli_sil.contract.session).
+
+Every node of a session graph (parameter ``session: true``) holds one SessionLink. Orders are
+idempotent: the conductor repeats an order until every node has answered it, so a node
+answers a repeated order again without doing its work twice.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from heli_core.config import ConfigError
+from heli_sil.contract.session import (
+    RUN_TOPIC,
+    STATUS_TOPIC,
+    RunOrder,
+    RunStatus,
+    SessionError,
+    Tally,
+)
+from heli_sil.ros.common import graph_qos
+
+SESSION_QOS_DEPTH = 100
+__all__ = ["SessionLink", "Tally", "declare_session"]
+
+
+def declare_session(node: Node) -> bool:
+    """The read-only ``session`` parameter: True makes the node wait for run orders."""
+    return bool(node.declare_parameter("session", False, ParameterDescriptor(
+        description="true: the node stays up across runs and waits for the conductor's "
+                    f"orders on {RUN_TOPIC} (heli_sil.contract.session); false: one run from "
+                    "its parameters", read_only=True)).value)
+
+
+class SessionLink:
+    """A node's side of the protocol: tracks the current run, answers repeats, reports.
+
+    The node gives its hooks: ``reset(order)`` rebuilds its state for a new run (a
+    ConfigError is reported as an error and the run is not taken), ``go``, ``stop`` and
+    ``end`` (stop publishing for the run) act on the current run; ``close(order)`` is the
+    recorder's (finish the bag), its text goes into the ``closed`` report. ``finish`` is the
+    plant's: its run ended, with the summary and outcome every later ``done`` repeats.
+    """
+
+    def __init__(self, node: Node, tally: Tally, reset: Callable[[RunOrder], None],
+                 go: Callable[[RunOrder], None] | None = None,
+                 stop: Callable[[RunOrder], None] | None = None,
+                 end: Callable[[RunOrder], None] | None = None,
+                 close: Callable[[RunOrder], str] | None = None) -> None:
+        self._node, self.tally = node, tally
+        self._hooks = {"reset": reset, "go": go, "stop": stop, "end": end}
+        self._close = close
+        self.run_id: int | None = None
+        self._went = False  # the current run's go came (a repeated go does nothing)
+        self._detail, self._outcome = "", ""
+        qos = graph_qos(SESSION_QOS_DEPTH)
+        self._pub = node.create_publisher(String, STATUS_TOPIC, qos)
+        node.create_subscription(String, RUN_TOPIC, self._receive, qos)
+
+    def _receive(self, msg: String) -> None:
+        try:
+            order = RunOrder.from_json(msg.data)
+        except SessionError as err:
+            self._node.get_logger().error(f"ignoring a malformed run order: {err}")
+            return
+        name = self._node.get_name()
+        if order.action == "reset":
+            if order.run_id != self.run_id:  # a repeat of the current reset is only answered
+                try:
+                    self._hooks["reset"](order)  # type: ignore[misc]
+                except ConfigError as err:
+                    self.error(order.run_id, f"rejected run settings: {err}")
+                    return
+                self.run_id, self._detail, self._outcome = order.run_id, "", ""
+                self._went = False
+                self.tally.reset()
+            ready = self.tally.report(name, order.run_id, "ready")
+            self.report(dataclasses.replace(ready, matched=self._matched()))
+            return
+        if order.run_id != self.run_id:
+            return  # not the run this node was reset for
+        if order.action == "close":
+            if self._close is not None:
+                self.report(RunStatus(name, order.run_id, "closed", detail=self._close(order)))
+            return
+        if order.action == "go":
+            if self._went:
+                return
+            self._went = True
+        hook = self._hooks[order.action]
+        if hook is not None:
+            hook(order)
+        if order.action == "end":
+            self.report(self.tally.report(name, order.run_id, "done", self._detail,
+                                          self._outcome))
+
+    def _matched(self) -> dict[str, int]:
+        """Matched publishers per subscribed topic (the reader's own view)."""
+        counts: dict[str, int] = {}
+        for sub in self._node.subscriptions:
+            counts[sub.topic_name] = max(counts.get(sub.topic_name, 0),
+                                         sub.get_publisher_count())
+        return counts
+
+    def finish(self, detail: str, outcome: str) -> None:
+        """The plant's run ended: report done (and repeat this on every end order)."""
+        assert self.run_id is not None
+        self._detail, self._outcome = detail, outcome
+        self.report(self.tally.report(self._node.get_name(), self.run_id, "done", detail,
+                                      outcome))
+
+    def report(self, status: RunStatus) -> None:
+        """Send a report to the conductor."""
+        self._pub.publish(String(data=status.to_json()))
+
+    def error(self, run_id: int, text: str) -> None:
+        """Report that the node cannot do what run ``run_id`` asks (and log it)."""
+        self._node.get_logger().error(f"run {run_id}: {text}")
+        self.report(RunStatus(self._node.get_name(), run_id, "error", detail=text))

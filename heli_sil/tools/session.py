@@ -1,0 +1,298 @@
+"""A graph that stays up across runs: started once, reset for each run (contract.session).
+
+``PersistentGraph`` starts the recorder, the reference, both controllers and the plant as
+processes (the orchestrator's Graph) with ``session: true``, and conducts their runs from an
+rclpy node of its own: reset, go, (stop), end until nothing of the run is in flight, close.
+Each run is what a freshly started graph with the same parameters does (the session tests
+compare the MAE), without the processes' start-up, the DDS discovery and the matching.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from heli_sil.contract.graph import (
+    CONTROLLERS,
+    PLANT,
+    RECORDER,
+    REFERENCE_NODE,
+    TOPIC_TYPES,
+    GraphSpec,
+)
+from heli_sil.contract.session import (
+    RunOrder,
+    RunStatus,
+    SessionError,
+    missing,
+    surplus,
+    unmatched,
+)
+from heli_sil.tools.orchestrator import (
+    DomainLease,
+    Graph,
+    NodeProcess,
+    derived_settings,
+    write_params_file,
+)
+
+
+class SessionTimeout(SessionError):
+    """An order not answered in time."""
+
+
+SESSION_GRAPH = GraphSpec((RECORDER, REFERENCE_NODE, CONTROLLERS["pid"], CONTROLLERS["nnpd"],
+                           PLANT))
+RESEND_S = 0.1  # a reset not answered by every node (matched) is sent again
+END_POLL_S = 0.02  # the end order is repeated this often until nothing is in flight
+LOST_AFTER_S = 1.0  # a reader's missing count that has not moved for this long is lost
+
+
+@dataclass(frozen=True)
+class SessionRun:
+    """One run of a session: what ``heli-sil run`` would be asked (lockstep)."""
+
+    controller: str
+    seed: int
+    bag_dir: Path
+    run_info: str = "{}"
+    duration_s: float | None = None
+    overrides: dict[str, object] = field(default_factory=dict)  # node parameters
+    swap_to: str | None = None  # the other controller takes over at swap_at_s
+    swap_at_s: float | None = None
+    stop: Any = None  # an Event (threading or multiprocessing): set, the run stops where it is
+
+
+@dataclass
+class SessionResult:
+    """How a run went: the plant's outcome and summary, every node's last report, timings."""
+
+    run_id: int
+    outcome: str  # complete, fault or stopped
+    summary: str
+    reports: dict[str, RunStatus]
+    wall_s: dict[str, float]  # reset, run, end, close (seconds of wall time)
+    bag_dir: Path
+    lost: dict[str, dict[str, int]] = field(default_factory=dict)  # reader: topic: count
+
+    @property
+    def overhead_s(self) -> float:
+        """What the run cost besides stepping: reset, end (draining) and closing the bag."""
+        return self.wall_s["reset"] + self.wall_s["end"] + self.wall_s["close"]
+
+
+class PersistentGraph:
+    """The session graph's processes and its conductor; use as a context manager."""
+
+    def __init__(self, scenario_file: Path, out: IO[str] = sys.stdout,
+                 domain_id: int | None = None, startup_timeout_s: float = 60.0,
+                 order_timeout_s: float = 30.0, run_timeout_s: float = 3600.0) -> None:
+        self.scenario_file = Path(scenario_file)
+        self.order_timeout_s, self.run_timeout_s = order_timeout_s, run_timeout_s
+        self._lease = DomainLease(domain_id)
+        self._tmp = tempfile.TemporaryDirectory(prefix="heli-sil-session-")
+        self._next_id = 0
+        # the newest report of each run, node and state
+        self._reports: dict[int, dict[str, dict[str, RunStatus]]] = {}
+        self._names = [d.name for d in SESSION_GRAPH.nodes]
+        env = dict(os.environ, ROS_DOMAIN_ID=str(self._lease.domain_id),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+        env.pop("ROS_STATIC_PEERS", None)
+        params = Path(self._tmp.name) / "params.yaml"
+        per_node = derived_settings(SESSION_GRAPH)
+        for c in SESSION_GRAPH.controllers():
+            per_node[c.name]["autostart"] = "inactive"  # each reset says who acts
+        write_params_file(params, {"scenario_file": str(self.scenario_file), "mode": "lockstep",
+                                   "session": True}, per_node)
+        bindir = Path(sys.executable).parent
+        self.graph = Graph([NodeProcess(d.name, [str(bindir / str(d.executable)), "--ros-args",
+                                                 "--params-file", str(params)])
+                            for d in SESSION_GRAPH.start_order()], env, out)
+        self._context: Any = None
+        try:
+            self.graph.say(f"session graph: domain {self._lease.domain_id}")
+            self.graph.start()
+            self._connect(startup_timeout_s)
+        except BaseException:
+            self.close()
+            raise
+
+    def _connect(self, timeout_s: float) -> None:
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+        from std_msgs.msg import String
+
+        from heli_sil.contract.session import RUN_TOPIC, STATUS_TOPIC
+        from heli_sil.ros.common import graph_qos
+        from heli_sil.ros.session import SESSION_QOS_DEPTH
+        self._context = rclpy.Context()
+        rclpy.init(context=self._context, domain_id=self._lease.domain_id)
+        self._node = rclpy.create_node("heli_sil_conductor", context=self._context)
+        qos = graph_qos(SESSION_QOS_DEPTH)
+        self._pub = self._node.create_publisher(String, RUN_TOPIC, qos)
+        self._sub = self._node.create_subscription(String, STATUS_TOPIC, self._on_status, qos)
+        self._string = String
+        self._executor = EventsExecutor(context=self._context)
+        self._executor.add_node(self._node)
+        n = len(self._names)
+        self._wait(lambda: self._pub.get_subscription_count() >= n
+                   and self._sub.get_publisher_count() >= n, timeout_s,
+                   "the session graph's nodes did not all connect")
+
+    def _on_status(self, msg: Any) -> None:
+        try:
+            status = RunStatus.from_json(msg.data)
+        except SessionError as err:
+            self.graph.say(f"ignoring a malformed report: {err}")
+            return
+        self._reports.setdefault(status.run_id, {}).setdefault(status.node, {})[
+            status.state] = status
+
+    def _send(self, order: RunOrder) -> None:
+        self._pub.publish(self._string(data=order.to_json()))
+
+    def _wait(self, done: Callable[[], bool], timeout_s: float, what: str,
+              every: Callable[[], None] | None = None, every_s: float = RESEND_S) -> None:
+        """Spin until ``done()``, calling ``every()`` each ``every_s`` (else SessionError).
+
+        A node's death or the timeout ends the wait with a SessionError naming it.
+        """
+        deadline = time.monotonic() + timeout_s
+        next_every = time.monotonic() + every_s
+        while not done():
+            now = time.monotonic()
+            if now > deadline:
+                raise SessionTimeout(f"{what} within {timeout_s} s")
+            dead = [n for n in self.graph.nodes if n.process is not None
+                    and n.process.poll() is not None]
+            if dead:
+                tail = "\n".join(f"  {line}" for line in list(dead[0].tail)[-8:])
+                raise SessionError(f"{dead[0].name} died ({dead[0].describe_exit()}) "
+                                   f"while waiting: {what}; its last output:\n{tail}")
+            if every is not None and now >= next_every:
+                every()
+                next_every = now + every_s
+            self._executor.spin_once(timeout_sec=0.002)
+
+    def _states(self, run_id: int, state: str, names: list[str]) -> bool:
+        got = self._reports.get(run_id, {})
+        errors = [r["error"] for r in got.values() if "error" in r]
+        if errors:
+            raise SessionError("; ".join(f"{r.node}: {r.detail}" for r in errors))
+        return all(state in got.get(n, {}) for n in names)
+
+    def _done(self, run_id: int) -> dict[str, RunStatus]:
+        """The newest done report of each node of run ``run_id``."""
+        return {n: r["done"] for n, r in self._reports.get(run_id, {}).items() if "done" in r}
+
+    def run(self, run: SessionRun) -> SessionResult:
+        """One run, from reset to a closed bag (SessionError if the graph cannot do it)."""
+        if run.controller not in CONTROLLERS or (run.swap_to is not None
+                                                 and run.swap_to not in CONTROLLERS):
+            raise SessionError(f"unknown controller in {run.controller!r} / {run.swap_to!r}")
+        run_id, self._next_id = self._next_id, self._next_id + 1
+        values: dict[str, object] = {"seed": run.seed, **run.overrides}
+        if run.duration_s is not None:
+            values["duration_s"] = run.duration_s
+        per_node: dict[str, dict[str, object]] = {
+            c.name: {"autostart": "active" if c.law == run.controller else "inactive"}
+            for c in SESSION_GRAPH.controllers()}
+        if run.swap_to is not None and run.swap_to != run.controller:
+            per_node[CONTROLLERS[run.controller].name]["swap.deactivate_at_s"] = run.swap_at_s
+            per_node[CONTROLLERS[run.swap_to].name]["swap.activate_at_s"] = run.swap_at_s
+        reset = RunOrder(run_id, "reset", str(self.scenario_file), values, per_node,
+                         str(run.bag_dir), run.run_info)
+        plant, recorder = PLANT.name, RECORDER.name
+        marks = [time.monotonic()]
+        self._send(reset)
+        writers = {t: SESSION_GRAPH.writers(t) for t in TOPIC_TYPES}
+
+        def ready() -> bool:
+            if not self._states(run_id, "ready", self._names):
+                return False
+            return not unmatched({n: r["ready"] for n, r in self._reports[run_id].items()},
+                                 writers)
+
+        try:
+            self._wait(ready, self.order_timeout_s, f"run {run_id}: not every node was ready",
+                       every=lambda: self._send(reset))
+        except SessionTimeout as err:
+            got = {n: r["ready"] for n, r in self._reports.get(run_id, {}).items()
+                   if "ready" in r}
+            raise SessionError(f"{err}; readers short of writers (node: topic: (matched, "
+                               f"writers)): {unmatched(got, writers)}") from None
+        marks.append(time.monotonic())
+        self._send(RunOrder(run_id, "go"))
+        stopped = {"sent": False}
+
+        def plant_done() -> bool:
+            if run.stop is not None and run.stop.is_set() and not stopped["sent"]:
+                stopped["sent"] = True
+                self._send(RunOrder(run_id, "stop"))
+            return self._states(run_id, "done", [plant])
+
+        self._wait(plant_done, self.run_timeout_s, f"run {run_id}: the plant did not finish")
+        marks.append(time.monotonic())
+        end = RunOrder(run_id, "end")
+        self._send(end)
+
+        progress: dict[str, Any] = {"missing": None, "since": time.monotonic()}
+
+        def drained() -> bool:
+            if not self._states(run_id, "done", self._names):
+                return False
+            short = missing(self._done(run_id))
+            if short != progress["missing"]:
+                progress.update(missing=short, since=time.monotonic())
+            # a reliable keep-last reader that fell a whole depth behind has lost messages
+            # for good: once nothing has moved for LOST_AFTER_S they count as lost
+            return not short or time.monotonic() - progress["since"] > LOST_AFTER_S
+
+        self._wait(drained, self.order_timeout_s, f"run {run_id}: messages still in flight",
+                   every=lambda: self._send(end), every_s=END_POLL_S)
+        lost = missing(self._done(run_id))
+        if lost:
+            self.graph.say(f"run {run_id}: messages lost (reader: topic: count): {lost}")
+        marks.append(time.monotonic())
+        close = RunOrder(run_id, "close")
+        self._send(close)
+        self._wait(lambda: self._states(run_id, "closed", [recorder]), self.order_timeout_s,
+                   f"run {run_id}: the recorder did not close the bag",
+                   every=lambda: self._send(close))
+        marks.append(time.monotonic())
+        done = self._done(run_id)
+        self.graph.say(f"run {run_id}: {self._reports.pop(run_id)[recorder]['closed'].detail}")
+        extra = surplus(done)
+        if extra:
+            self.graph.say(f"run {run_id}: messages from outside the session: {extra}")
+        wall = {k: marks[i + 1] - marks[i] for i, k in enumerate(("reset", "run", "end",
+                                                                  "close"))}
+        return SessionResult(run_id, done[plant].outcome, done[plant].detail, done, wall,
+                             run.bag_dir, lost)
+
+    def close(self) -> None:
+        """Stop the processes (the recorder last), shut the conductor down."""
+        if self._context is not None:
+            import rclpy
+            self._executor.shutdown()
+            self._node.destroy_node()
+            rclpy.try_shutdown(context=self._context)
+            self._context = None
+        self.graph.stop_all([d.name for d in SESSION_GRAPH.stop_order()])
+        for n in self.graph.nodes:
+            if n.process is not None and n.process.poll() is None:
+                n.process.kill()
+        self._lease.release()
+        self._tmp.cleanup()
+
+    def __enter__(self) -> PersistentGraph:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
