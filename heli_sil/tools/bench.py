@@ -2,7 +2,10 @@
 
 ``heli-sil bench lockstep``: the full lockstep graph's simulated seconds per wall second, and
 the plain two-process DDS ping-pong rate (same executor, QoS and message type: the transport
-bound of any lockstep loop), and their ratio in steps per round trip.
+bound of any lockstep loop), and their ratio in steps per round trip; each node's CPU per
+sample. ``bench realtime``: the real-time graph's CPU in steady state, in cores.
+``bench montecarlo``: the in-process Monte Carlo against a per-run solve_ivp loop; a graph
+that stays up: its per-run overhead and the throughput of J of them.
 """
 
 from __future__ import annotations
@@ -144,6 +147,32 @@ def bench_lockstep(duration_s: float, round_trips: int) -> str:
                      f"ratio to the ping-pong rate {steady / rate:.2f}")
         cpus[f"lockstep {controller}"] = node_cpu(text)
     return "\n".join(lines + [cpu_table(cpus)])
+
+
+def bench_realtime(duration_s: float, controller: str = "nnpd") -> str:
+    """A real-time run at 100 Hz: the whole graph's CPU in steady state, in cores.
+
+    Each node measures its own process's CPU time from its first sample to its last
+    (SampleCpu: start-up and shutdown left out); their sum per sample, times the sample rate,
+    is the share of one core the graph needs to keep up with the rig.
+    """
+    text = graph_run(controller, "realtime", duration_s)
+    cpu = node_cpu(text)
+    if not cpu:
+        raise RuntimeError(f"no per-node CPU in the run's output:\n{text}")
+    from heli_core.scenario import load_scenario
+    rate_hz = 1.0 / load_scenario().scenario.sample_time_s
+    per_sample_us = sum(cpu.values())
+    cores = per_sample_us * 1e-6 * rate_hz
+    jitter = re.search(r"loop period jitter p50 ([\d.]+) ms, p99 ([\d.]+) ms, max ([\d.]+) ms",
+                       text)
+    lines = [f"real time at {rate_hz:g} Hz, {controller.upper()}, {duration_s:g} s: the whole "
+             f"graph uses {cores:.3f} of a core in steady state ({per_sample_us:.0f} us of CPU "
+             f"per sample across its processes; goal <= 0.1 core)"]
+    if jitter is not None:
+        lines.append(f"loop period jitter: p50 {jitter.group(1)} ms, p99 {jitter.group(2)} ms, "
+                     f"max {jitter.group(3)} ms")
+    return "\n".join(lines + [cpu_table({f"realtime {controller}": cpu})])
 
 
 if __name__ == "__main__":

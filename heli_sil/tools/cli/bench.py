@@ -1,4 +1,4 @@
-"""Benchmark subcommands: ``bench lockstep``, ``bench montecarlo``."""
+"""Benchmark subcommands: ``bench lockstep``, ``bench realtime``, ``bench montecarlo``."""
 
 from __future__ import annotations
 
@@ -18,6 +18,13 @@ def cmd_bench_lockstep(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_realtime(args: argparse.Namespace) -> int:
+    """The real-time graph's CPU in steady state, in cores."""
+    from heli_sil.tools.bench import bench_realtime
+    print(bench_realtime(args.duration))
+    return 0
+
+
 def cmd_bench_montecarlo(args: argparse.Namespace) -> int:
     """Monte Carlo speed against the plain solve_ivp way, and through-graph throughput."""
     from heli_sil.tools.bench import bench_montecarlo
@@ -27,7 +34,7 @@ def cmd_bench_montecarlo(args: argparse.Namespace) -> int:
 
 
 def add_parsers(sub: Any) -> None:
-    """Register bench lockstep and bench montecarlo."""
+    """Register bench lockstep, bench realtime and bench montecarlo."""
     bench = sub.add_parser("bench", help="benchmarks (measured as ratios in one run)")
     bench_sub = bench.add_subparsers(dest="bench_command", required=True, metavar="WHAT")
     lock = bench_sub.add_parser("lockstep", help="graph speed vs the plain DDS ping-pong rate")
@@ -36,6 +43,11 @@ def add_parsers(sub: Any) -> None:
     lock.add_argument("--round-trips", type=int, default=5000,
                       help="ping-pong round trips (default 5000)")
     lock.set_defaults(func=cmd_bench_lockstep)
+    rt = bench_sub.add_parser("realtime", help="the real-time graph's CPU in steady state "
+                              "(cores, per node)")
+    rt.add_argument("--duration", type=positive_float, default=20.0, metavar="S",
+                    help="seconds of the real-time run (default 20)")
+    rt.set_defaults(func=cmd_bench_realtime)
     mcb = bench_sub.add_parser("montecarlo", help="in-process Monte Carlo vs a solve_ivp loop, "
                                "and through-graph runs per minute")
     mcb.add_argument("--runs", type=int, default=500, help="runs per controller (default 500)")
