@@ -322,6 +322,25 @@ def first_bad(x: Array, lo: Array, hi: Array, tolerance: float) -> tuple[int, in
     return -1, 0
 
 
+@njit(cache=True)
+def mass_matrices(c: Array, q: Array, out: Array) -> None:
+    """M(q) of each row of ``q`` (n, 3) into ``out`` (n, 3, 3): mass_entries in a loop."""
+    for i in range(q.shape[0]):
+        m11, m22, m33, m13, m23 = mass_entries(c, q[i, 0], q[i, 1])
+        out[i, 0, 0], out[i, 1, 1], out[i, 2, 2] = m11, m22, m33
+        out[i, 0, 2] = out[i, 2, 0] = m13
+        out[i, 1, 2] = out[i, 2, 1] = m23
+        out[i, 0, 1] = out[i, 1, 0] = 0.0
+
+
+@njit(cache=True)
+def coriolis_vectors(c: Array, q: Array, dq: Array, out: Array) -> None:
+    """H = C(q, q') q' of each row of ``q``, ``dq`` (n, 3) into ``out`` (n, 3)."""
+    for i in range(q.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2] = coriolis(c, q[i, 0], q[i, 1], dq[i, 0], dq[i, 1],
+                                                   dq[i, 2])
+
+
 def constants(rig: object, friction: object) -> Array:
     """The constant vector ``c`` of a Rig and a Friction (heli_core.model)."""
     fv = friction.viscous_n_m_s_per_rad  # type: ignore[attr-defined]
@@ -342,6 +361,8 @@ def warm() -> None:
     step(c, lo, hi, x, np.zeros((1, 2)), np.zeros((1, 3)), 0.0025, 4)
     impact(c, x[0], True, False, np.empty(3), np.empty(2))
     first_bad(x, lo, hi, 1e-9)
+    mass_matrices(c, x[:, :3].copy(), np.empty((1, 3, 3)))
+    coriolis_vectors(c, x[:, :3].copy(), x[:, 3:].copy(), np.empty((1, 3)))
 
 
 if __name__ == "__main__":

@@ -113,11 +113,9 @@ def _flat(a: Array, width: int) -> Array:
 
 def mass_matrix(rig: Rig, q: Array) -> Array:
     """Inertia matrix M(q), shape (..., 3, 3) (entries: heli_core.kernels.mass_entries)."""
-    c, flat = _consts(rig), _flat(q, 3)
-    m = np.zeros((len(flat), 3, 3))
-    for i, (th, ph, _) in enumerate(flat):
-        m11, m22, m33, m13, m23 = kernels.mass_entries(c, th, ph)
-        m[i] = ((m11, 0.0, m13), (0.0, m22, m23), (m13, m23, m33))
+    flat = _flat(q, 3)
+    m = np.empty((len(flat), 3, 3))
+    kernels.mass_matrices(_consts(rig), flat, m)
     return m.reshape(np.shape(q)[:-1] + (3, 3))
 
 
@@ -187,10 +185,11 @@ def coriolis_vector(rig: Rig, q: Array, dq: Array) -> Array:
 
     The tests check it against the Christoffel-symbol matrix of coriolis_matrix.
     """
-    c, fq, fdq = _consts(rig), _flat(q, 3), _flat(dq, 3)
-    out = np.array([kernels.coriolis(c, a[0], a[1], b[0], b[1], b[2])
-                    for a, b in zip(fq, fdq, strict=True)])
-    return out.reshape(np.broadcast_shapes(np.shape(q), np.shape(dq)))
+    shape = np.broadcast_shapes(np.shape(q), np.shape(dq))
+    fq, fdq = _flat(np.broadcast_to(q, shape), 3), _flat(np.broadcast_to(dq, shape), 3)
+    out = np.empty((len(fq), 3))
+    kernels.coriolis_vectors(_consts(rig), fq, fdq, out)
+    return out.reshape(shape)
 
 
 def locked_accelerations(rig: Rig, friction: Friction, q: Array, dq: Array, volts: Array,

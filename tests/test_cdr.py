@@ -67,6 +67,33 @@ def test_joint_trajectory_bytes_are_rclpys():
     assert cdr.decode_joint_trajectory(serialize_message(msg)) == decoded
 
 
+@pytest.mark.parametrize("shapes", [
+    [(2, 2, 2, 0)] * 300,  # the reference's horizon: one shape, read as columns
+    [(1, 0, 0, 0)] * 5,  # a stride that is not a multiple of 8: point by point
+    [(2, 2, 2, 0)] * 3 + [(2, 0, 0, 0)] + [(2, 2, 2, 0)] * 3,  # one point of another shape
+    [(3, 1, 0, 2)] * 4 + [(3, 1, 0, 0)],
+])
+def test_joint_trajectory_decoder_reads_what_rclpy_wrote(shapes):
+    rng = np.random.default_rng(len(shapes))
+    msg = JointTrajectory(joint_names=["elevation", "travel", "x"][:max(s[0] for s in shapes)])
+    msg.header.stamp = to_time(STAMP)
+    for k, shape in enumerate(shapes):
+        seqs = [list(rng.normal(size=n)) for n in shape]
+        p = JointTrajectoryPoint(positions=seqs[0], velocities=seqs[1], accelerations=seqs[2],
+                                 effort=seqs[3])
+        p.time_from_start.sec, p.time_from_start.nanosec = k // 3, (k * 10_000_000) % 10**9
+        msg.points.append(p)
+    decoded = cdr.decode_joint_trajectory(serialize_message(msg))
+    assert len(decoded.points) == len(msg.points)
+    for ours, theirs in zip(decoded.points, msg.points, strict=True):
+        assert ours.positions == tuple(theirs.positions)
+        assert ours.velocities == tuple(theirs.velocities)
+        assert ours.accelerations == tuple(theirs.accelerations)
+        assert ours.effort == tuple(theirs.effort)
+        assert ours.time_from_start_ns == (theirs.time_from_start.sec * 10**9
+                                           + theirs.time_from_start.nanosec)
+
+
 def test_rosbags_reads_the_bytes_strictly():
     from rosbags.typesys import Stores, get_typestore
     store = get_typestore(Stores.ROS2_JAZZY)

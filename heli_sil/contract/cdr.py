@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
 
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE
 
@@ -115,8 +117,7 @@ class _Reader:
         return self.take(f"<{n}d", 8 * n)
 
 
-@dataclass(frozen=True)
-class JointStateData:
+class JointStateData(NamedTuple):
     """sensor_msgs/JointState as plain values."""
 
     stamp_ns: int
@@ -176,6 +177,8 @@ class JointStateEncoder:
 
 
 _LAYOUTS: dict[bytes, tuple[struct.Struct, str, tuple[str, ...], str]] = {}
+_STAMP = struct.Struct("<iI")
+_EMPTY_TWO = bytes(8)  # the two empty sequences after a position-only JointState
 
 
 def decode_joint_state(data: bytes) -> JointStateData:
@@ -186,12 +189,11 @@ def decode_joint_state(data: bytes) -> JointStateData:
     """
     for middle, (values, field, names, frame) in _LAYOUTS.items():
         end = 12 + len(middle) + values.size
-        if data[12:12 + len(middle)] == middle and data[:4] == ENCAPSULATION and len(
-                data) >= end:
-            stamp = JointStateEncoder._STAMP.unpack_from(data, 4)
+        if data.startswith(middle, 12) and data.startswith(ENCAPSULATION) and len(data) >= end:
+            sec, nanosec = _STAMP.unpack_from(data, 4)
             got = values.unpack_from(data, 12 + len(middle))
-            if data[end:] == (bytes(8) if field == "position" else b""):
-                return JointStateData(stamp[0] * 1_000_000_000 + stamp[1], frame, names,
+            if data[end:] == (_EMPTY_TWO if field == "position" else b""):
+                return JointStateData(sec * 1_000_000_000 + nanosec, frame, names,
                                       got if field == "position" else (), (),
                                       got if field == "effort" else ())
     msg = _decode_joint_state(data)
@@ -225,8 +227,7 @@ def encode_clock(stamp_ns: int) -> bytes:
     return w.bytes()
 
 
-@dataclass(frozen=True)
-class TrajectoryPointData:
+class TrajectoryPointData(NamedTuple):
     """trajectory_msgs/JointTrajectoryPoint as plain values."""
 
     positions: tuple[float, ...]
@@ -236,8 +237,7 @@ class TrajectoryPointData:
     time_from_start_ns: int
 
 
-@dataclass(frozen=True)
-class JointTrajectoryData:
+class JointTrajectoryData(NamedTuple):
     """trajectory_msgs/JointTrajectory as plain values."""
 
     stamp_ns: int
@@ -267,16 +267,75 @@ def encode_joint_trajectory(stamp_ns: int, joint_names: Sequence[str],
 
 
 def decode_joint_trajectory(data: bytes) -> JointTrajectoryData:
-    """The values of a trajectory_msgs/JointTrajectory's CDR."""
+    """The values of a trajectory_msgs/JointTrajectory's CDR.
+
+    Points of one shape (the reference's horizon: thousands of them) are read as columns
+    of one numpy view after the first is read field by field; any other goes point by point.
+    """
     r = _Reader(data)
     stamp = r.time()
     frame = r.string()
     names = tuple(r.strings())
-    points = []
-    for _ in range(r.uint32()):
-        pos, vel, acc, eff = r.doubles(), r.doubles(), r.doubles(), r.doubles()
-        points.append(TrajectoryPointData(pos, vel, acc, eff, r.time()))
+    n = r.uint32()
+    points: list[TrajectoryPointData] = []
+    if n:
+        start = r.pos
+        first, counts, values, time_at = _point(r)
+        points.append(first)
+        stride = r.pos - start
+        uniform = _uniform_points(r, n - 1, stride, counts, values, time_at) if (
+            n > 1 and stride % 8 == 0) else None
+        if uniform is not None:
+            points.extend(uniform)
+        else:
+            r.pos = start + stride
+            points.extend(_point(r)[0] for _ in range(n - 1))
     return JointTrajectoryData(stamp, frame, names, tuple(points))
+
+
+def _point(r: _Reader) -> tuple[TrajectoryPointData, list[tuple[int, int]],
+                                list[tuple[int, int]], int]:
+    """One JointTrajectoryPoint; with where its counts, values and time sit (from its start)."""
+    start = r.pos
+    counts, values, seqs = [], [], []
+    for _ in range(4):  # positions, velocities, accelerations, effort
+        r.align(4)
+        k = r.uint32()
+        counts.append((r.pos - 4 - start, k))
+        if k:
+            r.align(8)
+            values.append((r.pos - start, k))
+            seqs.append(r.take(f"<{k}d", 8 * k))
+        else:
+            seqs.append(())
+    r.align(4)
+    time_at = r.pos - start
+    return TrajectoryPointData(*seqs, r.time()), counts, values, time_at
+
+
+def _uniform_points(r: _Reader, n: int, stride: int, counts: list[tuple[int, int]],
+                    values: list[tuple[int, int]], time_at: int
+                    ) -> list[TrajectoryPointData] | None:
+    """The ``n`` points after the first if all have its shape (None otherwise)."""
+    if r.pos + n * stride > len(r.data):
+        return None
+    rows = np.frombuffer(r.data, np.uint8, n * stride, r.pos).reshape(n, stride)
+    for at, k in counts:
+        if not np.all(rows[:, at:at + 4].copy().view("<u4")[:, 0] == k):
+            return None
+    cols: list[list[tuple[float, ...]]] = []
+    for at, k in values:
+        block = rows[:, at:at + 8 * k].copy().view("<f8")
+        cols.append([tuple(v) for v in block.tolist()])
+    sec = rows[:, time_at:time_at + 4].copy().view("<i4")[:, 0].astype(np.int64)
+    nsec = rows[:, time_at + 4:time_at + 8].copy().view("<u4")[:, 0].astype(np.int64)
+    times = (sec * 1_000_000_000 + nsec).tolist()
+    r.pos += n * stride
+    seqs: list[Any] = []
+    it = iter(cols)
+    for _, k in counts:
+        seqs.append(next(it) if k else [()] * n)
+    return [TrajectoryPointData(*fields) for fields in zip(*seqs, times, strict=True)]
 
 
 def leading_stamp_ns(data: bytes) -> int:

@@ -9,6 +9,7 @@ rosbag2 and by ``rosbags`` with the same topics.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import struct
@@ -24,6 +25,14 @@ from mcap_ros2.decoder import DecoderFactory
 from numpy.typing import NDArray
 
 from heli_core.metrics import mean_absolute_error_deg
+from heli_sil.contract.cdr import (
+    ENCAPSULATION,
+    JointStateData,
+    JointTrajectoryData,
+    TrajectoryPointData,
+    decode_joint_state,
+    decode_joint_trajectory,
+)
 from heli_sil.contract.graph import (
     DIAGNOSTICS,
     JOINT_NAMES,
@@ -32,7 +41,6 @@ from heli_sil.contract.graph import (
     REFERENCE,
     REFERENCE_JOINTS,
     VOLTAGES,
-    by_name,
     parse_command,
     stamp_ns,
 )
@@ -99,9 +107,9 @@ def mcap_file(bag: str | os.PathLike[str]) -> Path:
 
 @dataclass
 class _Collected:
-    states: dict[int, Array] = field(default_factory=dict)
-    refs: dict[int, Array] = field(default_factory=dict)
-    cmds: dict[int, Array] = field(default_factory=dict)
+    states: dict[int, tuple[float, ...]] = field(default_factory=dict)
+    refs: dict[int, tuple[float, ...]] = field(default_factory=dict)
+    cmds: dict[int, tuple[float, float]] = field(default_factory=dict)
     sources: dict[int, str] = field(default_factory=dict)
     nn: dict[int, float] = field(default_factory=dict)
     topics: set[str] = field(default_factory=set)
@@ -118,38 +126,118 @@ def _level(value: Any) -> int:
     return value[0] if isinstance(value, bytes | bytearray) else int(value)
 
 
-def _collect(path: Path) -> _Collected:
+# The graph's own types are read with the project's CDR codecs (plain struct, no rclpy): the
+# generic mcap_ros2 decoder builds a Python object per field and was 60 % of a 40 s bag's
+# analysis (cProfile: 1.3 s of 2.2 s), the per-run cost a Monte Carlo through the graph pays.
+# Anything else (another encoding, big endian, an unexpected schema) takes the generic path.
+_FAST_SCHEMAS = {
+    "sensor_msgs/msg/JointState": decode_joint_state,
+    "trajectory_msgs/msg/JointTrajectory": decode_joint_trajectory,
+}
+
+
+def _as_joint_state(msg: Any) -> JointStateData:
+    """A generically decoded sensor_msgs/JointState in the codec's plain form."""
+    return JointStateData(stamp_ns(msg.header.stamp), str(msg.header.frame_id),
+                          tuple(msg.name), tuple(msg.position), tuple(msg.velocity),
+                          tuple(msg.effort))
+
+
+def _as_trajectory(msg: Any) -> JointTrajectoryData:
+    """A generically decoded trajectory_msgs/JointTrajectory in the codec's plain form."""
+    return JointTrajectoryData(
+        stamp_ns(msg.header.stamp), str(msg.header.frame_id), tuple(msg.joint_names),
+        tuple(TrajectoryPointData(tuple(p.positions), (), (), (), stamp_ns(p.time_from_start))
+              for p in msg.points))
+
+
+class _Decoders:
+    """Per channel: the fast codec for the graph's types, the generic decoder otherwise."""
+
+    def __init__(self) -> None:
+        self._factory = DecoderFactory()
+        self._by_channel: dict[int, Any] = {}
+
+    def decode(self, schema: Any, channel: Any, data: bytes) -> Any:
+        if channel.id not in self._by_channel:
+            self._by_channel[channel.id] = self._choose(schema, channel)
+        return self._by_channel[channel.id](data)
+
+    def _choose(self, schema: Any, channel: Any) -> Any:
+        name = schema.name if schema is not None else ""
+        fast = _FAST_SCHEMAS.get(name) if channel.message_encoding == "cdr" else None
+        generic = (self._factory.decoder_for(channel.message_encoding, schema)
+                   if schema is not None else None)
+        if generic is None and fast is None:
+            raise ValueError(f"{channel.topic}: no decoder for encoding "
+                             f"{channel.message_encoding!r}, schema {name!r}")
+        convert = _as_trajectory if "Trajectory" in name else _as_joint_state
+
+        def decode(data: bytes) -> Any:
+            if fast is not None and data[:4] == ENCAPSULATION:  # little-endian CDR
+                return fast(data)
+            msg = generic(data) if generic is not None else None
+            return msg if fast is None else convert(msg)
+        return decode
+
+
+@functools.lru_cache(maxsize=64)
+def _order(names: tuple[str, ...], wanted: tuple[str, ...]) -> tuple[int, ...] | None:
+    """Where each of ``wanted`` sits in ``names``, None if one is missing.
+
+    by_name's matching, cached per layout: a bag repeats a handful of them thousands of times.
+    """
+    index = {n: i for i, n in enumerate(names)}
+    return None if any(w not in index for w in wanted) else tuple(index[w] for w in wanted)
+
+
+def _pick(names: tuple[str, ...], values: tuple[float, ...], wanted: tuple[str, ...]
+          ) -> tuple[float, ...] | None:
+    """``values`` in the order of ``wanted``, matched by name.
+
+    None when a name is missing or the lengths differ: messages may list joints in any order.
+    """
+    order = _order(names, wanted)
+    if order is None or len(values) != len(names):
+        return None
+    return tuple(values[i] for i in order)
+
+
+def _collect(path: Path, commands: bool = True) -> _Collected:
+    """What the bag holds of the analysed topics (``commands``: /voltages and the rest too)."""
     out = _Collected()
-    topics = [JOINT_STATES, REFERENCE, VOLTAGES, NN_VOLTAGES, DIAGNOSTICS]
+    topics = {JOINT_STATES, REFERENCE}
+    if commands:
+        topics |= {VOLTAGES, NN_VOLTAGES, DIAGNOSTICS}
+    decoders = _Decoders()
     with path.open("rb") as fh:
-        reader = NonSeekingReader(fh, decoder_factories=[DecoderFactory()])
+        reader = NonSeekingReader(fh)
         try:
             # file order, not log-time order: sorting would buffer everything and lose it all
             # at a cut; pairing is by stamp anyway
-            for _, channel, message, msg in reader.iter_decoded_messages(log_time_order=False):
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
                 out.topics.add(channel.topic)
                 out.last_log_ns = max(out.last_log_ns, message.log_time)
                 if channel.topic not in topics:
-                    continue
+                    continue  # not decoded at all
+                msg = decoders.decode(schema, channel, message.data)
                 if channel.topic == JOINT_STATES:
-                    q = by_name(list(msg.name), list(msg.position), JOINT_NAMES)
+                    q = _pick(tuple(msg.name), tuple(msg.position), JOINT_NAMES)
                     if q is not None:
-                        out.states.setdefault(stamp_ns(msg.header.stamp), q)
+                        out.states.setdefault(msg.stamp_ns, q)
                 elif channel.topic == REFERENCE:
-                    base = stamp_ns(msg.header.stamp)
+                    names = tuple(msg.joint_names)
                     for point in msg.points:  # point j: the sample at stamp + time_from_start
-                        r = by_name(list(msg.joint_names), list(point.positions),
-                                    REFERENCE_JOINTS)
+                        r = _pick(names, tuple(point.positions), REFERENCE_JOINTS)
                         if r is not None:
-                            out.refs.setdefault(base + stamp_ns(point.time_from_start), r)
+                            out.refs.setdefault(msg.stamp_ns + point.time_from_start_ns, r)
                 elif channel.topic == VOLTAGES:
                     volts, _ = parse_command(list(msg.name), list(msg.effort))
-                    stamp = stamp_ns(msg.header.stamp)
-                    if volts is not None and stamp not in out.cmds:  # what the plant applied
-                        out.cmds[stamp] = np.array(volts)
-                        out.sources[stamp] = str(msg.header.frame_id)
+                    if volts is not None and msg.stamp_ns not in out.cmds:  # what was applied
+                        out.cmds[msg.stamp_ns] = volts
+                        out.sources[msg.stamp_ns] = msg.frame_id
                 elif channel.topic == NN_VOLTAGES and len(msg.effort) >= 1:
-                    out.nn.setdefault(stamp_ns(msg.header.stamp), float(msg.effort[0]))
+                    out.nn.setdefault(msg.stamp_ns, float(msg.effort[0]))
                 elif channel.topic == DIAGNOSTICS:
                     for status in msg.status:
                         if _level(status.level) >= ERROR_LEVEL:
@@ -160,10 +248,14 @@ def _collect(path: Path) -> _Collected:
     return out
 
 
-def read_trajectory(bag: str | os.PathLike[str]) -> BagTrajectory:
-    """Pair each /joint_states sample with the /reference and /voltages of the same stamp."""
+def read_trajectory(bag: str | os.PathLike[str], commands: bool = True) -> BagTrajectory:
+    """Pair each /joint_states sample with the /reference and /voltages of the same stamp.
+
+    ``commands=False`` leaves the commands out (``volts`` and ``nn_volts`` NaN): what a MAE
+    needs, read in half the time (a Monte Carlo through the graph reads one bag per run).
+    """
     bag = Path(bag)
-    c = _collect(mcap_file(bag))
+    c = _collect(mcap_file(bag), commands)
     return _pair(bag, c)
 
 
@@ -175,7 +267,7 @@ def _pair(bag: Path, c: _Collected) -> BagTrajectory:
             raise BagError(f"{bag}: lacks {', '.join(missing)} (has: "
                            f"{', '.join(sorted(c.topics)) or 'no messages'})")
         raise BagError(f"{bag}: no {JOINT_STATES} sample has a {REFERENCE} of the same stamp")
-    nan2 = np.full(2, np.nan)
+    nan2 = (np.nan, np.nan)
     return BagTrajectory(
         stamp_ns=np.array(stamps, dtype=np.int64),
         angles_rad=np.array([c.states[s] for s in stamps]),

@@ -115,7 +115,7 @@ def bag_row(loaded: LoadedScenario, settings: MonteCarloSettings, controller: st
             seed: int, bag: Path) -> dict[str, Any]:
     """A through-graph run's row: its MAE from its bag by the analyzer (every sample in it)."""
     from heli_sil.evaluation.analysis import read_trajectory
-    traj = read_trajectory(bag)
+    traj = read_trajectory(bag, commands=False)
     expected = loaded.scenario.samples_in(settings.duration_s)
     if len(traj.stamp_ns) != expected:  # a run counts only with every sample in its bag
         raise RuntimeError(f"graph run {controller} #{run}: bag {bag} holds "

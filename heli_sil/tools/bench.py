@@ -263,7 +263,7 @@ def session_overhead(loaded: Any, tmp: Path) -> dict[str, float]:
     if result.outcome != "complete":
         raise RuntimeError(f"the session run ended with a {result.outcome}: {result.summary}")
     start = time.perf_counter()
-    read_trajectory(result.bag_dir).mae_deg()
+    read_trajectory(result.bag_dir, commands=False).mae_deg()  # as bag_row does
     return {**result.wall_s, "analysis": time.perf_counter() - start}
 
 

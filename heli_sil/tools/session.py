@@ -50,7 +50,7 @@ class SessionTimeout(SessionError):
 SESSION_GRAPH = GraphSpec((RECORDER, REFERENCE_NODE, CONTROLLERS["pid"], CONTROLLERS["nnpd"],
                            PLANT))
 RESEND_S = 0.1  # a reset not answered by every node (matched) is sent again
-END_POLL_S = 0.02  # the end order is repeated this often until nothing is in flight
+END_POLL_S = 0.005  # the end order is repeated this often until nothing is in flight
 LOST_AFTER_S = 1.0  # a reader's missing count that has not moved for this long is lost
 
 
