@@ -18,8 +18,10 @@ from typing import Any, TypeVar, Union, get_args, get_origin, get_type_hints
 
 import yaml
 
+from heli_core.errors import HeliSilError
 
-class ConfigError(ValueError):
+
+class ConfigError(HeliSilError, ValueError):
     """A data file or parameter value is invalid; the message names the value."""
 
 
@@ -36,8 +38,11 @@ def load_yaml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"cannot read {path}: {err.strerror}") from err
     try:
         data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path} is not valid YAML: {err}") from err
+    except yaml.YAMLError as err:  # one line: what and where, not yaml's multi-line text
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        what = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise ConfigError(f"{path} is not valid YAML: {what}{where}") from err
     if not isinstance(data, dict):
         raise ConfigError(f"{path} must hold a mapping at the top level")
     return data

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from heli_core import kernels
 from heli_core.config import require
+from heli_core.errors import HeliSilError
 from heli_core.model import Friction, Rig
 from heli_core.params import HeliParams
 from heli_core.stops import Stops, substep
@@ -74,7 +75,7 @@ def draw_disturbance(cfg: PlantConfig, rng: np.random.Generator, shape: tuple[in
     return np.clip(draw, -cfg.disturbance_bound_n_m, cfg.disturbance_bound_n_m)
 
 
-class PlantFault(RuntimeError):
+class PlantFault(HeliSilError, RuntimeError):
     """The plant would produce a non-finite state or one beyond its stops; it stops there."""
 
     def __init__(self, time_s: float, state: Array, reason: str) -> None:

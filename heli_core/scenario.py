@@ -351,8 +351,9 @@ def load_scenario(path: str | Path | None = None, check: bool = True) -> LoadedS
                               f"shipped: {', '.join(builtin_scenarios())}")
         file = _scenario_folder() / f"{path}.yaml"
     reasons: dict[str, str] = {}
+    data = load_yaml(file)  # its errors name the file already
     try:
-        scenario = build(Scenario, load_yaml(file), "", reasons)
+        scenario = build(Scenario, data, "", reasons)
     except ConfigError as err:
         raise ConfigError(f"{file}: {err}") from err
     loaded = LoadedScenario(scenario, load_parameter_set(scenario.parameter_set), file, reasons)

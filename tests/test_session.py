@@ -19,6 +19,8 @@ from heli_sil.contract.session import (
     Tally,
     missing,
     surplus,
+    unmatched,
+    unserved,
 )
 from heli_sil.evaluation.analysis import read_trajectory
 
@@ -45,6 +47,22 @@ def test_orders_and_reports_round_trip_and_bad_ones_are_named():
             RunOrder.from_json(text)
     with pytest.raises(SessionError, match="state"):
         RunStatus.from_json(json.dumps({"node": "a", "run_id": 1, "state": "asleep"}))
+
+
+def test_a_run_starts_only_when_readers_and_writers_know_each_other():
+    # discovery is not symmetric: the reader's view alone let a first /diagnostics be lost
+    rec = RunStatus("recorder", 0, "ready", matched={"/diagnostics": 2})
+    ctrl = RunStatus("nnpd_controller", 0, "ready", matched={"/joint_states": 1},
+                     serving={"/diagnostics": 0, "/voltages": 3})
+    writers, readers = {"/diagnostics": 2, "/joint_states": 1}, {
+        "nnpd_controller": {"/diagnostics": 1, "/voltages": 3}}
+    assert unmatched({"recorder": rec, "nnpd_controller": ctrl}, writers) == {}
+    assert unserved({"recorder": rec, "nnpd_controller": ctrl}, readers) == {
+        "nnpd_controller": {"/diagnostics": (0, 1)}}
+    ctrl.serving["/diagnostics"] = 1
+    assert unserved({"recorder": rec, "nnpd_controller": ctrl}, readers) == {}
+    assert unmatched({"x": RunStatus("x", 0, "ready", matched={"/joint_states": 0})},
+                     writers) == {"x": {"/joint_states": (0, 1)}}
 
 
 def test_a_run_is_drained_when_every_reader_has_every_message():

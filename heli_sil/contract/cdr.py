@@ -22,10 +22,12 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from heli_core.errors import HeliSilError
+
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE
 
 
-class CdrError(ValueError):
+class CdrError(HeliSilError, ValueError):
     """Bytes that are not the expected message."""
 
 

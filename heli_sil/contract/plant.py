@@ -7,6 +7,8 @@ values and the run's summary line (one computation of the jitter for both).
 
 from __future__ import annotations
 
+from array import array
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -63,7 +65,9 @@ class ScheduleCounters:
 
     states: int = 0
     saturated_samples: int = 0  # samples where saturation cut the command
-    periods_s: list[float] = field(default_factory=list)  # real time: between publications
+    # real time: between publications; 8 bytes a sample (a list of floats: 32), so a soak of
+    # hours stays inside its memory bound
+    periods_s: array[float] = field(default_factory=lambda: array("d"))
     overruns: int = 0  # the plant itself fell more than a period behind and slipped
     slipped_s: float = 0.0  # wall time lost to those overruns
     steady: list[float] = field(default_factory=list)  # wall time of states STEADY_FROM, last
@@ -113,7 +117,7 @@ class Pacer:
         return slipped, self.t0 + (k + 1) * self.period_s
 
 
-def jitter_ms(periods_s: list[float], sample_time_s: float) -> np.ndarray:
+def jitter_ms(periods_s: Sequence[float], sample_time_s: float) -> np.ndarray:
     """|period - T| in ms of each measured loop period."""
     return np.abs(np.asarray(periods_s, dtype=float) - sample_time_s) * 1e3
 

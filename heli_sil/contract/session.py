@@ -27,6 +27,8 @@ from collections import Counter
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from heli_core.errors import HeliSilError
+
 RUN_TOPIC = "/heli_sil/run"  # the conductor's orders (transient local: a late node sees them)
 STATUS_TOPIC = "/heli_sil/run_status"  # the nodes' reports
 SESSION_TYPE = "std_msgs/msg/String"
@@ -35,7 +37,7 @@ ACTIONS = ("reset", "go", "stop", "end", "close")
 STATES = ("ready", "done", "closed", "error")
 
 
-class SessionError(ValueError):
+class SessionError(HeliSilError, ValueError):
     """An order or a report that does not follow the protocol."""
 
 
@@ -91,7 +93,10 @@ class RunStatus:
     report says in ``matched`` how many publishers each of the node's subscriptions has
     matched: a reliable reader drops what a writer it has not matched yet sends (and gets it
     again only on the writer's next heartbeat, seconds later), so a run starts only once
-    every reader has matched every writer (``unmatched``).
+    every reader has matched every writer (``unmatched``). Discovery is not symmetric: a
+    reader can know a writer that does not know it yet, and what that writer sends is lost to
+    it, so the report also says in ``serving`` how many subscriptions each of the node's
+    publishers has matched (``unserved``).
     """
 
     node: str
@@ -102,6 +107,7 @@ class RunStatus:
     detail: str = ""
     outcome: str = ""
     matched: dict[str, int] = field(default_factory=dict)
+    serving: dict[str, int] = field(default_factory=dict)
 
     def to_json(self) -> str:
         """The report as the JSON of a std_msgs/String."""
@@ -179,6 +185,23 @@ def unmatched(reports: dict[str, RunStatus], writers: dict[str, int]
     for name, r in reports.items():
         short = {t: (n, writers[t]) for t, n in r.matched.items()
                  if t in writers and n < writers[t]}
+        if short:
+            out[name] = short
+    return out
+
+
+def unserved(reports: dict[str, RunStatus], readers: dict[str, dict[str, int]]
+             ) -> dict[str, dict[str, tuple[int, int]]]:
+    """{node: {topic: (matched, readers)}} of the writers that miss a reader of their topic.
+
+    ``readers[node][topic]`` is how many other nodes read what ``node`` publishes on
+    ``topic``; topics it does not name are not checked.
+    """
+    out: dict[str, dict[str, tuple[int, int]]] = {}
+    for name, r in reports.items():
+        need = readers.get(name, {})
+        short = {t: (r.serving.get(t, 0), n) for t, n in need.items()
+                 if r.serving.get(t, 0) < n}
         if short:
             out[name] = short
     return out

@@ -114,6 +114,8 @@ class _Collected:
     nn: dict[int, float] = field(default_factory=dict)
     topics: set[str] = field(default_factory=set)
     truncated_after_ns: int | None = None
+    read_error: str | None = None  # why reading stopped early (an MCAP or CDR error)
+    messages: int = 0  # records read
     last_log_ns: int = 0
     faults: dict[tuple[str, str], int] = field(default_factory=dict)  # first stamp of each
 
@@ -216,6 +218,7 @@ def _collect(path: Path, commands: bool = True) -> _Collected:
             # file order, not log-time order: sorting would buffer everything and lose it all
             # at a cut; pairing is by stamp anyway
             for schema, channel, message in reader.iter_messages(log_time_order=False):
+                out.messages += 1
                 out.topics.add(channel.topic)
                 out.last_log_ns = max(out.last_log_ns, message.log_time)
                 if channel.topic not in topics:
@@ -243,8 +246,14 @@ def _collect(path: Path, commands: bool = True) -> _Collected:
                         if _level(status.level) >= ERROR_LEVEL:
                             out.faults.setdefault((str(status.name), str(status.message)),
                                                   stamp_ns(msg.header.stamp))
-        except (McapError, EOFError, struct.error, ValueError):
+        except (McapError, EOFError, struct.error, ValueError) as err:
             out.truncated_after_ns = out.last_log_ns
+            out.read_error = f"{type(err).__name__}: {err}"
+    if out.messages == 0 and out.read_error is not None:  # nothing came out of it at all
+        size = path.stat().st_size
+        what = ("an empty file" if size == 0 else "cut off before its first complete message"
+                if out.read_error.startswith("EndOfFile") else "not a readable MCAP file")
+        raise BagError(f"{path}: {what} ({size} bytes; {out.read_error})")
     return out
 
 

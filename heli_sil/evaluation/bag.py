@@ -23,12 +23,14 @@ from typing import Any, BinaryIO
 import yaml
 from mcap.writer import CompressionType, Writer
 
+from heli_core.errors import HeliSilError
+
 DISTRO = "jazzy"
 BAG_VERSION = 9
 INFINITE_SEC, INFINITE_NSEC = 9223372036, 854775807
 
 
-class BagError(RuntimeError):
+class BagError(HeliSilError, RuntimeError):
     """A bag cannot be written or read; the message says why."""
 
 

@@ -30,6 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from heli_core.config import ConfigError
+from heli_core.errors import HeliSilError
 from heli_core.law import law_names
 from heli_core.scenario import LoadedScenario, load_scenario
 from heli_core.seeding import run_seeds
@@ -59,6 +60,10 @@ class Stat:
     mean: float
     std: float
     n: int
+
+
+class MonteCarloError(HeliSilError):
+    """A Monte Carlo that cannot go on: a graph run failed or its bag is short."""
 
 
 def table(rows: list[dict[str, Any]], controllers: tuple[str, ...]
@@ -91,11 +96,55 @@ def _file_sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _read_rows(path: Path) -> list[dict[str, Any]]:
+def _read_rows(path: Path, settings: MonteCarloSettings) -> list[dict[str, Any]]:
+    """The finished runs of ``path`` (ConfigError for a file that is not a run table).
+
+    A last line cut off mid-write (the machine stopped) is dropped and its run redone; a bad
+    line anywhere else means the file is not this Monte Carlo's, and is refused.
+    """
     if not path.exists():
         return []
     with path.open(newline="", encoding="utf-8") as fh:
-        return list(csv.DictReader(fh))
+        lines = fh.read().splitlines(keepends=True)
+    if not lines:
+        return []
+    if lines[0].strip() != ",".join(CSV_FIELDS):
+        raise ConfigError(f"{path}: not a Monte Carlo run table (header {lines[0].strip()!r}, "
+                          f"expected {','.join(CSV_FIELDS)!r}); use another --out")
+    rows: list[dict[str, Any]] = []
+    for number, line in enumerate(lines[1:], start=2):
+        row = next(csv.DictReader([lines[0], line]), None)
+        # rows are written whole with their line end: one without it was cut off, even if
+        # what is left parses (a number cut short is still a number)
+        problem = _row_problem(row, settings) if line.endswith("\n") else "no line end"
+        if problem is None:
+            rows.append(row)  # type: ignore[arg-type]
+        elif number == len(lines) and not line.endswith("\n"):
+            print(f"{path}: line {number} was cut off mid-write ({problem}); redoing its run",
+                  file=sys.stderr)
+            path.write_text("".join(lines[:-1]), encoding="utf-8")
+        else:
+            raise ConfigError(f"{path}: line {number} is not a run of this Monte Carlo "
+                              f"({problem}); use another --out")
+    return rows
+
+
+def _row_problem(row: dict[str, Any] | None, settings: MonteCarloSettings) -> str | None:
+    """Why ``row`` is not a finished run of ``settings`` (None if it is one)."""
+    if row is None or any(row.get(f) in (None, "") for f in CSV_FIELDS):
+        return "fields missing"
+    if row["controller"] not in settings.controllers:
+        return f"controller {row['controller']!r}"
+    try:
+        run, seed = int(row["run"]), int(row["seed"])
+        maes = [float(row["mae_theta_deg"]), float(row["mae_psi_deg"])]
+    except ValueError as err:
+        return str(err)
+    if not 0 <= run < settings.runs or seed != run_seeds(settings.seed, settings.runs)[run]:
+        return f"run {run} with seed {seed}"
+    if not all(m >= 0.0 for m in maes):  # NaN fails too
+        return f"MAE {maes}"
+    return None
 
 
 def _chunk_worker(scenario_file: str, overrides: tuple[tuple[str, Any], ...], controller: str,
@@ -118,7 +167,7 @@ def bag_row(loaded: LoadedScenario, settings: MonteCarloSettings, controller: st
     traj = read_trajectory(bag, commands=False)
     expected = loaded.scenario.samples_in(settings.duration_s)
     if len(traj.stamp_ns) != expected:  # a run counts only with every sample in its bag
-        raise RuntimeError(f"graph run {controller} #{run}: bag {bag} holds "
+        raise MonteCarloError(f"graph run {controller} #{run}: bag {bag} holds "
                            f"{len(traj.stamp_ns)} of {expected} samples")
     th, ps = traj.mae_deg()
     return {"controller": controller, "run": run, "seed": seed, "mae_theta_deg": repr(th),
@@ -159,7 +208,7 @@ def _session_worker(index: int, settings: MonteCarloSettings, tasks: list[tuple[
                 if result.outcome == "stopped":
                     break
                 if result.outcome != "complete":
-                    raise RuntimeError(f"graph run {controller} #{run} (seed {seed}) ended "
+                    raise MonteCarloError(f"graph run {controller} #{run} (seed {seed}) ended "
                                        f"with a {result.outcome}: {result.summary}")
                 results.put(("row", bag_row(loaded, settings, controller, run, seed, bag)))
     except BaseException as err:  # the parent reports it; the log holds the graph's output
@@ -178,12 +227,16 @@ def run_montecarlo(settings: MonteCarloSettings, out_dir: Path, jobs: int, chunk
     out_dir.mkdir(parents=True, exist_ok=True)
     meta_path, rows_path = out_dir / "montecarlo.json", out_dir / "runs.csv"
     if meta_path.exists():
-        previous = json.loads(meta_path.read_text())["settings"]
+        try:
+            previous = json.loads(meta_path.read_text())["settings"]
+        except (ValueError, KeyError, TypeError) as err:
+            raise ConfigError(f"{meta_path}: not a Monte Carlo's settings file ({err!r}); use "
+                              "another --out") from None
         if previous != json.loads(json.dumps(asdict(settings))):
             raise ConfigError(f"{out_dir} holds a Monte Carlo with other settings "
                               f"({previous}); use another --out")
     meta_path.write_text(json.dumps({"settings": asdict(settings)}, indent=2))
-    rows = _read_rows(rows_path)
+    rows = _read_rows(rows_path, settings)
     done = {(r["controller"], int(r["run"])) for r in rows}
     seeds = run_seeds(settings.seed, settings.runs)
     pending = {c: [i for i in range(settings.runs) if (c, i) not in done]
@@ -283,7 +336,7 @@ def _run_graphs(settings: MonteCarloSettings, out_dir: Path, jobs: int,
             if w.is_alive():
                 w.terminate()
     if error is not None:
-        raise RuntimeError(error)
+        raise MonteCarloError(error)
     if stats is not None and len(up) == len(workers):
         stats["graphs_up_s"] = max(up) - started  # every graph started (in parallel)
         stats["runs_s"] = time.monotonic() - max(up)  # the runs, once all were up

@@ -302,10 +302,16 @@ def cmd_param_get(s: Session, args: argparse.Namespace) -> int:
 def cmd_param_set(s: Session, args: argparse.Namespace) -> int:
     """ros2 param set NODE NAME VALUE (YAML value); exit 1 when the node rejects it."""
     from rclpy.parameter import Parameter
+    try:  # the value first: a typo should not wait for the node
+        value = yaml.safe_load(args.value)
+        Parameter(args.name, value=value)
+    except (yaml.YAMLError, TypeError, ValueError) as err:  # not a value a parameter can hold
+        print(f"heli-sil: error: {args.value!r} is not a parameter value "
+              f"({str(err).splitlines()[0]})", file=sys.stderr)
+        return 2
     client = _param_client(s, args.node)
     if client is None:
         return 1
-    value = yaml.safe_load(args.value)
     if isinstance(value, list) and value and all(isinstance(v, int | float) for v in value) \
             and any(isinstance(v, float) for v in value):
         value = [float(v) for v in value]

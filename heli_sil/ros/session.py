@@ -80,7 +80,8 @@ class SessionLink:
                 self._went = False
                 self.tally.reset()
             ready = self.tally.report(name, order.run_id, "ready")
-            self.report(dataclasses.replace(ready, matched=self._matched()))
+            self.report(dataclasses.replace(ready, matched=self._matched(),
+                                            serving=self._serving()))
             return
         if order.run_id != self.run_id:
             return  # not the run this node was reset for
@@ -105,6 +106,14 @@ class SessionLink:
         for sub in self._node.subscriptions:
             counts[sub.topic_name] = max(counts.get(sub.topic_name, 0),
                                          sub.get_publisher_count())
+        return counts
+
+    def _serving(self) -> dict[str, int]:
+        """Matched subscriptions per published topic (the writer's own view)."""
+        counts: dict[str, int] = {}
+        for pub in self._node.publishers:
+            counts[pub.topic_name] = max(counts.get(pub.topic_name, 0),
+                                         pub.get_subscription_count())
         return counts
 
     def finish(self, detail: str, outcome: str) -> None:

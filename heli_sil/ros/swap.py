@@ -15,6 +15,7 @@ from typing import Any
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 
+from heli_core.errors import HeliSilError
 from heli_sil.contract.graph import CONTROLLERS
 
 
@@ -25,7 +26,7 @@ SERVICE_TIMEOUT_S = 10.0
 PRESENCE_TIMEOUT_S = 5.0  # how long a controller's get_state may take to appear
 
 
-class SwapError(RuntimeError):
+class SwapError(HeliSilError, RuntimeError):
     """A swap could not be done; the message says why."""
 
 

@@ -17,6 +17,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -175,10 +176,6 @@ def bench_realtime(duration_s: float, controller: str = "nnpd") -> str:
     return "\n".join(lines + [cpu_table({f"realtime {controller}": cpu})])
 
 
-if __name__ == "__main__":
-    sys.exit(echo_main() if sys.argv[1:] == ["echo"] else 2)
-
-
 def solve_ivp_sample(c: Array, lo: Array, hi: Array, x: Array, volts: Array, tau_d: Array,
                      span_s: float) -> Array:
     """One sample the plain way: scipy's RK45 (rtol 1e-8), its own event location.
@@ -318,3 +315,82 @@ def bench_montecarlo(runs: int, baseline_runs: int, graph_runs: int, jobs: int) 
         f"{per_minute / (jobs * single_per_minute):.2f}",
         f"-> {2 * runs} runs through the graph: {2 * runs / per_minute:.0f} min"]
     return "\n".join(lines)
+
+
+def child_rss_mb() -> dict[str, float]:
+    """{executable: resident set size in MB} of this process's children (the graph's nodes)."""
+    out: dict[str, float] = {}
+    me = str(os.getpid())
+    for status in Path("/proc").glob("[0-9]*/status"):
+        try:
+            fields = dict(line.split(":", 1) for line in status.read_text().splitlines()
+                          if ":" in line)
+            if fields.get("PPid", "").strip() != me:
+                continue
+            argv = (status.parent / "cmdline").read_bytes().split(b"\0")
+        except OSError:  # gone meanwhile
+            continue
+        name = Path(argv[1].decode() if len(argv) > 1 and argv[0].endswith(b"python")
+                    else argv[0].decode()).name
+        out[name] = float(fields.get("VmRSS", "0 kB").split()[0]) / 1024.0
+    return out
+
+
+def soak_figures(text: str) -> dict[str, float]:
+    """Missing and late samples, jitter and overruns from a real-time run's summary line."""
+    found = {}
+    for key, pattern in (("missing", r"(\d+) missing"), ("late", r"(\d+) late"),
+                         ("timeout_samples", r"(\d+) samples at 0 V"),
+                         ("p50_ms", r"jitter p50 ([\d.]+) ms"), ("p99_ms", r"p99 ([\d.]+) ms"),
+                         ("max_ms", r"max ([\d.]+) ms"), ("overruns", r"(\d+) overruns")):
+        m = re.search(r"done: .*?" + pattern, text)
+        if m is None:
+            raise RuntimeError(f"no {key} in the run's summary:\n{text}")
+        found[key] = float(m.group(1))
+    return found
+
+
+def bench_soak(minutes: float, controller: str = "nnpd", warm_up_s: float = 10.0) -> str:
+    """A real-time run of ``minutes``: missing and late samples, jitter, each node's RSS.
+
+    RSS is read from /proc at ``warm_up_s`` into the run (start-up done: imports, kernels,
+    the reference's horizon) and again just before its end. Goal on an idle machine, 30 min:
+    0 missing, jitter p99 < 1 ms, RSS growth < 10 MB per node.
+    """
+    duration_s = minutes * 60.0
+    result: dict[str, Any] = {}
+
+    def run() -> None:
+        try:
+            result["text"] = graph_run(controller, "realtime", duration_s)
+        except BaseException as err:  # reported by the caller's thread
+            result["error"] = err
+
+    thread = threading.Thread(target=run, daemon=True)
+    start = time.monotonic()
+    thread.start()
+    first: dict[str, float] = {}
+    last: dict[str, float] = {}
+    while thread.is_alive():
+        thread.join(timeout=1.0)
+        elapsed = time.monotonic() - start
+        if not first and elapsed >= warm_up_s:
+            first = child_rss_mb()
+        if first:  # each node's newest reading while it runs (they stop one by one)
+            last.update(child_rss_mb())
+    if "error" in result:
+        raise result["error"]
+    f = soak_figures(result["text"])
+    lines = [f"soak: {minutes:g} min in real time, {controller.upper()}: {f['missing']:.0f} "
+             f"missing, {f['late']:.0f} late, {f['timeout_samples']:.0f} samples at 0 V; loop "
+             f"jitter p50 {f['p50_ms']:.3f} ms, p99 {f['p99_ms']:.3f} ms, max {f['max_ms']:.3f} "
+             f"ms; {f['overruns']:.0f} overruns (goal: 0 missing, p99 < 1 ms)",
+             f"RSS per node (MB) at {warm_up_s:g} s and at the end (goal: growth < 10 MB):"]
+    for name in sorted(first):
+        end = last.get(name, float("nan"))
+        lines.append(f"  {name:<24} {first[name]:8.1f} {end:8.1f}  {end - first[name]:+7.1f}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(echo_main() if sys.argv[1:] == ["echo"] else 2)

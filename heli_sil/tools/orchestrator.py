@@ -26,6 +26,7 @@ from typing import IO
 import yaml
 
 from heli_core.config import flatten
+from heli_core.errors import HeliSilError
 from heli_core.scenario import LoadedScenario
 from heli_sil.contract.graph import (
     CLOCK,
@@ -47,6 +48,10 @@ DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "heli-sil-domains"
 DOMAIN_RANGE = range(1, 101)
 
 
+class DomainInUse(HeliSilError):
+    """The ROS domain asked for is held by another heli-sil run on this machine."""
+
+
 class DomainLease:
     """Exclusive use of one ROS_DOMAIN_ID on this machine (an flock held while running)."""
 
@@ -63,8 +68,8 @@ class DomainLease:
             self.domain_id, self._fh = d, fh
             return
         if domain_id is not None:
-            raise RuntimeError(f"ROS domain {domain_id} is in use by another heli-sil run")
-        raise RuntimeError("no free ROS domain in 1..100")
+            raise DomainInUse(f"ROS domain {domain_id} is in use by another heli-sil run")
+        raise DomainInUse("no free ROS domain in 1..100")
 
     def release(self) -> None:
         """Give the domain back."""

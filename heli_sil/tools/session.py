@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from heli_sil.contract.graph import (
+    CLOCK,
     CONTROLLERS,
     PLANT,
     RECORDER,
@@ -33,6 +34,7 @@ from heli_sil.contract.session import (
     missing,
     surplus,
     unmatched,
+    unserved,
 )
 from heli_sil.tools.orchestrator import (
     DomainLease,
@@ -101,6 +103,10 @@ class PersistentGraph:
         # the newest report of each run, node and state
         self._reports: dict[int, dict[str, dict[str, RunStatus]]] = {}
         self._names = [d.name for d in SESSION_GRAPH.nodes]
+        # how many others read what each node publishes; /clock has none to wait for (the
+        # reference follows it only on long runs, and a missed tick is sent again next sample)
+        self._readers = {d.name: {t: SESSION_GRAPH.readers(t, besides=d) for t in d.publishes
+                                  if t != CLOCK} for d in SESSION_GRAPH.nodes}
         env = dict(os.environ, ROS_DOMAIN_ID=str(self._lease.domain_id),
                    ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
         env.pop("ROS_STATIC_PEERS", None)
@@ -216,8 +222,8 @@ class PersistentGraph:
         def ready() -> bool:
             if not self._states(run_id, "ready", self._names):
                 return False
-            return not unmatched({n: r["ready"] for n, r in self._reports[run_id].items()},
-                                 writers)
+            got = {n: r["ready"] for n, r in self._reports[run_id].items()}
+            return not unmatched(got, writers) and not unserved(got, self._readers)
 
         try:
             self._wait(ready, self.order_timeout_s, f"run {run_id}: not every node was ready",
@@ -226,7 +232,8 @@ class PersistentGraph:
             got = {n: r["ready"] for n, r in self._reports.get(run_id, {}).items()
                    if "ready" in r}
             raise SessionError(f"{err}; readers short of writers (node: topic: (matched, "
-                               f"writers)): {unmatched(got, writers)}") from None
+                               f"writers)): {unmatched(got, writers)}; writers short of "
+                               f"readers: {unserved(got, self._readers)}") from None
         marks.append(time.monotonic())
         self._send(RunOrder(run_id, "go"))
         stopped = {"sent": False}

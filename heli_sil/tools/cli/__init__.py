@@ -10,7 +10,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from heli_core.config import ConfigError
+from heli_core.errors import HeliSilError
 from heli_sil.tools.cli import bench, evaluate, graph, scenario
 from heli_sil.tools.cli.common import domain_id, mae_line
 from heli_sil.tools.cli.scenario import params_yaml
@@ -35,8 +35,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)
-    except ConfigError as err:
+    except HeliSilError as err:  # a user error (heli_core.errors): one line, never a traceback
         print(f"heli-sil: error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # a path the user gave that cannot be read or written
+        where = f": {err.filename}" if err.filename else ""
+        print(f"heli-sil: error: {err.strerror or err}{where}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("heli-sil: interrupted", file=sys.stderr)

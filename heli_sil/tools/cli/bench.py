@@ -25,6 +25,13 @@ def cmd_bench_realtime(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_soak(args: argparse.Namespace) -> int:
+    """A long real-time run: missing and late samples, jitter, each node's RSS."""
+    from heli_sil.tools.bench import bench_soak
+    print(bench_soak(args.minutes))
+    return 0
+
+
 def cmd_bench_montecarlo(args: argparse.Namespace) -> int:
     """Monte Carlo speed against the plain solve_ivp way, and through-graph throughput."""
     from heli_sil.tools.bench import bench_montecarlo
@@ -48,6 +55,11 @@ def add_parsers(sub: Any) -> None:
     rt.add_argument("--duration", type=positive_float, default=20.0, metavar="S",
                     help="seconds of the real-time run (default 20)")
     rt.set_defaults(func=cmd_bench_realtime)
+    soak = bench_sub.add_parser("soak", help="a long real-time run: missing and late samples, "
+                                "jitter, memory (RSS) of every node")
+    soak.add_argument("--minutes", type=positive_float, default=30.0, metavar="M",
+                      help="minutes of the real-time run (default 30)")
+    soak.set_defaults(func=cmd_bench_soak)
     mcb = bench_sub.add_parser("montecarlo", help="in-process Monte Carlo vs a solve_ivp loop, "
                                "and through-graph runs per minute")
     mcb.add_argument("--runs", type=int, default=500, help="runs per controller (default 500)")

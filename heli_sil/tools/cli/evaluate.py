@@ -135,7 +135,8 @@ def cmd_paper(args: argparse.Namespace) -> int:
 def cmd_analyze(args: argparse.Namespace) -> int:
     """MAE of each bag (offline, MCAP readers only).
 
-    Exit 1 if a bag could not be analysed or its run ended in a fault.
+    Exit 2 if a bag could not be read (a user error: not a bag, empty, unreadable), else 1
+    if a run ended in a fault, else 0.
     """
     import json
 
@@ -146,7 +147,9 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     else:
         print(format_table(reports))
     # a bag that could not be read, or whose run ended in a fault, is not a valid result
-    return 1 if any(r.error is not None or r.faults for r in reports) else 0
+    if any(r.error is not None for r in reports):
+        return 2
+    return 1 if any(r.faults for r in reports) else 0
 
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:

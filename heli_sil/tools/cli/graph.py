@@ -54,6 +54,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     overrides = dict(args.param)
     if overrides:  # validate scenario settings here, with the core's messages
         scenario_keys = set(flatten(loaded.scenario))
+        # dotted names are scenario settings (or a controller's swap.*); a typo in one would
+        # otherwise be declared by no node and silently change nothing
+        unknown = sorted(k for k in overrides if "." in k and k not in scenario_keys
+                         and not k.startswith("swap."))
+        if unknown:
+            raise ConfigError(f"unknown scenario setting(s) in --param: {', '.join(unknown)} "
+                              "(`heli-sil scenario show` lists them)")
         with_overrides(loaded, {k: v for k, v in overrides.items() if k in scenario_keys})
     req = RunRequest(controller=controller, mode=args.mode, seed=seed, overrides=overrides,
                      scenario_file=loaded.path.resolve(), bag_dir=bag.resolve(),
