@@ -2,8 +2,8 @@
 
 Scheduling and I/O only (docs/graph.md): physics in heli_core.plant; command rules, a sample's
 step, pacing, reports in heli_sil.contract; a session's orders in PlantSession. ``lockstep``
-steps state k once its answer came (or after ``lockstep_wait_s``, 1/20 of it after an
-unanswered sample); ``realtime`` runs at 100 Hz. A PlantFault stops the plant: exit code 3.
+steps state k once its answer came (or after ``lockstep_wait_s``, 1/20 of that after an
+unanswered one); ``realtime`` at 100 Hz. A PlantFault stops the plant: exit code 3.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from collections.abc import Callable
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import Executor
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -111,23 +111,24 @@ class PlantNode(Node):
         sample = self._lockstep_sample if self.mode == "lockstep" else self._realtime_sample
         pacer = report.Pacer(self.samples.sample_time_s, self._run_start, self.loop.schedule)
         outcome = "complete"
-        for k in range(self.n_samples):
-            if stopped():  # SIGINT or a stop order: end where it is (the summary follows)
-                print(f"interrupted at t = {self.samples.time_s(k):.2f} s", flush=True)
-                outcome = "stopped"
-                break
-            if not sample(k, executor, pacer):
-                break
+        try:
+            for k in range(self.n_samples):
+                if stopped():  # a stop order: end where it is (the summary follows)
+                    raise KeyboardInterrupt
+                if not sample(k, executor, pacer):
+                    break
+        except (KeyboardInterrupt, ExternalShutdownException):  # or SIGINT/SIGTERM mid-sample
+            print(f"interrupted at t = {self.loop.plant.time_s:.2f} s", flush=True)
+            outcome = "stopped"
         self.summary = report.summary_of(self.loop, time.monotonic() - self._run_start)
-        self.get_logger().info(self.summary)
+        (self.get_logger().info if self.context.ok() else print)(self.summary)  # rosout gone
         return "fault" if self.loop.fault is not None else outcome
 
     def _lockstep_sample(self, k: int, executor: Executor, pacer: report.Pacer) -> bool:
         self._publish_state(k)
         deadline = time.monotonic() + report.lockstep_patience_s(k, self.arbiter, self.p)
-        while not self.arbiter.has_answer(k) and self.context.ok():
-            if (remaining := deadline - time.monotonic()) <= 0:
-                break
+        while (not self.arbiter.has_answer(k) and self.context.ok()
+               and (remaining := deadline - time.monotonic()) > 0):
             executor.spin_once(timeout_sec=remaining)
         return self._step(k)
 
@@ -145,5 +146,4 @@ class PlantNode(Node):
 
 def main() -> int:
     """Console script ``heli_plant_node``."""
-    return ros.run_node(PlantNode, spin=lambda node: node.run() if isinstance(node, PlantNode)
-                        else None)
+    return ros.run_node(PlantNode, spin=PlantNode.run)  # type: ignore[arg-type]

@@ -264,7 +264,7 @@ def test_ctrl_c_stops_the_whole_graph_cleanly(tmp_path):
     run.interrupt()
     out = run.wait(60)
     assert run.proc.returncode == 130, out
-    assert "interrupted: stopping the graph" in out
+    assert "interrupted (SIGINT): stopping the graph" in out
     for name in ("recorder", "reference", "nnpd_controller", "heli_plant"):
         assert f"[heli-sil] {name}: exit 0" in out, out
     assert len(read_trajectory(tmp_path / "intr").stamp_ns) > 10  # the bag was finished

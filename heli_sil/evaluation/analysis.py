@@ -346,6 +346,14 @@ def analyze_bag(bag: str | os.PathLike[str]) -> BagReport:
         for a, b, n in _runs(states, period):
             report.warnings.append(f"gap: no {JOINT_STATES} from t = {a * 1e-9:.3f} s to "
                                    f"{b * 1e-9:.3f} s ({n} samples)")
+    if report.run_info is not None and period and states:
+        planned_s = float(report.run_info.get("duration_s",
+                                              report.run_info["scenario"]["duration_s"]))
+        last_planned_ns = (int(round(planned_s * 1e9 / period)) - 1) * period
+        if states[-1] < last_planned_ns - period // 2:
+            report.warnings.append(
+                f"ends early: the last {JOINT_STATES} is at t = {states[-1] * 1e-9:.3f} s of a "
+                f"{planned_s:g} s run (the run stopped there; its log says why)")
     unpaired = sorted(s for s in c.states if s not in c.refs)
     if unpaired:
         report.warnings.append(f"{len(unpaired)} {JOINT_STATES} samples have no {REFERENCE} "

@@ -174,6 +174,10 @@ class BagWriter:
                                                                         log_time_ns)
         self._end_ns = log_time_ns if self._end_ns is None else max(self._end_ns, log_time_ns)
 
+    def flush(self) -> None:
+        """Write the open chunk to the file now (a killed writer keeps what it flushed)."""
+        self._writer.flush()
+
     def message_counts(self) -> dict[str, int]:
         """Messages written per topic so far."""
         return {name: t.count for name, t in self._topics.items()}

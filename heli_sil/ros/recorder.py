@@ -34,6 +34,8 @@ from heli_sil.evaluation.bag import BagWriter, qos_profile_dict
 from heli_sil.ros.common import SampleCpu, graph_qos, make_executor
 from heli_sil.ros.session import SessionLink, Tally, declare_session
 
+EXIT_WRITE_ERROR = 4  # the bag could not be written (disk full): the run stops
+
 
 def message_class(type_name: str) -> Any:
     """The Python class of ``pkg/msg/Type``."""
@@ -59,6 +61,12 @@ class RecorderNode(Node):
             read_only=True)).value)
         self.max_drain_s = float(self.declare_parameter("max_drain_s", 3.0, ParameterDescriptor(
             description="bound on the drain after SIGINT [unit: s]", read_only=True)).value)
+        self.flush_period_s = float(self.declare_parameter("flush_period_s", 0.2,
+                                                           ParameterDescriptor(
+            description="write the open chunk to the file this often, so that a killed "
+                        "recorder loses at most this much wall time [unit: s]",
+            read_only=True)).value)
+        self._flushed_at = time.monotonic()
         session = declare_session(self)
         if not bag_dir and not session:
             raise ValueError("parameter bag_dir is required")
@@ -73,6 +81,8 @@ class RecorderNode(Node):
         self.cpu = SampleCpu()  # per /joint_states sample: all of a sample's messages
         self.tally = Tally(subscribed=tuple(topics))
         self.outside_runs = 0  # a session's messages that came while no bag was open
+        self.write_error: str | None = None  # set when the bag cannot be written (disk full)
+        self.last_stamp_ns = 0  # of the last message written
         self._classes = {t: message_class(TOPIC_TYPES[t]) for t in topics}
         for topic in topics:
             self.create_subscription(self._classes[topic], topic,
@@ -107,6 +117,13 @@ class RecorderNode(Node):
         self.writer = None
         return f"bag closed: {sum(counts.values())} messages {counts}"
 
+    def flush_if_due(self) -> None:
+        """Flush the bag every ``flush_period_s`` (mcap chunks are kept in memory until)."""
+        now = time.monotonic()
+        if self.writer is not None and now - self._flushed_at >= self.flush_period_s:
+            self._flushed_at = now
+            self.writer.flush()
+
     def _offered_qos(self, topic: str) -> list[dict[str, Any]]:
         profiles = []
         for info in self.get_publishers_info_by_topic(topic):
@@ -127,11 +144,25 @@ class RecorderNode(Node):
             self.get_logger().warn(f"{self.outside_runs} messages came while no run's bag was "
                                    "open; not recorded", throttle_duration_sec=5.0)
             return
+        if self.write_error is not None:
+            return  # recording stopped: the graph is being stopped
         t = leading_stamp_ns(data)
-        if topic not in self._added:
-            self.writer.add_topic(topic, TOPIC_TYPES[topic], self._offered_qos(topic))
-            self._added.add(topic)
-        self.writer.write(topic, bytes(data), t)
+        try:
+            if topic not in self._added:
+                self.writer.add_topic(topic, TOPIC_TYPES[topic], self._offered_qos(topic))
+                self._added.add(topic)
+            self.writer.write(topic, bytes(data), t)
+            self.flush_if_due()
+            self.last_stamp_ns = t
+        except OSError as err:  # the disk is full (or gone): one clear error, then stop
+            self.fail(err)
+
+    def fail(self, err: OSError) -> None:
+        """The bag cannot be written: say it once; the main loop then stops the recorder."""
+        self.write_error = (f"cannot write the bag ({err.strerror or err}) after t = "
+                            f"{self.last_stamp_ns * 1e-9:.2f} s; recording stopped, the "
+                            "records before stay readable (analyze)")
+        self.get_logger().error(self.write_error)
 
 
 def main() -> int:
@@ -155,22 +186,31 @@ def main() -> int:
     executor = make_executor()
     executor.add_node(node)
     try:
-        while not stop["requested"]:
+        while not stop["requested"] and node.write_error is None:
             executor.spin_once(timeout_sec=0.1)
+            try:
+                node.flush_if_due()  # idle too: what came last is on disk soon
+            except OSError as err:
+                node.fail(err)
         drain_end = time.monotonic() + node.max_drain_s
         while (stop["drain"] and time.monotonic() < drain_end
                and time.monotonic() - node.last_message_wall < node.drain_s):
             executor.spin_once(timeout_sec=0.05)
     finally:
         if node.writer is not None:
-            node.writer.close()
-            counts = node.writer.message_counts()
-            node.get_logger().info(f"bag closed: {sum(counts.values())} messages {counts}")
+            try:
+                node.writer.close()
+                counts = node.writer.message_counts()
+                node.get_logger().info(f"bag closed: {sum(counts.values())} messages {counts}")
+            except OSError as err:  # no room for the summary: the records before it stay
+                if node.write_error is None:  # else said already
+                    node.get_logger().error(f"could not finish the bag ({err.strerror or err})"
+                                            "; its complete records are readable (analyze)")
         print(node.cpu.line(node.get_name()), flush=True)
         executor.remove_node(node)
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return EXIT_WRITE_ERROR if node.write_error is not None else 0
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import yaml
 
@@ -259,10 +259,17 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
         graph = Graph(nodes, env, out)
         graph.say(f"domain {lease.domain_id}; bag {req.bag_dir}; controller {req.controller}; "
                   f"mode {req.mode}; seed {req.seed}")
-        interrupted = {"flag": False}
+        interrupted: dict[str, Any] = {"flag": False, "signal": signal.SIGINT}
+
+        def on_signal(signum: int, _frame: object) -> None:
+            # Ctrl-C, or a SIGTERM from a supervisor (systemd, docker stop, CI): stop the
+            # graph in order and finish the bag, as for Ctrl-C
+            interrupted.update(flag=True, signal=signum)
+
         in_main = threading.current_thread() is threading.main_thread()
-        previous = (signal.signal(signal.SIGINT, lambda s, f: interrupted.update(flag=True))
-                    if in_main else None)
+        previous = ({sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT,
+                                                                     signal.SIGTERM)}
+                    if in_main else {})
         failed: NodeProcess | None = None
         try:
             graph.start()
@@ -274,6 +281,8 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                     interrupted["flag"] = True
                     break
                 if plant.process.poll() is not None:
+                    if plant.process.returncode != 0:  # a fault, or killed: name it
+                        failed = plant
                     break
                 dead = [n for n in nodes if n is not plant and n.process is not None
                         and n.process.poll() is not None]
@@ -285,21 +294,28 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                 graph.say(f"{failed.name} died ({failed.describe_exit()}); last output:")
                 for line in list(failed.tail)[-5:]:
                     graph.say(f"  {line}")
-                if failed.name != RECORDER.name:
+                if failed.name == REFERENCE_NODE.name:
+                    # no reference to follow: the controllers go, so that the plant's
+                    # timeout turns the motors off and the body lands now, not when the
+                    # horizon the controllers hold runs out
+                    for c in spec.controllers():
+                        graph.stop(graph.find(c.name))
+                if failed.name not in (RECORDER.name, PLANT.name):
                     _settle(graph, plant, resting, req.failure_settle_timeout_s)
             elif interrupted["flag"]:
-                graph.say("interrupted: stopping the graph")
+                graph.say(f"interrupted ({signal.Signals(interrupted['signal']).name}): "
+                          "stopping the graph")
             graph.stop_all([d.name for d in spec.stop_order()])
         finally:
-            if in_main:
-                signal.signal(signal.SIGINT, previous)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
             for n in nodes:
                 if n.process is not None and n.process.poll() is None:
                     n.process.kill()
             lease.release()
         ok = graph.report()
         if interrupted["flag"]:
-            return 130
+            return 128 + int(interrupted["signal"])  # 130 after SIGINT, 143 after SIGTERM
         if failed is not None or not ok:
             return 1
         return 0

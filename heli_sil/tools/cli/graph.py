@@ -56,8 +56,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         scenario_keys = set(flatten(loaded.scenario))
         # dotted names are scenario settings (or a controller's swap.*); a typo in one would
         # otherwise be declared by no node and silently change nothing
+        from heli_sil.contract.plant import SETTINGS as PLANT_SETTINGS
         unknown = sorted(k for k in overrides if "." in k and k not in scenario_keys
-                         and not k.startswith("swap."))
+                         and k not in PLANT_SETTINGS and not k.startswith("swap."))
         if unknown:
             raise ConfigError(f"unknown scenario setting(s) in --param: {', '.join(unknown)} "
                               "(`heli-sil scenario show` lists them)")
@@ -66,12 +67,15 @@ def cmd_run(args: argparse.Namespace) -> int:
                      scenario_file=loaded.path.resolve(), bag_dir=bag.resolve(),
                      duration_s=args.duration, domain_id=args.domain_id,
                      run_info=run_info(loaded, seed, controller=controller, mode=args.mode,
-                                       controller_cmd=args.controller_cmd),
+                                       controller_cmd=args.controller_cmd,
+                                       duration_s=args.duration or loaded.scenario.duration_s),
                      controller_cmd=external, swap_to=args.swap_to, swap_at_s=args.swap_at,
                      foxglove_port=args.foxglove)
     code = run_graph(req)
     if not (bag / "metadata.yaml").exists():
-        print(f"heli-sil: no complete bag at {bag}", file=sys.stderr)
+        print(f"heli-sil: the bag at {bag} was not finished"
+              + (f"; what it holds: heli-sil analyze {bag}" if bag.exists() else ""),
+              file=sys.stderr)
         return code or 1
     try:
         traj = read_trajectory(bag)
