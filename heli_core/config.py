@@ -20,6 +20,11 @@ import yaml
 
 from heli_core.errors import HeliSilError
 
+# No setting of this project means anything beyond these sizes in its unit (gains, weights,
+# seconds, kg); larger ones only overflow the arithmetic downstream (a fuzzer found 1e308 s).
+MAX_MAGNITUDE = 1e12
+MAX_INTEGER = 2**63 - 1  # what a ROS integer parameter and numpy's seeding take
+
 
 class ConfigError(HeliSilError, ValueError):
     """A data file or parameter value is invalid; the message names the value."""
@@ -129,12 +134,16 @@ def _convert(tp: Any, value: Any, path: str, notes: dict[str, str]) -> Any:
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{path} must be an integer, got {value!r}")
+        if abs(value) > MAX_INTEGER:
+            raise ConfigError(f"{path} must be at most {MAX_INTEGER} in size, got {value!r}")
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{path} must be a number, got {value!r}")
         if not math.isfinite(value):
             raise ConfigError(f"{path} must be finite, got {value!r}")
+        if abs(value) > MAX_MAGNITUDE:
+            raise ConfigError(f"{path} must be at most {MAX_MAGNITUDE:g} in size, got {value!r}")
         return float(value)
     if tp is str:
         if not isinstance(value, str):

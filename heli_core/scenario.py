@@ -40,6 +40,11 @@ class MassStepMeaning(enum.Enum):
     ADDED_MASS_KG = "added_mass_kg"  # m_d = value, in kg
 
 
+# Bound on a run's samples: 10^8 is 11.6 days at 100 Hz (a soak is hours); beyond it the sample
+# count and the per-run arrays stop being meaningful (a fuzzer found 1e308 s overflowing).
+MAX_SAMPLES = 10**8
+
+
 @dataclass(frozen=True)
 class ReferenceSettings:
     """The circle for point C (an ellipse in angles when the two radii differ)."""
@@ -135,6 +140,9 @@ class Scenario:
         require(self.sample_time_s > 0, f"sample_time_s must be > 0, got {self.sample_time_s}")
         require(self.substeps >= 1, f"substeps must be >= 1, got {self.substeps}")
         require(self.duration_s > 0, f"duration_s must be > 0, got {self.duration_s}")
+        require(self.duration_s / self.sample_time_s <= MAX_SAMPLES,
+                f"duration_s / sample_time_s must be at most {MAX_SAMPLES:.0e} samples, got "
+                f"{self.duration_s:g} s / {self.sample_time_s:g} s")
         require(self.saturation_volts > 0, "saturation_volts must be > 0")
         require(0.0 <= self.hover_margin_fraction < 1.0, "hover_margin_fraction must be in [0, 1)")
         require(self.seed >= 0, f"seed must be >= 0, got {self.seed}")
