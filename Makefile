@@ -32,7 +32,7 @@ typecheck: env
 
 unit: env
 	$(PY) -m heli_core.compile  # quick when the kernels' cache is current
-	$(VENV)/bin/pytest -q  # no reruns: a test that needs one has found a race
+	$(VENV)/bin/pytest -q --durations=15  # no reruns: a test that needs one has found a race
 
 # Regenerate the pins from requirements.in in a scratch environment.
 lock:

@@ -23,6 +23,16 @@ def paper():
 
 
 @pytest.fixture
+def held_domain():
+    """A ROS domain held (flock) for the whole test: nodes a test starts by hand take no lease
+    themselves, and another run (a second suite, a user's graph) must not pick it meanwhile."""
+    from heli_sil.tools.orchestrator import DomainLease
+    lease = DomainLease()
+    yield lease.domain_id
+    lease.release()
+
+
+@pytest.fixture
 def rng():
     return np.random.default_rng(12345)
 

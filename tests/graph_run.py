@@ -25,7 +25,9 @@ class GraphRun:
             self.lines.append(line)
             if "graph ready" in line:
                 break
-            assert time.monotonic() < deadline, "".join(self.lines)
+            if time.monotonic() > deadline:
+                self.proc.kill()
+                raise AssertionError("no 'graph ready' in time:\n" + "".join(self.lines))
         self._drain = threading.Thread(target=self._read, daemon=True)
         self._drain.start()
 
@@ -37,6 +39,19 @@ class GraphRun:
     def interrupt(self) -> None:
         """What a terminal's Ctrl-C sends."""
         self.proc.send_signal(signal.SIGINT)
+
+    def __enter__(self) -> "GraphRun":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """A failed test must not leave its graph running: Ctrl-C, then kill."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=10)
 
     def wait(self, timeout_s: float = 120.0) -> str:
         """Wait for the end; the whole output."""

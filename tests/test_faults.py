@@ -15,6 +15,8 @@ import re
 import shutil
 import signal
 import subprocess
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +40,11 @@ def _start(bag: Path, strike_at: int) -> GraphRun:
     domain = str(free_domain())
     run = GraphRun("--controller", "nnpd", "--duration", "600", "--domain-id", domain,
                    "--bag", str(bag))
-    wait_until_answering(domain, "nnpd_controller", strike_at)
+    try:
+        wait_until_answering(domain, "nnpd_controller", strike_at)
+    except BaseException:
+        run.__exit__()
+        raise
     return run
 
 
@@ -70,15 +76,15 @@ def test_sigkill_of_a_node_is_named_the_rest_stops_and_the_bag_holds_up_to_it(tm
                                                                                victim):
     bag = tmp_path / "bag"
     strike_at = _random_sample(victim)
-    run = _start(bag, strike_at)
-    pids = _pids("".join(run.lines))
-    os.kill(pids[victim], signal.SIGKILL)
-    out = run.wait(240)
-    assert run.proc.returncode == 1, out
-    assert f"{victim} died (killed by SIGKILL)" in out, out
-    for name in NODES:  # every node ended and was reported
-        assert re.search(rf"\[heli-sil\] {name}: ", out), out
-        assert _gone(pids[name]), name
+    with _start(bag, strike_at) as run:
+        pids = _pids("".join(run.lines))
+        os.kill(pids[victim], signal.SIGKILL)
+        out = run.wait(240)
+        assert run.proc.returncode == 1, out
+        assert f"{victim} died (killed by SIGKILL)" in out, out
+        for name in NODES:  # every node ended and was reported
+            assert re.search(rf"\[heli-sil\] {name}: ", out), out
+            assert _gone(pids[name]), name
     volts = _assert_nothing_lost(bag)
     report = analyze_bag(bag)
     if victim == "recorder":  # its bag is cut where it died: analyze says where
@@ -100,9 +106,9 @@ def test_sigkill_of_a_node_is_named_the_rest_stops_and_the_bag_holds_up_to_it(tm
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_sigint_or_sigterm_to_the_orchestrator_ends_cleanly_with_a_complete_bag(tmp_path, sig):
     bag = tmp_path / "bag"
-    run = _start(bag, _random_sample(sig.name))
-    run.proc.send_signal(sig)
-    out = run.wait(120)
+    with _start(bag, _random_sample(sig.name)) as run:
+        run.proc.send_signal(sig)
+        out = run.wait(120)
     assert run.proc.returncode == 128 + sig, out
     assert f"interrupted ({sig.name}): stopping the graph" in out
     for name in NODES:
@@ -123,9 +129,9 @@ def test_a_full_disk_stops_recording_with_one_error_and_the_run_with_it(tmp_path
         pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")
     try:
         bag = disk / "bag"
-        run = GraphRun("--controller", "nnpd", "--duration", "600", "--domain-id",
-                       str(free_domain()), "--bag", str(bag))
-        out = run.wait(300)
+        with GraphRun("--controller", "nnpd", "--duration", "600", "--domain-id",
+                      str(free_domain()), "--bag", str(bag)) as run:
+            out = run.wait(300)
         errors = [line for line in out.splitlines() if line.startswith("[recorder]")
                   and "ERROR" in line]
         assert len(errors) == 1 and "No space left on device" in errors[0], out
@@ -138,3 +144,64 @@ def test_a_full_disk_stops_recording_with_one_error_and_the_run_with_it(tmp_path
         _assert_nothing_lost(bag)
     finally:
         subprocess.run(["umount", "-l", str(disk)], capture_output=True)
+
+
+def test_a_flood_of_malformed_commands_is_rejected_and_counted_on_schedule(tmp_path):
+    """10 kHz of bad /voltages for 5 s in real time: wrong names and lengths, NaN and inf,
+    future stamps, bytes that are no JointState. The plant rejects and counts each one by its
+    reason, applies only the controller's commands (or 0 V), every node stays up and the bag
+    stays whole. (On 2 cores the flood's publisher takes one core and the readers the other:
+    the schedule slips, and answers come late; the note gives the numbers.)"""
+    from graph_run import RosClient
+    from sensor_msgs.msg import JointState
+
+    from heli_sil.contract import cdr
+    from heli_sil.ros.common import graph_qos
+    domain = free_domain()
+    client = RosClient(domain)
+    pub = client.node.create_publisher(JointState, "/voltages", graph_qos())
+    motors = ("front_motor", "rear_motor")
+    future_ns = 10**13  # 10^4 s ahead: a state not published yet
+    bad = [cdr.encode_joint_state(0, ("front_motor", "tail"), effort=(1.0, 1.0)),
+           cdr.encode_joint_state(0, motors, effort=(1.0,)),
+           cdr.encode_joint_state(0, motors, effort=(float("nan"), 1.0)),
+           cdr.encode_joint_state(0, motors, effort=(1.0, float("inf"))),
+           cdr.encode_joint_state(future_ns, motors, effort=(1.0, 1.0)),
+           b"\x00\x01\x00\x00" + bytes(3)]
+    sent = {"n": 0}
+    stop = threading.Event()
+
+    def flood() -> None:
+        period_s, next_at, end = 1e-4, time.perf_counter(), time.perf_counter() + 5.0
+        while not stop.is_set() and next_at < end:
+            pub.publish(bad[sent["n"] % len(bad)])
+            sent["n"] += 1
+            next_at += period_s
+            while time.perf_counter() < next_at:
+                pass
+
+    try:
+        with GraphRun("--controller", "nnpd", "--mode", "realtime", "--duration", "8",
+                      "--domain-id", str(domain), "--bag", str(tmp_path / "bag")) as run:
+            thread = threading.Thread(target=flood, daemon=True)
+            thread.start()
+            out = run.wait(120)
+    finally:
+        stop.set()
+        client.close()
+    assert run.proc.returncode == 0, out
+    assert sent["n"] > 20000, sent  # the flood ran (a loaded machine publishes less)
+    summary = next(line for line in out.splitlines() if "done: 800 states" in line)
+    rejected = re.search(r"rejected \{([^}]*)\}", summary).group(1)
+    for reason in ("names", "length", "non_finite", "future", "malformed"):
+        assert f"'{reason}':" in rejected, summary
+    applied = int(re.search(r"(\d+) commands applied", summary).group(1))
+    zero = int(re.search(r"(\d+) samples at 0 V", summary).group(1))
+    assert applied + zero == 800, summary  # each sample: the controller's command, or 0 V
+    for name in NODES:
+        assert f"[heli-sil] {name}: exit 0" in out, out  # nobody fell over
+    report = analyze_bag(tmp_path / "bag")
+    _assert_nothing_lost(tmp_path / "bag")
+    assert {seg["controller"] for seg in report.segments} <= {"nnpd_controller", "(no command)"}
+    traj = read_trajectory(tmp_path / "bag")
+    assert set(traj.source) <= {"nnpd_controller", ""}  # no flood message paired with a state

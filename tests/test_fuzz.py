@@ -142,9 +142,12 @@ def test_files_with_random_damage_are_refused_with_a_config_error(which, tmp_pat
 
 @pytest.fixture(scope="module")
 def live_controller():
-    from graph_run import RosClient, free_domain
+    from graph_run import RosClient
     from rclpy.parameter_client import AsyncParameterClient
-    domain = free_domain()
+
+    from heli_sil.tools.orchestrator import DomainLease
+    lease = DomainLease()  # held while the node runs: nobody else takes its domain
+    domain = lease.domain_id
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     proc = subprocess.Popen([str(Path(sys.executable).parent / "nnpd_controller_node")],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -156,6 +159,7 @@ def live_controller():
     client.close()
     proc.send_signal(signal.SIGINT)
     proc.wait(timeout=30)
+    lease.release()
     assert proc.returncode == 0
 
 

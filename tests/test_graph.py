@@ -169,8 +169,8 @@ def test_a_plant_fault_stops_the_plant_and_the_bag_says_where(tmp_path):
                      r"non-finite state.*the bag's last state: t = 2\.000 s", ana.stdout)
 
 
-def test_bad_parameter_at_start_up_is_rejected_with_its_reason():
-    domain = free_domain()
+def test_bad_parameter_at_start_up_is_rejected_with_its_reason(held_domain):
+    domain = held_domain
     res = subprocess.run([str(BIN / "nnpd_controller_node"), "--ros-args", "-p",
                           "nnpd.f_gain:=-1.0"], env=node_env(domain), capture_output=True,
                          text=True, timeout=60)
@@ -183,10 +183,10 @@ def test_bad_parameter_at_start_up_is_rejected_with_its_reason():
     assert "R needs 2 weights > 0, got [5.0, 0.0]" in res.stderr
 
 
-def test_live_parameter_sets_are_validated_and_the_gain_follows():
+def test_live_parameter_sets_are_validated_and_the_gain_follows(held_domain):
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
-    domain = free_domain()
+    domain = held_domain
     proc = subprocess.Popen([str(BIN / "pid_controller_node")], env=node_env(domain),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     client = RosClient(domain)
@@ -270,13 +270,13 @@ def test_ctrl_c_stops_the_whole_graph_cleanly(tmp_path):
     assert len(read_trajectory(tmp_path / "intr").stamp_ns) > 10  # the bag was finished
 
 
-def test_a_controller_refuses_a_non_finite_state():
+def test_a_controller_refuses_a_non_finite_state(held_domain):
     """A NaN in /joint_states gets no command (it cannot be passed on); a good state does."""
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
     from heli_sil.ros.common import graph_qos, to_time
-    domain = free_domain()
+    domain = held_domain
     proc = subprocess.Popen([str(BIN / "pid_controller_node"), "--ros-args", "-p",
                              "min_subscribers:=0"], env=node_env(domain),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
-from graph_run import GraphRun, RosClient, free_domain, wait_until_answering
+from graph_run import GraphRun, RosClient, wait_until_answering
 
 from heli_sil.tools.orchestrator import DomainLease
 
@@ -367,7 +367,7 @@ def ros_only_python(tmp_path):
     return python
 
 
-def test_colcon_builds_a_workspace_that_runs_on_its_own(tmp_path):
+def test_colcon_builds_a_workspace_that_runs_on_its_own(tmp_path, held_domain):
     """`colcon build` in ros_ws: six ament_python packages (the four nodes, heli_core,
     heli_sil); from `source install/setup.bash` alone (no project install) the nodes run a
     graph, and the ament index finds each package where `ros2 run` looks."""
@@ -393,7 +393,7 @@ def test_colcon_builds_a_workspace_that_runs_on_its_own(tmp_path):
     assert core_file.startswith(str(install)), core_file  # the install space, not the repo
     for prefix, pkg in zip(prefixes, packages, strict=True):
         assert Path(prefix) == install / pkg
-    domain = free_domain()
+    domain = held_domain
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     bag = tmp_path / "bag"
 

@@ -116,6 +116,7 @@ class _Collected:
     truncated_after_ns: int | None = None
     read_error: str | None = None  # why reading stopped early (an MCAP or CDR error)
     messages: int = 0  # records read
+    undecodable: dict[str, int] = field(default_factory=dict)  # per topic
     last_log_ns: int = 0
     faults: dict[tuple[str, str], int] = field(default_factory=dict)  # first stamp of each
 
@@ -223,7 +224,13 @@ def _collect(path: Path, commands: bool = True) -> _Collected:
                 out.last_log_ns = max(out.last_log_ns, message.log_time)
                 if channel.topic not in topics:
                     continue  # not decoded at all
-                msg = decoders.decode(schema, channel, message.data)
+                try:
+                    msg = decoders.decode(schema, channel, message.data)
+                except (ValueError, struct.error, IndexError, TypeError):
+                    # a message that is not its type (a malformed command was recorded as
+                    # received): counted, and the reading goes on
+                    out.undecodable[channel.topic] = out.undecodable.get(channel.topic, 0) + 1
+                    continue
                 if channel.topic == JOINT_STATES:
                     q = _pick(tuple(msg.name), tuple(msg.position), JOINT_NAMES)
                     if q is not None:
@@ -326,6 +333,8 @@ def analyze_bag(bag: str | os.PathLike[str]) -> BagReport:
     for topic in (*NEEDED, VOLTAGES):
         if topic not in c.topics:
             report.warnings.append(f"lacks {topic}")
+    for topic, n in sorted(c.undecodable.items()):
+        report.warnings.append(f"{n} message(s) on {topic} are not its type (left out)")
     last_state = max(c.states) if c.states else None
     for (name, message), stamp in sorted(c.faults.items(), key=lambda item: item[1]):
         report.faults.append({"node": name, "time_s": stamp * 1e-9, "message": message,

@@ -83,6 +83,7 @@ class RecorderNode(Node):
         self.outside_runs = 0  # a session's messages that came while no bag was open
         self.write_error: str | None = None  # set when the bag cannot be written (disk full)
         self.last_stamp_ns = 0  # of the last message written
+        self.malformed = 0  # messages whose bytes hold no stamp (recorded all the same)
         self._classes = {t: message_class(TOPIC_TYPES[t]) for t in topics}
         for topic in topics:
             self.create_subscription(self._classes[topic], topic,
@@ -146,7 +147,13 @@ class RecorderNode(Node):
             return
         if self.write_error is not None:
             return  # recording stopped: the graph is being stopped
-        t = leading_stamp_ns(data)
+        try:
+            t = leading_stamp_ns(data)
+        except ValueError:  # not the message it should be: kept (nothing lost), at the last time
+            t = self.last_stamp_ns
+            self.malformed += 1
+            self.get_logger().warn(f"{self.malformed} message(s) on {topic} hold no stamp; "
+                                   "recorded at the last stamp", throttle_duration_sec=5.0)
         try:
             if topic not in self._added:
                 self.writer.add_topic(topic, TOPIC_TYPES[topic], self._offered_qos(topic))

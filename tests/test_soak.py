@@ -1,0 +1,30 @@
+"""The soak benchmark's 2-minute version, with loose bounds (the 30-minute goals are for an
+idle machine: `heli-sil bench soak`; this checks that it runs and nothing grows or slips
+grossly on a loaded one)."""
+
+from __future__ import annotations
+
+import os
+import re
+
+import pytest
+
+from heli_sil.tools.bench import bench_soak
+
+pytestmark = pytest.mark.faults
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+
+def test_a_two_minute_soak_loses_nothing_grossly_and_grows_no_memory():
+    text = bench_soak(2.0)
+    m = re.search(r"(\d+) missing, (\d+) late, (\d+) samples at 0 V; loop jitter p50 ([\d.]+) "
+                  r"ms, p99 ([\d.]+) ms", text)
+    assert m, text
+    missing, _late, zero_volt, _p50, p99 = (float(g) for g in m.groups())
+    assert missing <= 120 and zero_volt <= 120, text  # <= 1 % of the 12,000 samples
+    assert p99 < 20.0, text
+    rows = re.findall(r"^  (\S+)\s+([\d.]+)\s+([\d.]+)\s+([+-][\d.]+)$", text, re.M)
+    assert {r[0] for r in rows} >= {"heli_plant_node", "nnpd_controller_node", "reference_node",
+                                    "heli_recorder"}, text
+    for name, _start, _end, growth in rows:
+        assert float(growth) < 30.0, (name, text)  # MB over the two minutes
