@@ -1,9 +1,9 @@
 """PlantNode: owns simulated time, publishes /clock and /joint_states, applies /voltages.
 
-Scheduling and I/O only (docs/graph.md): physics in heli_core.plant; command rules, a sample's
-step, pacing, reports in heli_sil.contract; a session's orders in PlantSession. ``lockstep``
-steps state k once its answer came (or after ``lockstep_wait_s``, 1/20 of that after an
-unanswered one); ``realtime`` at 100 Hz. A PlantFault stops the plant: exit code 3.
+Scheduling and I/O only (docs/graph.md): physics in heli_core.plant; command rules, steps,
+pacing, reports in heli_sil.contract; a session's orders in PlantSession. ``lockstep`` steps
+state k once answered (or after ``lockstep_wait_s``, 1/20 of that after an unanswered one);
+``realtime`` at 100 Hz from the first answer on. A PlantFault stops it: exit code 3.
 """
 
 from __future__ import annotations
@@ -70,8 +70,7 @@ class PlantNode(Node):
 
     def _on_command(self, data: bytes) -> None:
         self.tally.received[g.VOLTAGES] += 1
-        refused = report.receive_command(self.arbiter, self.samples, data)
-        if refused is not None:
+        if (refused := report.receive_command(self.arbiter, self.samples, data)) is not None:
             ros.log_lines(self, self.loop.once(f"reject-{refused[0]}", refused[1]))
 
     def _publish_state(self, k: int) -> None:
@@ -133,10 +132,11 @@ class PlantNode(Node):
         return self._step(k)
 
     def _realtime_sample(self, k: int, executor: Executor, pacer: report.Pacer) -> bool:
+        if k == 0:  # the clock starts once the loop is closed: state 0 waits as in lockstep
+            return self._lockstep_sample(0, executor, pacer) and pacer.restart(time.monotonic())
         slipped, step_at = pacer.publish(k, time.monotonic())
         if slipped:
-            ros.log_lines(self, self.loop.once("overrun", report.overrun_text(
-                slipped, self.samples.time_s(k))))
+            ros.log_lines(self, report.overrun_once(self.loop, slipped, self.samples.time_s(k)))
         self._publish_state(k)
         executor.spin_once(timeout_sec=0.0)  # take in what arrived, even when late
         while (remaining := step_at - time.monotonic()) > 0 and self.context.ok():

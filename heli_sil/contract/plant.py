@@ -102,6 +102,11 @@ class Pacer:
         self.period_s, self.t0, self.counters = period_s, start_s, counters
         self._previous: float | None = None
 
+    def restart(self, now_s: float) -> bool:
+        """State 0 was stepped at ``now_s`` (its answer awaited): state 1 is due now. True."""
+        self.t0, self._previous = now_s - self.period_s, now_s
+        return True
+
     def publish(self, k: int, now_s: float) -> tuple[float, float]:
         """Publish state k at ``now_s``: (the slip, 0 when on time; when to step it)."""
         behind = now_s - (self.t0 + k * self.period_s)
@@ -178,10 +183,10 @@ def summary_line(simulated_s: float, wall_s: float, sample_time_s: float,
     return text
 
 
-def overrun_text(slipped_s: float, time_s: float) -> str:
-    """What the plant says (once) when its real-time schedule slipped."""
-    return (f"the plant fell {slipped_s * 1e3:.0f} ms behind at t = {time_s:.2f} s and "
-            "slipped its schedule")
+def overrun_once(loop: SampleLoop, slipped_s: float, time_s: float) -> list[str]:
+    """What the plant says, once a run, when its real-time schedule slipped."""
+    return loop.once("overrun", f"the plant fell {slipped_s * 1e3:.0f} ms behind at t = "
+                                f"{time_s:.2f} s and slipped its schedule")
 
 
 def summary_of(loop: SampleLoop, wall_s: float) -> str:

@@ -200,6 +200,9 @@ def main() -> int:
             except OSError as err:
                 node.fail(err)
         drain_end = time.monotonic() + node.max_drain_s
+        # the quiet period counts from the stop at the earliest: a recorder that was behind
+        # (nothing taken for drain_s) still takes what waits in its readers' queues
+        node.last_message_wall = max(node.last_message_wall, time.monotonic())
         while (stop["drain"] and time.monotonic() < drain_end
                and time.monotonic() - node.last_message_wall < node.drain_s):
             executor.spin_once(timeout_sec=0.05)
