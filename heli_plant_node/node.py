@@ -92,13 +92,13 @@ class PlantNode(Node):
 
     def run(self) -> int:
         """The run, its summary line, the exit code (EXIT_FAULT after a fault); a session's."""
-        executor = ros.make_executor()
-        executor.add_node(self)
+        (executor := ros.make_executor()).add_node(self)
         try:
             if self.session:  # runs on the conductor's orders (heli_sil.contract.session)
                 return PlantSession(self).serve(executor)
             ros.wait_for_matches(self, executor, self.matches, self.p["startup_timeout_s"])
             self.run_samples(executor, lambda: not self.context.ok())
+            ros.linger(self, executor, float(self.p["linger_s"]))  # readers take the rest
             return EXIT_FAULT if self.loop.fault is not None else 0
         finally:
             executor.remove_node(self)

@@ -85,6 +85,8 @@ def test_scenario_settings_are_rejected_with_their_name_or_accepted_sound(change
 def _nested_edit(tree: dict[str, Any], path: list[str], value: Any, delete: bool) -> None:
     node = tree
     for key in path[:-1]:
+        if not isinstance(node.get(key), dict):
+            return  # an earlier edit replaced or removed this branch
         node = node[key]
     if delete:
         node.pop(path[-1], None)

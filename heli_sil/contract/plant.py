@@ -30,6 +30,9 @@ SETTINGS: dict[str, tuple[object, str]] = {
     "lockstep_wait_s": (1.0, "lockstep: wall time to wait for the answer to a state before "
                         "the sample counts as missing [unit: s]"),
     "startup_timeout_s": (30.0, "bound on waiting for the graph [unit: s]"),
+    "linger_s": (0.0, "after the run, keep the publishers up this long or until stopped: Fast "
+                 "DDS drops a gone writer's samples that a slow reader (the recorder) has not "
+                 "taken yet; the orchestrator stops the recorder first [unit: s]"),
     "min_clock_subscribers": (1, "matched /clock subscriptions to wait for at start"),
     "min_command_publishers": (1, "matched /voltages publishers to wait for at start"),
     "fault_injection.nonfinite_state_at_s": (-1.0, "fault tests: corrupt the state with NaN "

@@ -165,6 +165,16 @@ def wait_for_matches(node: Node, executor: Executor, wanted: dict[str, tuple[Any
         executor.spin_once(timeout_sec=0.02)
 
 
+def linger(node: Node, executor: Executor, seconds: float) -> None:
+    """Keep the node's endpoints up (spinning) for ``seconds`` or until Ctrl-C / shutdown."""
+    end = time.monotonic() + seconds
+    try:
+        while node.context.ok() and time.monotonic() < end:
+            executor.spin_once(timeout_sec=min(0.1, max(0.0, end - time.monotonic())))
+    except (KeyboardInterrupt, ExternalShutdownException, RCLError):
+        pass  # the stop it waited for
+
+
 def make_executor() -> Executor:
     """The executor every node uses: rclpy's C++ EventsExecutor, driven by spin_once.
 

@@ -48,6 +48,9 @@ DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "heli-sil-domains"
 DOMAIN_RANGE = range(1, 101)
 
 
+RUN_DONE_MARK = "]: done: "  # the plant's summary line: its run is over (contract.plant)
+
+
 class DomainInUse(HeliSilError):
     """The ROS domain asked for is held by another heli-sil run on this machine."""
 
@@ -205,6 +208,7 @@ class RunRequest:
     swap_at_s: float | None = None
     foxglove_port: int | None = None  # stream the topics to Foxglove on this port
     failure_settle_timeout_s: float = 120.0  # after a death: wait this long for the rest
+    plant_linger_s: float = 60.0  # the plant's publishers stay up until the recorder drained
 
 
 def write_params_file(path: Path, values: dict[str, object],
@@ -242,6 +246,10 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
             node_values.update({k: v for k, v in req.overrides.items() if k in node_values})
         if req.foxglove_port is not None:
             per_node[FOXGLOVE.name]["port"] = req.foxglove_port
+        # the plant keeps its publishers up after the run until stopped: the recorder is
+        # stopped first and takes what it has not taken yet (a gone writer's samples are
+        # dropped from the readers' histories by Fast DDS: bags lost their last states)
+        per_node[PLANT.name]["linger_s"] = req.plant_linger_s
         controller_name = spec.controllers()[0].name
         incoming = spec.controllers()[1].name if req.swap_to is not None else None
         if incoming is not None:
@@ -276,9 +284,12 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
             plant = graph.find(PLANT.name)
             assert plant.process is not None
             resting = plant.watch(RESTING_MARK)
+            finished = plant.watch(RUN_DONE_MARK)
             while not interrupted["flag"]:
                 if stop is not None and stop.is_set():
                     interrupted["flag"] = True
+                    break
+                if finished.is_set():  # the run is over: the recorder drains first, below
                     break
                 if plant.process.poll() is not None:
                     if plant.process.returncode != 0:  # a fault, or killed: name it
@@ -305,6 +316,8 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
             elif interrupted["flag"]:
                 graph.say(f"interrupted ({signal.Signals(interrupted['signal']).name}): "
                           "stopping the graph")
+            if finished.is_set() and failed is None and not interrupted["flag"]:
+                graph.stop(graph.find(RECORDER.name))  # while every writer is still up
             graph.stop_all([d.name for d in spec.stop_order()])
         finally:
             for sig, handler in previous.items():
