@@ -21,7 +21,9 @@ readers acknowledge on heartbeats, every few seconds. A bag with gaps says so wh
 from __future__ import annotations
 
 import enum
+import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -265,15 +267,23 @@ def node_parameter_values(flat_scenario: dict[str, object]) -> dict[str, dict[st
             for node, prefixes in NODE_PARAMETERS.items()}
 
 
-def by_name(names: list[str], values: Any, wanted: tuple[str, ...]) -> Any:
+@functools.lru_cache(maxsize=64)
+def name_order(names: tuple[str, ...], wanted: tuple[str, ...]) -> tuple[int, ...] | None:
+    """Where each of ``wanted`` sits in ``names``, None if one is missing.
+
+    Cached per layout: a graph or a bag repeats a handful of them thousands of times.
+    """
+    index = {n: i for i, n in enumerate(names)}
+    return None if any(w not in index for w in wanted) else tuple(index[w] for w in wanted)
+
+
+def by_name(names: Sequence[str], values: Any, wanted: tuple[str, ...]) -> Any:
     """``values`` in the order of ``wanted``, matched by name, as a float array.
 
     None when a name is missing or the lengths differ: messages may list joints in any order.
     """
     import numpy as np
-    if len(values) != len(names):
+    order = name_order(tuple(names), wanted)
+    if order is None or len(values) != len(names):
         return None
-    index = {n: i for i, n in enumerate(names)}
-    if any(w not in index for w in wanted):
-        return None
-    return np.array([values[index[w]] for w in wanted], dtype=float)
+    return np.array([values[i] for i in order], dtype=float)

@@ -9,7 +9,6 @@ rosbag2 and by ``rosbags`` with the same topics.
 
 from __future__ import annotations
 
-import functools
 import json
 import os
 import struct
@@ -41,6 +40,7 @@ from heli_sil.contract.graph import (
     REFERENCE,
     REFERENCE_JOINTS,
     VOLTAGES,
+    name_order,
     parse_command,
     stamp_ns,
 )
@@ -184,23 +184,13 @@ class _Decoders:
         return decode
 
 
-@functools.lru_cache(maxsize=64)
-def _order(names: tuple[str, ...], wanted: tuple[str, ...]) -> tuple[int, ...] | None:
-    """Where each of ``wanted`` sits in ``names``, None if one is missing.
-
-    by_name's matching, cached per layout: a bag repeats a handful of them thousands of times.
-    """
-    index = {n: i for i, n in enumerate(names)}
-    return None if any(w not in index for w in wanted) else tuple(index[w] for w in wanted)
-
-
 def _pick(names: tuple[str, ...], values: tuple[float, ...], wanted: tuple[str, ...]
           ) -> tuple[float, ...] | None:
     """``values`` in the order of ``wanted``, matched by name.
 
     None when a name is missing or the lengths differ: messages may list joints in any order.
     """
-    order = _order(names, wanted)
+    order = name_order(names, wanted)  # by_name's matching, without an array per message
     if order is None or len(values) != len(names):
         return None
     return tuple(values[i] for i in order)
