@@ -8,7 +8,7 @@ answers a repeated order again without doing its work twice.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
@@ -102,19 +102,13 @@ class SessionLink:
 
     def _matched(self) -> dict[str, int]:
         """Matched publishers per subscribed topic (the reader's own view)."""
-        counts: dict[str, int] = {}
-        for sub in self._node.subscriptions:
-            counts[sub.topic_name] = max(counts.get(sub.topic_name, 0),
-                                         sub.get_publisher_count())
-        return counts
+        return _per_topic((s.topic_name, s.get_publisher_count())
+                          for s in self._node.subscriptions)
 
     def _serving(self) -> dict[str, int]:
         """Matched subscriptions per published topic (the writer's own view)."""
-        counts: dict[str, int] = {}
-        for pub in self._node.publishers:
-            counts[pub.topic_name] = max(counts.get(pub.topic_name, 0),
-                                         pub.get_subscription_count())
-        return counts
+        return _per_topic((p.topic_name, p.get_subscription_count())
+                          for p in self._node.publishers)
 
     def finish(self, detail: str, outcome: str) -> None:
         """The plant's run ended: report done (and repeat this on every end order)."""
@@ -131,3 +125,11 @@ class SessionLink:
         """Report that the node cannot do what run ``run_id`` asks (and log it)."""
         self._node.get_logger().error(f"run {run_id}: {text}")
         self.report(RunStatus(self._node.get_name(), run_id, "error", detail=text))
+
+
+def _per_topic(counts: Iterable[tuple[str, int]]) -> dict[str, int]:
+    """The largest count per topic (a node may hold several endpoints of one topic)."""
+    out: dict[str, int] = {}
+    for topic, n in counts:
+        out[topic] = max(out.get(topic, 0), n)
+    return out
