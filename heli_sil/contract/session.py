@@ -69,11 +69,7 @@ class RunOrder:
     @classmethod
     def from_json(cls, text: str) -> RunOrder:
         """Parse an order, naming what is wrong with it (SessionError)."""
-        data = _object(text, "order")
-        try:
-            order = cls(**data)
-        except TypeError as err:
-            raise SessionError(f"order fields: {err}") from None
+        order = _build(cls, text, "order")
         if not isinstance(order.run_id, int) or order.run_id < 0:
             raise SessionError(f"order run_id must be an int >= 0, got {order.run_id!r}")
         if order.action not in ACTIONS:
@@ -116,14 +112,18 @@ class RunStatus:
     @classmethod
     def from_json(cls, text: str) -> RunStatus:
         """Parse a report (SessionError when it is not one)."""
-        data = _object(text, "report")
-        try:
-            status = cls(**data)
-        except TypeError as err:
-            raise SessionError(f"report fields: {err}") from None
+        status = _build(cls, text, "report")
         if status.state not in STATES:
             raise SessionError(f"report state must be one of {STATES}, got {status.state!r}")
         return status
+
+
+def _build(cls: Any, text: str, what: str) -> Any:
+    """An order or report from its JSON text, naming what is wrong (SessionError)."""
+    try:
+        return cls(**_object(text, what))
+    except TypeError as err:
+        raise SessionError(f"{what} fields: {err}") from None
 
 
 def _object(text: str, what: str) -> dict[str, Any]:
