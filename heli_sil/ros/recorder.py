@@ -28,7 +28,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from heli_core.config import ConfigError
 from heli_sil.contract.cdr import leading_stamp_ns
-from heli_sil.contract.graph import JOINT_STATES, RECORDER_QOS_DEPTH, TOPIC_TYPES
+from heli_sil.contract.graph import JOINT_STATES, RECORDER_QOS_DEPTH, REFERENCE, TOPIC_TYPES
 from heli_sil.contract.session import RunOrder
 from heli_sil.evaluation.bag import BagWriter, qos_profile_dict
 from heli_sil.ros.common import SampleCpu, graph_qos, make_executor
@@ -85,10 +85,16 @@ class RecorderNode(Node):
         self.last_stamp_ns = 0  # of the last message written
         self.malformed = 0  # messages whose bytes hold no stamp (recorded all the same)
         self._classes = {t: message_class(TOPIC_TYPES[t]) for t in topics}
-        for topic in topics:
-            self.create_subscription(self._classes[topic], topic,
-                                     lambda data, topic=topic: self._on_message(topic, data),
-                                     graph_qos(RECORDER_QOS_DEPTH), raw=True)
+        # A run: the reference goes out once, ahead, to whoever is matched then; the plant's
+        # gate does not see that match (an external controller need not read /reference).
+        # So the recorder reads the reference first and subscribes to the rest, /joint_states
+        # among them, only once it has it: the plant, waiting for the recorder's /joint_states
+        # reader, cannot start a run whose reference the bag would lack. A session has the
+        # protocol's readiness instead.
+        self._later = [t for t in topics if t != REFERENCE] if (
+            not session and REFERENCE in topics) else []
+        for topic in [REFERENCE] if self._later else topics:
+            self._subscribe(topic)
         if session:  # a bag per run, on a conductor's orders (heli_sil.contract.session)
             SessionLink(self, self.tally, lambda order: self._open(order.bag_dir, order.run_info),
                         close=self._close)
@@ -135,8 +141,17 @@ class RecorderNode(Node):
                 depth=int(q.depth)))
         return profiles or [qos_profile_dict()]
 
+    def _subscribe(self, topic: str) -> None:
+        self.create_subscription(self._classes[topic], topic,
+                                 lambda data, topic=topic: self._on_message(topic, data),
+                                 graph_qos(RECORDER_QOS_DEPTH), raw=True)
+
     def _on_message(self, topic: str, data: bytes) -> None:
         self.last_message_wall = time.monotonic()
+        if self._later:  # the reference is in: now the rest (see __init__)
+            for later in self._later:
+                self._subscribe(later)
+            self._later = []
         self.tally.received[topic] += 1
         if topic == JOINT_STATES:
             self.cpu.tick()
