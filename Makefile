@@ -3,9 +3,6 @@ VENV      := ros_ws/.venv
 PY        := $(VENV)/bin/python
 STAMP     := $(VENV)/.installed
 PYTHON    ?= python3
-# Test processes (pytest-xdist; a module's tests stay in one, with its shared graph). The suite
-# is half waiting on graphs that run in real time and half CPU, so two overlap on 2 cores.
-TEST_WORKERS ?= 2
 
 .PHONY: env run test lint typecheck unit lock clean
 
@@ -35,7 +32,7 @@ typecheck: env
 
 unit: env
 	$(PY) -m heli_core.compile  # quick when the kernels' cache is current
-	$(VENV)/bin/pytest -q -n $(TEST_WORKERS) --dist loadscope --durations=15  # no reruns: a test that needs one has found a race
+	$(VENV)/bin/pytest -q --durations=15  # no reruns: a test that needs one has found a race
 
 # Regenerate the pins from requirements.in in a scratch environment.
 lock:
