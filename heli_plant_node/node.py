@@ -1,9 +1,9 @@
 """PlantNode: owns simulated time, publishes /clock and /joint_states, applies /voltages.
 
 Scheduling and I/O only (docs/graph.md): physics in heli_core.plant; command rules, steps,
-pacing, reports in heli_sil.contract; a session's orders in PlantSession. ``lockstep`` steps
-state k once answered (or after ``lockstep_wait_s``, 1/20 of that after an unanswered one);
-``realtime`` at 100 Hz from the first answer on. A PlantFault stops it: exit code 3.
+pacing, reports in heli_sil.contract; a session's orders in PlantSession. ``lockstep``: state
+k steps once answered (or after ``lockstep_wait_s``, 1/20 of it after an unanswered one, or a
+stop); ``realtime``: 100 Hz from the first answer on. A PlantFault stops it: exit code 3.
 """
 
 from __future__ import annotations
@@ -51,6 +51,7 @@ class PlantNode(Node):
                         "/clock": (self._clock_pub, int(p["min_clock_subscribers"])),
                         "/voltages": (self._command_sub, int(p["min_command_publishers"]))}
         self.publishing = not self.session  # diagnostics: only while a run is on (session)
+        self._stopped: Callable[[], bool] = lambda: False  # run_samples' stop (a wait's too)
 
     def start_run(self, loaded: LoadedScenario, p: dict[str, Any]) -> None:
         """The state of one run (contract.plant.new_run): plant, command rules, counters."""
@@ -59,14 +60,12 @@ class PlantNode(Node):
 
     def publish_diagnostics(self) -> None:
         """The plant's /diagnostics status (in a session, only while a run is on)."""
-        if not self.publishing:
-            return
-        level, message, values = report.status(self.mode, time.monotonic() - self._run_start,
-                                               self.loop)
-        self.tally.published[g.DIAGNOSTICS] += 1
-        ros.publish_unless_shut_down(self, self._diag_pub, ros.diagnostic_status(
-            self.samples.stamp_ns(self.loop.plant.step_index), f"{g.PLANT.name}: plant", level,
-            message, values))
+        if self.publishing:
+            status = report.status(self.mode, time.monotonic() - self._run_start, self.loop)
+            self.tally.published[g.DIAGNOSTICS] += 1
+            ros.publish_unless_shut_down(self, self._diag_pub, ros.diagnostic_status(
+                self.samples.stamp_ns(self.loop.plant.step_index), f"{g.PLANT.name}: plant",
+                *status))
 
     def _on_command(self, data: bytes) -> None:
         self.tally.received[g.VOLTAGES] += 1
@@ -107,6 +106,7 @@ class PlantNode(Node):
         """Step the run's samples until its end, a fault or ``stopped()``; its outcome."""
         self.get_logger().info(f"graph ready; running {self.n_samples} samples in {self.mode}")
         self._run_start = time.monotonic()
+        self._stopped = stopped
         sample = self._lockstep_sample if self.mode == "lockstep" else self._realtime_sample
         pacer = report.Pacer(self.samples.sample_time_s, self._run_start, self.loop.schedule)
         outcome = "complete"
@@ -126,10 +126,10 @@ class PlantNode(Node):
     def _lockstep_sample(self, k: int, executor: Executor, pacer: report.Pacer) -> bool:
         self._publish_state(k)
         deadline = time.monotonic() + report.lockstep_patience_s(k, self.arbiter, self.p)
-        while (not self.arbiter.has_answer(k) and self.context.ok()
+        while (not self.arbiter.has_answer(k) and not self._stopped()
                and (remaining := deadline - time.monotonic()) > 0):
             executor.spin_once(timeout_sec=remaining)
-        return self._step(k)
+        return True if self._stopped() else self._step(k)  # stopped: the loop ends it
 
     def _realtime_sample(self, k: int, executor: Executor, pacer: report.Pacer) -> bool:
         if k == 0:  # the clock starts once the loop is closed: state 0 waits as in lockstep

@@ -7,6 +7,7 @@ values and the run's summary line (one computation of the jitter for both).
 
 from __future__ import annotations
 
+import re
 from array import array
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -184,6 +185,32 @@ def summary_line(simulated_s: float, wall_s: float, sample_time_s: float,
     if fault_time_s is not None:
         text += f"; stopped by a fault at t = {fault_time_s:.2f} s"
     return text
+
+
+_SUMMARY_COUNTS = re.compile(
+    r"done: (?P<states>\d+) states, (?P<applied>\d+) commands applied, (?P<missing>\d+) "
+    r"missing, (?P<late>\d+) late, (?P<timeout>\d+) samples at 0 V \(timeout\), rejected "
+    r"(?P<rejected>0|\{[^}]*\})")
+
+
+def summary_problems(summary: str) -> str | None:
+    """What went wrong in the run that ``summary_line`` described; None if nothing did.
+
+    Nothing: every sample was answered in time by a valid command, no fault stopped it. A Monte
+    Carlo marks such a run failed with this reason (a controller that crashed, timed
+    out or sent rejected commands), rather than averaging it in.
+    """
+    m = _SUMMARY_COUNTS.search(summary)
+    if m is None:
+        return f"not a plant summary: {summary[:120]!r}"
+    problems = [f"{m[k]} {what}" for k, what in (("missing", "samples missing"),
+                                                 ("timeout", "samples at 0 V (timeout)"))
+                if int(m[k])]
+    if m["rejected"] != "0":
+        problems.append(f"commands rejected {m['rejected']}")
+    if (fault := re.search(r"stopped by a fault at t = [\d.]+ s", summary)) is not None:
+        problems.append(fault[0])
+    return "; ".join(problems) or None
 
 
 def overrun_once(loop: SampleLoop, slipped_s: float, time_s: float) -> list[str]:
