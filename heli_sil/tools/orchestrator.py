@@ -134,14 +134,19 @@ class Graph:
     def start(self) -> None:
         """Start every node (own session: the terminal's Ctrl-C reaches only us)."""
         for node in self.nodes:
-            node.process = subprocess.Popen(
-                node.argv, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                stdin=subprocess.DEVNULL, text=True, bufsize=1, start_new_session=True)
-            assert node.process.stdout is not None
-            node.reader = threading.Thread(target=_pump, args=(node.process.stdout, node,
-                                                               self.out, self._lock), daemon=True)
-            node.reader.start()
-            self.say(f"started {node.name} (pid {node.process.pid})")
+            self.start_one(node)
+
+    def start_one(self, node: NodeProcess, env: dict[str, str] | None = None) -> None:
+        """Start ``node`` (a graph's own, or one that joins it for a while: ``env``)."""
+        node.process = subprocess.Popen(
+            node.argv, env=self.env if env is None else env, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True, bufsize=1,
+            start_new_session=True)
+        assert node.process.stdout is not None
+        node.reader = threading.Thread(target=_pump, args=(node.process.stdout, node,
+                                                           self.out, self._lock), daemon=True)
+        node.reader.start()
+        self.say(f"started {node.name} (pid {node.process.pid})")
 
     def find(self, name: str) -> NodeProcess:
         """The node called ``name``."""

@@ -21,11 +21,15 @@ from typing import IO, Any
 from heli_sil.contract.graph import (
     CLOCK,
     CONTROLLERS,
+    JOINT_STATES,
     PLANT,
     RECORDER,
     REFERENCE_NODE,
     TOPIC_TYPES,
+    VOLTAGES,
     GraphSpec,
+    NodeDecl,
+    external_controller_decl,
 )
 from heli_sil.contract.session import (
     RunOrder,
@@ -69,6 +73,9 @@ class SessionRun:
     swap_to: str | None = None  # the other controller takes over at swap_at_s
     swap_at_s: float | None = None
     stop: Any = None  # an Event (threading or multiprocessing): set, the run stops where it is
+    # a user's controller node (argv) acts in this run instead of ours; ``controller`` is then
+    # its label. It is started for the run and stopped after it (it knows no reset order)
+    controller_cmd: list[str] | None = None
 
 
 @dataclass
@@ -82,11 +89,19 @@ class SessionResult:
     wall_s: dict[str, float]  # reset, run, end, close (seconds of wall time)
     bag_dir: Path
     lost: dict[str, dict[str, int]] = field(default_factory=dict)  # reader: topic: count
+    # an external controller that exited before it was stopped: how, and its last output
+    controller_exit: str | None = None
 
     @property
     def overhead_s(self) -> float:
         """What the run cost besides stepping: reset, end (draining) and closing the bag."""
         return self.wall_s["reset"] + self.wall_s["end"] + self.wall_s["close"]
+
+
+def _readers_of(spec: GraphSpec, nodes: tuple[NodeDecl, ...]) -> dict[str, dict[str, int]]:
+    """How many others in ``spec`` read what each of ``nodes`` publishes (/clock: none)."""
+    return {d.name: {t: spec.readers(t, besides=d) for t in d.publishes if t != CLOCK}
+            for d in nodes}
 
 
 class PersistentGraph:
@@ -105,8 +120,7 @@ class PersistentGraph:
         self._names = [d.name for d in SESSION_GRAPH.nodes]
         # how many others read what each node publishes; /clock has none to wait for (the
         # reference follows it only on long runs, and a missed tick is sent again next sample)
-        self._readers = {d.name: {t: SESSION_GRAPH.readers(t, besides=d) for t in d.publishes
-                                  if t != CLOCK} for d in SESSION_GRAPH.nodes}
+        self._readers = _readers_of(SESSION_GRAPH, SESSION_GRAPH.nodes)
         env = dict(os.environ, ROS_DOMAIN_ID=str(self._lease.domain_id),
                    ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
         env.pop("ROS_STATIC_PEERS", None)
@@ -198,10 +212,18 @@ class PersistentGraph:
         return {n: r["done"] for n, r in self._reports.get(run_id, {}).items() if "done" in r}
 
     def run(self, run: SessionRun) -> SessionResult:
-        """One run, from reset to a closed bag (SessionError if the graph cannot do it)."""
-        if run.controller not in CONTROLLERS or (run.swap_to is not None
-                                                 and run.swap_to not in CONTROLLERS):
+        """One run, from reset to a closed bag (SessionError if the graph cannot do it).
+
+        With ``run.controller_cmd`` the user's node is started for this run, joins the
+        session graph while ours stay inactive, and is stopped once the bag is closed; if it
+        exits before, the run is stopped there and ``controller_exit`` says how.
+        """
+        external = run.controller_cmd is not None
+        if not external and (run.controller not in CONTROLLERS or (
+                run.swap_to is not None and run.swap_to not in CONTROLLERS)):
             raise SessionError(f"unknown controller in {run.controller!r} / {run.swap_to!r}")
+        if external and run.swap_to is not None:
+            raise SessionError("a swap needs two of our controllers, not an external one")
         run_id, self._next_id = self._next_id, self._next_id + 1
         values: dict[str, object] = {"seed": run.seed, **run.overrides}
         if run.duration_s is not None:
@@ -215,65 +237,88 @@ class PersistentGraph:
         reset = RunOrder(run_id, "reset", str(self.scenario_file), values, per_node,
                          str(run.bag_dir), run.run_info)
         plant, recorder = PLANT.name, RECORDER.name
+        guest = external_controller_decl() if external else None
+        spec = GraphSpec((*SESSION_GRAPH.nodes, guest)) if guest is not None else SESSION_GRAPH
+        writers = {t: spec.writers(t) for t in TOPIC_TYPES}
+        readers = self._readers if guest is None else _readers_of(spec, SESSION_GRAPH.nodes)
         marks = [time.monotonic()]
-        self._send(reset)
-        writers = {t: SESSION_GRAPH.writers(t) for t in TOPIC_TYPES}
+        ext = self._start_guest(run, run_id, values) if run.controller_cmd is not None else None
 
-        def ready() -> bool:
-            if not self._states(run_id, "ready", self._names):
-                return False
-            got = {n: r["ready"] for n, r in self._reports[run_id].items()}
-            return not unmatched(got, writers) and not unserved(got, self._readers)
+        def gone() -> bool:  # the guest exited before it was stopped
+            return ext is not None and ext.process is not None and ext.process.poll() is not None
 
         try:
-            self._wait(ready, self.order_timeout_s, f"run {run_id}: not every node was ready",
-                       every=lambda: self._send(reset))
-        except SessionTimeout as err:
-            got = {n: r["ready"] for n, r in self._reports.get(run_id, {}).items()
-                   if "ready" in r}
-            raise SessionError(f"{err}; readers short of writers (node: topic: (matched, "
-                               f"writers)): {unmatched(got, writers)}; writers short of "
-                               f"readers: {unserved(got, self._readers)}") from None
-        marks.append(time.monotonic())
-        self._send(RunOrder(run_id, "go"))
-        stopped = {"sent": False}
+            self._send(reset)
 
-        def plant_done() -> bool:
-            if run.stop is not None and run.stop.is_set() and not stopped["sent"]:
-                stopped["sent"] = True
-                self._send(RunOrder(run_id, "stop"))
-            return self._states(run_id, "done", [plant])
+            def ready() -> bool:
+                if not self._states(run_id, "ready", self._names):
+                    return False
+                if gone():  # the run goes and is stopped at once: the bag closes in order
+                    return True
+                got = {n: r["ready"] for n, r in self._reports[run_id].items()}
+                return not unmatched(got, writers) and not unserved(got, readers)
 
-        self._wait(plant_done, self.run_timeout_s, f"run {run_id}: the plant did not finish")
-        marks.append(time.monotonic())
-        end = RunOrder(run_id, "end")
-        self._send(end)
+            try:
+                self._wait(ready, self.order_timeout_s, f"run {run_id}: not every node was "
+                           "ready", every=lambda: self._send(reset))
+            except SessionTimeout as err:
+                got = {n: r["ready"] for n, r in self._reports.get(run_id, {}).items()
+                       if "ready" in r}
+                raise SessionError(f"{err}; readers short of writers (node: topic: (matched, "
+                                   f"writers)): {unmatched(got, writers)}; writers short of "
+                                   f"readers: {unserved(got, readers)}") from None
+            marks.append(time.monotonic())
+            self._send(RunOrder(run_id, "go"))
+            stopped = {"sent": False}
 
-        progress: dict[str, Any] = {"missing": None, "since": time.monotonic()}
+            def plant_done() -> bool:
+                if not stopped["sent"] and (gone() or (run.stop is not None
+                                                       and run.stop.is_set())):
+                    stopped["sent"] = True
+                    self._send(RunOrder(run_id, "stop"))
+                return self._states(run_id, "done", [plant])
 
-        def drained() -> bool:
-            if not self._states(run_id, "done", self._names):
-                return False
-            short = missing(self._done(run_id))
-            if short != progress["missing"]:
-                progress.update(missing=short, since=time.monotonic())
-            # a reliable keep-last reader that fell a whole depth behind has lost messages
-            # for good: once nothing has moved for LOST_AFTER_S they count as lost
-            return not short or time.monotonic() - progress["since"] > LOST_AFTER_S
+            self._wait(plant_done, self.run_timeout_s, f"run {run_id}: the plant did not "
+                       "finish")
+            marks.append(time.monotonic())
+            end = RunOrder(run_id, "end")
+            self._send(end)
 
-        self._wait(drained, self.order_timeout_s, f"run {run_id}: messages still in flight",
-                   every=lambda: self._send(end), every_s=END_POLL_S)
-        lost = missing(self._done(run_id))
-        if lost:
-            self.graph.say(f"run {run_id}: messages lost (reader: topic: count): {lost}")
-        marks.append(time.monotonic())
-        close = RunOrder(run_id, "close")
-        self._send(close)
-        self._wait(lambda: self._states(run_id, "closed", [recorder]), self.order_timeout_s,
-                   f"run {run_id}: the recorder did not close the bag",
-                   every=lambda: self._send(close))
-        marks.append(time.monotonic())
-        done = self._done(run_id)
+            progress: dict[str, Any] = {"missing": None, "since": time.monotonic()}
+
+            def drained() -> bool:
+                if not self._states(run_id, "done", self._names):
+                    return False
+                short = self._missing(run_id, guest)
+                if short != progress["missing"]:
+                    progress.update(missing=short, since=time.monotonic())
+                # a reliable keep-last reader that fell a whole depth behind has lost
+                # messages for good: once nothing has moved for LOST_AFTER_S they count lost
+                return not short or time.monotonic() - progress["since"] > LOST_AFTER_S
+
+            self._wait(drained, self.order_timeout_s, f"run {run_id}: messages still in "
+                       "flight", every=lambda: self._send(end), every_s=END_POLL_S)
+            lost = self._missing(run_id, guest)
+            if lost:
+                self.graph.say(f"run {run_id}: messages lost (reader: topic: count): {lost}")
+            marks.append(time.monotonic())
+            close = RunOrder(run_id, "close")
+            self._send(close)
+            self._wait(lambda: self._states(run_id, "closed", [recorder]), self.order_timeout_s,
+                       f"run {run_id}: the recorder did not close the bag",
+                       every=lambda: self._send(close))
+            marks.append(time.monotonic())
+        finally:
+            exited = None
+            if ext is not None:
+                if gone():
+                    tail = " | ".join(list(ext.tail)[-5:])
+                    exited = (f"{ext.describe_exit()} before the end of the run; last "
+                              f"output: {tail}")
+                self.graph.stop(ext)
+                if ext.reader is not None:
+                    ext.reader.join(timeout=2.0)
+        done = self._with_guest(self._done(run_id), guest)
         self.graph.say(f"run {run_id}: {self._reports.pop(run_id)[recorder]['closed'].detail}")
         extra = surplus(done)
         if extra:
@@ -281,7 +326,60 @@ class PersistentGraph:
         wall = {k: marks[i + 1] - marks[i] for i, k in enumerate(("reset", "run", "end",
                                                                   "close"))}
         return SessionResult(run_id, done[plant].outcome, done[plant].detail, done, wall,
-                             run.bag_dir, lost)
+                             run.bag_dir, lost, exited)
+
+    def _start_guest(self, run: SessionRun, run_id: int, values: dict[str, object]
+                     ) -> NodeProcess:
+        """Start the run's external controller, once the last one has left the graph.
+
+        A controller that was stopped leaves DDS at once (a killed one: after its lease); the
+        plant's match counts would count it until then, so the next one is started only once
+        the conductor sees no writer of /voltages and no reader of /joint_states beyond ours.
+        It gets the run's settings as ``heli-sil run`` gives them (docs/controller_contract.md).
+        """
+        ours_w, ours_r = SESSION_GRAPH.writers(VOLTAGES), SESSION_GRAPH.readers(JOINT_STATES)
+        self._wait(lambda: self._node.count_publishers(VOLTAGES) <= ours_w
+                   and self._node.count_subscribers(JOINT_STATES) <= ours_r,
+                   self.order_timeout_s, f"run {run_id}: the last external controller did "
+                   "not leave the graph")
+        params = Path(self._tmp.name) / f"run_{run_id}.yaml"
+        write_params_file(params, {"scenario_file": str(self.scenario_file), "mode": "lockstep",
+                                   **values})
+        assert run.controller_cmd is not None
+        node = NodeProcess(external_controller_decl().name, list(run.controller_cmd))
+        self.graph.start_one(node, env=dict(self.graph.env, HELI_SIL_PARAMS_FILE=str(params)))
+        return node
+
+    def _missing(self, run_id: int, guest: NodeDecl | None) -> dict[str, dict[str, int]]:
+        """What readers still miss (``missing``), the guest's /voltages counted too.
+
+        An external controller matches the plant and the recorder before it sends (the
+        contract), not our inactive controllers, which only watch /voltages for a swap that
+        such a run cannot have: what they miss of it is not counted.
+        """
+        short = missing(self._with_guest(self._done(run_id), guest))
+        if guest is None:
+            return short
+        ours = {c.name for c in SESSION_GRAPH.controllers()}
+        return {n: rest for n, topics in short.items()
+                if (rest := {t: k for t, k in topics.items()
+                             if not (n in ours and t == VOLTAGES)})}
+
+    @staticmethod
+    def _with_guest(done: dict[str, RunStatus], guest: NodeDecl | None
+                    ) -> dict[str, RunStatus]:
+        """The done reports, with one for the external controller if the run had one.
+
+        It sends no reports; the plant reads every /voltages, so what the plant received
+        beyond what our nodes published is what it published: the recorder and our
+        controllers must have received as many (``missing``).
+        """
+        if guest is None or PLANT.name not in done:
+            return done
+        ours = sum(r.published.get(VOLTAGES, 0) for r in done.values())
+        sent = done[PLANT.name].received.get(VOLTAGES, 0) - ours
+        return {**done, guest.name: RunStatus(guest.name, done[PLANT.name].run_id, "done",
+                                              published={VOLTAGES: max(0, sent)})}
 
     def close(self) -> None:
         """Stop the processes (the recorder last), shut the conductor down."""
