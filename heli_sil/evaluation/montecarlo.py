@@ -5,6 +5,12 @@ in-process and through the graph, so both give the same per-run MAE. Results go 
 ``<out>/runs.csv`` one row per finished run (appended as runs finish); re-running with the
 same settings resumes: finished runs are kept, the rest is done (an unfinished bag is removed
 and redone). ``<out>/montecarlo.json`` holds the settings and the table.
+
+Through the graph, a user's controller node (``external``: a label and the command that starts
+it) takes part like ours, on the same seeds. A run that does not end well (the controller
+crashed, stopped answering, sent rejected commands, or a fault stopped the plant) is a row
+with its ``failure`` reason: it counts as done (a resume does not redo it), is reported, and
+is left out of the means (``table``) and of the paired comparisons (evaluation.paired).
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ import csv
 import hashlib
 import json
 import os
+import re
 import shutil
 import sys
 import time
@@ -36,7 +43,8 @@ from heli_core.scenario import LoadedScenario, load_scenario
 from heli_core.seeding import run_seeds
 from heli_core.simulate import simulate_batch
 
-CSV_FIELDS = ["controller", "run", "seed", "mae_theta_deg", "mae_psi_deg"]
+CSV_FIELDS = ["controller", "run", "seed", "mae_theta_deg", "mae_psi_deg", "failure"]
+LABEL = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,39}")  # an external controller's name: file-safe
 
 
 @dataclass(frozen=True)
@@ -51,6 +59,12 @@ class MonteCarloSettings:
     scenario_sha256: str
     duration_s: float | None = None
     overrides: tuple[tuple[str, Any], ...] = ()
+    # (label, argv) of each user's controller; its label is among ``controllers``
+    external: tuple[tuple[str, tuple[str, ...]], ...] = ()
+
+    def command_of(self, controller: str) -> list[str] | None:
+        """The argv of an external controller, None for ours."""
+        return next((list(argv) for label, argv in self.external if label == controller), None)
 
 
 @dataclass(frozen=True)
@@ -68,10 +82,10 @@ class MonteCarloError(HeliSilError):
 
 def table(rows: list[dict[str, Any]], controllers: tuple[str, ...]
           ) -> dict[str, dict[str, Stat]]:
-    """{controller: {"theta": Stat, "psi": Stat}} over the rows."""
+    """{controller: {"theta": Stat, "psi": Stat}} over the finished rows (failed: ``failed``)."""
     out: dict[str, dict[str, Stat]] = {}
     for c in controllers:
-        mine = [r for r in rows if r["controller"] == c]
+        mine = [r for r in rows if r["controller"] == c and not r.get("failure")]
         cols = {}
         for angle in ("theta", "psi"):
             values = np.array([float(r[f"mae_{angle}_deg"]) for r in mine])
@@ -82,13 +96,21 @@ def table(rows: list[dict[str, Any]], controllers: tuple[str, ...]
     return out
 
 
-def format_table(t: dict[str, dict[str, Stat]]) -> str:
-    """Table 1 as text: mean +- std (deg) per controller and angle."""
-    lines = [f"{'controller':<10} {'N':>5} {'MAE theta (deg)':>22} {'MAE psi (deg)':>22}"]
+def failed(rows: list[dict[str, Any]], controllers: tuple[str, ...]) -> dict[str, int]:
+    """{controller: number of its failed runs}."""
+    return {c: sum(1 for r in rows if r["controller"] == c and r.get("failure"))
+            for c in controllers}
+
+
+def format_table(t: dict[str, dict[str, Stat]], failures: dict[str, int] | None = None) -> str:
+    """Table 1 as text: mean +- std (deg) per controller and angle (and failed runs)."""
+    lines = [f"{'controller':<12} {'N':>5} {'MAE theta (deg)':>22} {'MAE psi (deg)':>22}"
+             + ("  failed" if failures else "")]
     for c, cols in t.items():
         th, ps = cols["theta"], cols["psi"]
-        lines.append(f"{c:<10} {th.n:>5} {th.mean:>12.4f} ± {th.std:<7.4f} "
-                     f"{ps.mean:>12.4f} ± {ps.std:<7.4f}")
+        lines.append(f"{c:<12} {th.n:>5} {th.mean:>12.4f} ± {th.std:<7.4f} "
+                     f"{ps.mean:>12.4f} ± {ps.std:<7.4f}"
+                     + (f"  {failures.get(c, 0):>6}" if failures else ""))
     return "\n".join(lines)
 
 
@@ -131,7 +153,8 @@ def _read_rows(path: Path, settings: MonteCarloSettings) -> list[dict[str, Any]]
 
 def _row_problem(row: dict[str, Any] | None, settings: MonteCarloSettings) -> str | None:
     """Why ``row`` is not a finished run of ``settings`` (None if it is one)."""
-    if row is None or any(row.get(f) in (None, "") for f in CSV_FIELDS):
+    if row is None or row.get("failure") is None or any(
+            row.get(f) in (None, "") for f in CSV_FIELDS if f != "failure"):  # "": no failure
         return "fields missing"
     if row["controller"] not in settings.controllers:
         return f"controller {row['controller']!r}"
@@ -142,7 +165,7 @@ def _row_problem(row: dict[str, Any] | None, settings: MonteCarloSettings) -> st
         return str(err)
     if not 0 <= run < settings.runs or seed != run_seeds(settings.seed, settings.runs)[run]:
         return f"run {run} with seed {seed}"
-    if not all(m >= 0.0 for m in maes):  # NaN fails too
+    if not row.get("failure") and not all(m >= 0.0 for m in maes):  # NaN fails too
         return f"MAE {maes}"
     return None
 
@@ -157,7 +180,8 @@ def _chunk_worker(scenario_file: str, overrides: tuple[tuple[str, Any], ...], co
         loaded = with_overrides(loaded, dict(overrides))
     mae = simulate_batch(loaded, controller, seeds, duration_s=duration_s)
     return [{"controller": controller, "run": i, "seed": s, "mae_theta_deg": repr(float(m[0])),
-             "mae_psi_deg": repr(float(m[1]))} for i, s, m in zip(runs, seeds, mae, strict=True)]
+             "mae_psi_deg": repr(float(m[1])), "failure": ""}
+            for i, s, m in zip(runs, seeds, mae, strict=True)]
 
 
 def bag_row(loaded: LoadedScenario, settings: MonteCarloSettings, controller: str, run: int,
@@ -171,7 +195,26 @@ def bag_row(loaded: LoadedScenario, settings: MonteCarloSettings, controller: st
                            f"{len(traj.stamp_ns)} of {expected} samples")
     th, ps = traj.mae_deg()
     return {"controller": controller, "run": run, "seed": seed, "mae_theta_deg": repr(th),
-            "mae_psi_deg": repr(ps)}
+            "mae_psi_deg": repr(ps), "failure": ""}
+
+
+def failed_row(controller: str, run: int, seed: int, reason: str) -> dict[str, Any]:
+    """A run that did not end well: no MAE, the reason (one line, for the CSV)."""
+    return {"controller": controller, "run": run, "seed": seed, "mae_theta_deg": "nan",
+            "mae_psi_deg": "nan", "failure": " ".join(reason.split())[:300]}
+
+
+def run_failure(result: Any) -> str | None:
+    """Why a session run (tools.session.SessionResult) is not a valid result, or None."""
+    from heli_sil.contract.plant import summary_problems
+    if result.controller_exit is not None:
+        return f"the controller exited: {result.controller_exit}"
+    problems = summary_problems(result.summary)
+    if result.outcome != "complete":
+        return f"the run ended with a {result.outcome}" + (f": {problems}" if problems else "")
+    if result.lost:
+        return f"messages lost (reader: topic: count): {result.lost}"
+    return problems
 
 
 def _session_worker(index: int, settings: MonteCarloSettings, tasks: list[tuple[str, int, int]],
@@ -201,16 +244,20 @@ def _session_worker(index: int, settings: MonteCarloSettings, tasks: list[tuple[
                 bag = bags / f"{controller}_{run:04d}"
                 if bag.exists():
                     shutil.rmtree(bag)  # an unfinished bag from an interrupted run: redo it
+                command = settings.command_of(controller)
                 result = graph.run(SessionRun(
                     controller, seed, bag, run_info(loaded, seed, controller=controller,
-                                                    mode="lockstep", montecarlo_run=run),
-                    settings.duration_s, dict(settings.overrides), stop=stop))
-                if result.outcome == "stopped":
-                    break
-                if result.outcome != "complete":
-                    raise MonteCarloError(f"graph run {controller} #{run} (seed {seed}) ended "
-                                       f"with a {result.outcome}: {result.summary}")
-                results.put(("row", bag_row(loaded, settings, controller, run, seed, bag)))
+                                                    mode="lockstep", montecarlo_run=run,
+                                                    **({} if command is None
+                                                       else {"controller_cmd": command})),
+                    settings.duration_s, dict(settings.overrides), stop=stop,
+                    controller_cmd=command))
+                if result.outcome == "stopped" and result.controller_exit is None:
+                    break  # stopped by us (Ctrl-C): not a result, redone on resume
+                failure = run_failure(result)
+                results.put(("row", failed_row(controller, run, seed, failure)
+                             if failure is not None
+                             else bag_row(loaded, settings, controller, run, seed, bag)))
     except BaseException as err:  # the parent reports it; the log holds the graph's output
         results.put(("error", f"{type(err).__name__}: {err} (graph output: {log})"))
     finally:
@@ -267,6 +314,23 @@ def run_montecarlo(settings: MonteCarloSettings, out_dir: Path, jobs: int, chunk
             "table": {c: {a: asdict(s) for a, s in cols.items()} for c, cols in t.items()}}
     meta_path.write_text(json.dumps(meta, indent=2))
     return t, rows
+
+
+def load_results(out_dir: Path) -> tuple[MonteCarloSettings, list[dict[str, Any]]]:
+    """The settings and finished rows of the Monte Carlo in ``out_dir`` (ConfigError if none)."""
+    meta_path = out_dir / "montecarlo.json"
+    try:
+        raw = json.loads(meta_path.read_text(encoding="utf-8"))["settings"]
+        settings = MonteCarloSettings(**{
+            **raw, "controllers": tuple(raw["controllers"]),
+            "overrides": tuple(tuple(o) for o in raw.get("overrides", ())),
+            "external": tuple((label, tuple(argv)) for label, argv in raw.get("external", ()))})
+    except FileNotFoundError:
+        raise ConfigError(f"{out_dir}: no montecarlo.json (not a Monte Carlo's directory)"
+                          ) from None
+    except (ValueError, KeyError, TypeError) as err:
+        raise ConfigError(f"{meta_path}: not a Monte Carlo's settings file ({err!r})") from None
+    return settings, _read_rows(out_dir / "runs.csv", settings)
 
 
 def _run_in_process(settings: MonteCarloSettings, jobs: int, chunk: int,
@@ -352,16 +416,35 @@ def _as_completed(futures: list[Future[Any]]) -> Any:
 
 def settings_for(scenario: Path | None, runs: int, controllers: tuple[str, ...], seed: int,
                  through_graph: bool, duration_s: float | None = None,
-                 overrides: dict[str, Any] | None = None) -> MonteCarloSettings:
-    """Settings with the scenario file's hash (so a resume notices an edited file)."""
+                 overrides: dict[str, Any] | None = None,
+                 external: dict[str, list[str]] | None = None) -> MonteCarloSettings:
+    """Settings with the scenario file's hash (so a resume notices an edited file).
+
+    ``external`` maps a label to the argv of a user's controller node (through the graph
+    only); the labels follow ``controllers`` in the table.
+    """
     loaded = load_scenario(scenario)
     if runs < 1:
         raise ConfigError(f"--runs must be >= 1, got {runs}")
     for c in controllers:
         if c not in law_names():
             raise ConfigError(f"unknown controller {c!r}; choose from {', '.join(law_names())}")
-    return MonteCarloSettings(runs=runs, controllers=controllers, seed=seed,
+    external = external or {}
+    if external and not through_graph:
+        raise ConfigError("--controller-cmd needs --through-graph (a node runs in a graph)")
+    for label, argv in external.items():
+        if not LABEL.fullmatch(label) or label in law_names():
+            raise ConfigError(f"--label {label!r}: give a name of letters, digits, '_' or '-' "
+                              f"(up to 40, a letter first) other than {', '.join(law_names())}")
+        if not argv:
+            raise ConfigError(f"--controller-cmd for {label!r} is empty")
+    if len(set(controllers)) != len(controllers):
+        raise ConfigError(f"a controller is named twice in {list(controllers)}")
+    if not controllers and not external:
+        raise ConfigError("no controller to run: give --controllers and/or --controller-cmd")
+    return MonteCarloSettings(runs=runs, controllers=(*controllers, *external), seed=seed,
                               through_graph=through_graph,
                               scenario_file=str(loaded.path.resolve()),
                               scenario_sha256=_file_sha256(loaded.path), duration_s=duration_s,
-                              overrides=tuple(sorted((overrides or {}).items())))
+                              overrides=tuple(sorted((overrides or {}).items())),
+                              external=tuple((k, tuple(v)) for k, v in external.items()))

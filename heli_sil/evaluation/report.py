@@ -19,11 +19,18 @@ import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
 from heli_core.config import ConfigError  # noqa: E402
-from heli_core.scenario import LoadedScenario, with_overrides  # noqa: E402
+from heli_core.scenario import LoadedScenario, load_scenario, with_overrides  # noqa: E402
 from heli_sil.evaluation.montecarlo import Stat, run_montecarlo, settings_for  # noqa: E402
 
 Array = NDArray[np.float64]
 COLORS = {"pid": "tab:blue", "nnpd": "tab:red"}
+OTHER_COLORS = ("tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive")
+
+
+def color_of(name: str, names: list[str]) -> str:
+    """Ours keep their colours in every figure; other controllers take the next free ones."""
+    others = [n for n in names if n not in COLORS]
+    return COLORS.get(name) or OTHER_COLORS[others.index(name) % len(OTHER_COLORS)]
 
 
 class Series(Protocol):
@@ -58,10 +65,10 @@ def figures(runs: dict[str, Series], loaded: LoadedScenario, out: Path) -> list[
     ax.plot(ref_deg[:, 1], ref_deg[:, 0], "k--", lw=1.2, label="reference")
     for name, r in runs.items():
         q = np.rad2deg(r.angles_rad)
-        ax.plot(q[:, 2], q[:, 0], color=COLORS.get(name), lw=1, label=name.upper())
+        ax.plot(q[:, 2], q[:, 0], color=color_of(name, list(runs)), lw=1, label=name.upper())
         k = int(np.searchsorted(r.time_s, t_step))
         if k < len(q):
-            ax.plot(q[k, 2], q[k, 0], "o", color=COLORS.get(name), ms=5)
+            ax.plot(q[k, 2], q[k, 0], "o", color=color_of(name, list(runs)), ms=5)
     ax.set_xlabel("travel ψ (deg)")
     ax.set_ylabel("elevation θ (deg)")
     ax.set_title(f"Fig. 4: path of point C (dots: {step_label})")
@@ -76,8 +83,8 @@ def figures(runs: dict[str, Series], loaded: LoadedScenario, out: Path) -> list[
         if i != 1:
             ax.plot(any_run.time_s, ref_deg[:, 0 if i == 0 else 1], "k--", lw=1, label="ref")
         for name, r in runs.items():
-            ax.plot(r.time_s, np.rad2deg(r.angles_rad[:, i]), color=COLORS.get(name), lw=1,
-                    label=name.upper())
+            ax.plot(r.time_s, np.rad2deg(r.angles_rad[:, i]), lw=1,
+                    color=color_of(name, list(runs)), label=name.upper())
         _mark_step(ax, t_step)
         ax.set_ylabel(labels[i])
         ax.grid(alpha=0.3)
@@ -90,7 +97,7 @@ def figures(runs: dict[str, Series], loaded: LoadedScenario, out: Path) -> list[
     for i, (ax, label) in enumerate(zip(axes, ("e_θ (deg)", "e_ψ (deg)"), strict=True)):
         for name, r in runs.items():
             err = np.rad2deg(r.reference_rad[:, i] - r.angles_rad[:, 0 if i == 0 else 2])
-            ax.plot(r.time_s, err, color=COLORS.get(name), lw=1, label=name.upper())
+            ax.plot(r.time_s, err, color=color_of(name, list(runs)), lw=1, label=name.upper())
         _mark_step(ax, t_step)
         ax.axhline(0, color="k", lw=0.5)
         ax.set_ylabel(label)
@@ -127,16 +134,106 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def table1_markdown(t: dict[str, dict[str, Stat]], mode: str, seed: int) -> str:
-    """Table 1 of the paper, for this project."""
+def table1_markdown(t: dict[str, dict[str, Stat]], mode: str, seed: int,
+                    failures: dict[str, int] | None = None) -> str:
+    """Table 1 of the paper, for this project (with the failed runs, when there are any)."""
     lines = [f"Table 1. MAE over the Monte Carlo runs ({mode}, seed {seed}): mean ± sample "
-             "standard deviation, degrees.", "",
-             "| controller | N | MAE θ (deg) | MAE ψ (deg) |", "|---|---|---|---|"]
+             "standard deviation, degrees.", ""]
+    if failures:
+        lines += ["| controller | N | failed | MAE θ (deg) | MAE ψ (deg) |",
+                  "|---|---|---|---|---|"]
+    else:
+        lines += ["| controller | N | MAE θ (deg) | MAE ψ (deg) |", "|---|---|---|---|"]
     for c, cols in t.items():
         th, ps = cols["theta"], cols["psi"]
-        lines.append(f"| {c.upper()} | {th.n} | {th.mean:.4f} ± {th.std:.4f} | "
-                     f"{ps.mean:.4f} ± {ps.std:.4f} |")
+        lines.append(f"| {c.upper()} | {th.n} | " + (f"{failures.get(c, 0)} | " if failures
+                                                       else "")
+                     + f"{th.mean:.4f} ± {th.std:.4f} | {ps.mean:.4f} ± {ps.std:.4f} |")
     return "\n".join(lines)
+
+
+def paired_figure(rows: list[dict[str, Any]], controllers: tuple[str, ...], out: Path,
+                  baseline: str = "pid") -> Path:
+    """Per-run MAE of each controller against the baseline's (one point per seed, y = x)."""
+    from heli_sil.evaluation.paired import pairs
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.8))
+    for j, (ax, angle) in enumerate(zip(axes, ("θ", "ψ"), strict=True)):
+        values: list[float] = []
+        for c in controllers:
+            if c == baseline:
+                continue
+            _, mine, theirs = pairs(rows, c, baseline)
+            ax.plot(theirs[:, j], mine[:, j], "o", ms=3, alpha=0.6, label=c.upper(),
+                    color=color_of(c, list(controllers)))
+            values += [*mine[:, j], *theirs[:, j]]
+        if values:
+            lo, hi = min(values), max(values)
+            ax.plot([lo, hi], [lo, hi], "k--", lw=1, label="equal")
+        ax.set_xlabel(f"{baseline.upper()} MAE {angle} (deg)")
+        ax.set_ylabel(f"controller's MAE {angle} (deg)")
+        ax.set_title(f"MAE {angle} per run (below the line: better than {baseline.upper()})")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    out.mkdir(parents=True, exist_ok=True)
+    return _save(fig, out / f"fig8_per_run_mae_vs_{baseline}.png")
+
+
+def write_comparison_report(mc_dir: Path, out: Path) -> Path:
+    """The report of a Monte Carlo with any controllers (ours, users'): report.md and files.
+
+    Table 1 with a row per controller and its failed runs; the paired differences of each
+    against the PID and the NNPD (evaluation.paired); figures 4-7 of the first run that every
+    controller with a finished run finished (one seed for all, from the bags), and the per-run
+    MAE figure.
+    """
+    from heli_sil.evaluation.analysis import read_trajectory
+    from heli_sil.evaluation.montecarlo import failed, load_results, table
+    from heli_sil.evaluation.paired import paired_markdown, paired_table
+    settings, rows = load_results(mc_dir)
+    controllers = settings.controllers
+    loaded = load_scenario(settings.scenario_file)
+    t, failures = table(rows, controllers), failed(rows, controllers)
+    mode = (f"{'through the graph' if settings.through_graph else 'in-process'}, "
+            f"{settings.runs} runs")
+    table_md = table1_markdown(t, mode, settings.seed, failures)
+    diffs = paired_table(rows, controllers, settings.seed)
+    paired_md = paired_markdown(diffs, failures)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table1.md").write_text(table_md + "\n", encoding="utf-8")
+    (out / "paired.md").write_text(paired_md + "\n", encoding="utf-8")
+    (out / "paired.json").write_text(json.dumps([asdict(d) for d in diffs], indent=2),
+                                     encoding="utf-8")
+    ok = {c: {int(r["run"]) for r in rows if r["controller"] == c and not r.get("failure")}
+          for c in controllers}
+    drawn = [c for c in controllers if ok[c]]  # a controller whose every run failed: none
+    common = sorted(set.intersection(*(ok[c] for c in drawn))) if drawn else []
+    figs: list[Path] = []
+    shown = ""
+    if common and settings.through_graph:
+        run = common[0]
+        bags = {c: mc_dir / "bags" / f"{c}_{run:04d}" for c in drawn}
+        if all(b.exists() for b in bags.values()):
+            figs = figures({c: read_trajectory(b) for c, b in bags.items()}, loaded,
+                           out / "figures")
+            shown = (f"Figures 4-7: run {run} (seed {rows_seed(rows, run)}) of "
+                     f"{', '.join(drawn)} (every controller with a finished run).")
+    if "pid" in controllers and len(controllers) > 1:
+        figs.append(paired_figure(rows, controllers, out / "figures"))
+    failed_lines = [f"- {r['controller']} run {r['run']} (seed {r['seed']}): {r['failure']}"
+                    for r in rows if r.get("failure")]
+    parts = [f"# heli-sil report: Monte Carlo {mc_dir} (scenario '{loaded.scenario.name}')", "",
+             table_md, "", "## Paired differences (same seeds)", "", paired_md, ""]
+    if failed_lines:
+        parts += ["## Failed runs", "", *failed_lines, ""]
+    parts += [shown, "", *[f"![{p.stem}](figures/{p.name})" for p in figs], ""]
+    report = out / "report.md"
+    report.write_text("\n".join(parts), encoding="utf-8")
+    return report
+
+
+def rows_seed(rows: list[dict[str, Any]], run: int) -> str:
+    """The seed of run ``run`` (the same for every controller)."""
+    return next(str(r["seed"]) for r in rows if int(r["run"]) == run)
 
 
 def table1_vs_paper_markdown(tables: dict[str, dict[str, dict[str, Stat]]], mode: str,

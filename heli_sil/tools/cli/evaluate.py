@@ -56,6 +56,13 @@ def _report(loaded: LoadedScenario, out: Path, runs: int, seed: int, jobs: int,
 def cmd_report(args: argparse.Namespace) -> int:
     """Table 1 from an in-process Monte Carlo, figures of one run per controller, assumptions."""
     from heli_sil.evaluation.analysis import read_trajectory
+    if args.montecarlo is not None:  # the report of a Monte Carlo done already (any controller)
+        from heli_sil.evaluation.report import write_comparison_report
+        report = write_comparison_report(args.montecarlo, args.out or args.montecarlo / "report")
+        print((report.parent / "table1.md").read_text(encoding="utf-8"))
+        print((report.parent / "paired.md").read_text(encoding="utf-8"))
+        print(f"report: {report}")
+        return 0
     loaded = load(args)
     out = args.out or Path("results") / f"report_n{args.runs}_seed{args.seed}"
     series: dict[str, Any] = {}
@@ -154,10 +161,22 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
     """N runs per controller; the table of mean +- std MAE, per-run results with seeds."""
-    from heli_sil.evaluation.montecarlo import format_table, run_montecarlo, settings_for
+    import shlex
+
+    from heli_sil.evaluation.montecarlo import failed, format_table, run_montecarlo, settings_for
     controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    commands, labels = args.controller_cmd or [], args.label or []
+    if len(commands) != len(labels):
+        raise ConfigError(f"give one --label per --controller-cmd (got {len(commands)} "
+                          f"command(s), {len(labels)} label(s))")
+    if len(set(labels)) != len(labels):
+        raise ConfigError(f"--label names must differ, got {labels}")
+    try:
+        external = {label: shlex.split(cmd) for label, cmd in zip(labels, commands, strict=True)}
+    except ValueError as err:
+        raise ConfigError(f"--controller-cmd: {err}") from None
     settings = settings_for(args.scenario, args.runs, controllers, args.seed, args.through_graph,
-                            args.duration)
+                            args.duration, external=external)
     out = args.out or Path("results") / (
         f"montecarlo_{'graph' if args.through_graph else 'inprocess'}_n{args.runs}"
         f"_seed{args.seed}")
@@ -165,7 +184,12 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     t, rows = run_montecarlo(settings, out, jobs=jobs, progress=not args.no_progress)
     wall = time.perf_counter() - start
-    print(format_table(t))
+    failures = failed(rows, settings.controllers)
+    print(format_table(t, failures if any(failures.values()) else None))
+    for row in rows:
+        if row.get("failure"):
+            print(f"failed: {row['controller']} run {row['run']} (seed {row['seed']}): "
+                  f"{row['failure']}")
     print(f"{len(rows)} runs in {out} (runs.csv, montecarlo.json); {wall:.1f} s wall this time")
     return 0
 
@@ -229,6 +253,13 @@ def add_parsers(sub: Any) -> None:
                     help="results directory (default results/montecarlo_<mode>_n<N>_seed<S>); "
                          "re-running with the same settings resumes")
     mc.add_argument("--no-progress", action="store_true", help="no progress bar")
+    mc.add_argument("--controller-cmd", action="append", metavar="CMD",
+                    help="a user's controller node, run as the active controller of every run "
+                         "(with --through-graph; repeatable, each with a --label; "
+                         "docs/controller_contract.md)")
+    mc.add_argument("--label", action="append", metavar="NAME",
+                    help="the name of the --controller-cmd at the same position, in the rows "
+                         "and the tables")
     add_scenario_arg(mc)
     mc.set_defaults(func=cmd_montecarlo)
 
@@ -280,6 +311,10 @@ def add_parsers(sub: Any) -> None:
     rep.add_argument("--seed", type=nonnegative_int, default=0)
     rep.add_argument("--out", type=Path, default=None, metavar="DIR",
                      help="default results/report_n<N>_seed<S>")
+    rep.add_argument("--montecarlo", type=Path, default=None, metavar="DIR",
+                     help="report this Monte Carlo (heli-sil montecarlo --out DIR; any "
+                          "controllers, yours too): Table 1, paired differences against the "
+                          "PID and the NNPD, figures; default --out DIR/report")
     rep.add_argument("--bags", type=Path, nargs=2, metavar=("PID_BAG", "NNPD_BAG"),
                      help="draw the figures from these bags (default: in-process runs)")
     rep.add_argument("--sensitivity", action="store_true",
