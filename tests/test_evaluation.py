@@ -148,8 +148,13 @@ def test_in_process_and_through_graph_agree_and_an_interrupted_run_resumes(tmp_p
     while not (csv_path.exists() and len(csv_path.read_text().splitlines()) >= 2):
         assert proc.poll() is None and time.monotonic() < deadline
         time.sleep(0.1)
-    proc.send_signal(signal.SIGINT)  # interrupt after the first finished run
-    proc.communicate(timeout=60)
+    # a supervisor's stop after the first finished run: as Ctrl-C (the same path), the graph
+    # goes down with it and the rows stay
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=90)
+    assert proc.returncode == 143 and "interrupted (SIGTERM)" in err, err
+    left = subprocess.run(["pgrep", "-f", "heli-sil-session-"], capture_output=True, text=True)
+    assert left.stdout == "", f"graph processes left behind: {left.stdout}"
     if len(rows(out)) == 4:  # the short runs all finished first: cut back as an interrupt would
         lines = csv_path.read_text().splitlines(keepends=True)
         csv_path.write_text("".join(lines[:3]))

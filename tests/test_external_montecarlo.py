@@ -13,6 +13,7 @@ EXAMPLE = ROOT / "examples" / "lqr_feedforward" / "lqr_feedforward_controller.py
 
 # answers like a hover controller, but at state 10 sends NaN (rejected) or exits (a crash)
 FAULTY = '''
+import os
 import sys
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -25,7 +26,7 @@ pending, seen = [], [0]
 def answer(state=None):
     if state is not None:
         pending.append(state)
-    while pending and pub.get_subscription_count() >= 2:
+    while pending and pub.get_subscription_count() >= int(os.environ["HELI_SIL_MIN_SUBSCRIBERS"]):
         s = pending.pop(0)
         seen[0] += 1
         if seen[0] == 10 and sys.argv[1] == "crash":

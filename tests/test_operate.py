@@ -119,7 +119,7 @@ def test_param_list_get_set(live_graph):
 
 
 MINIMAL_CONTROLLER = '''
-import signal, sys
+import os, signal, sys
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -132,7 +132,7 @@ pending = []
 
 def answer(state):
     pending.append(state)
-    if pub.get_subscription_count() < 2:  # the plant and the recorder
+    if pub.get_subscription_count() < int(os.environ["HELI_SIL_MIN_SUBSCRIBERS"]):  # 2 here
         return
     while pending:
         s = pending.pop(0)

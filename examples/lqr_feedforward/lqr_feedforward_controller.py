@@ -4,9 +4,12 @@ Not heli-sil's code: it uses only rclpy, numpy, scipy and the graph's standard m
 (heli-sil's docs/controller_contract.md), and its own textbook model (Quanser's decoupled
 linear model, not heli-sil's). x = [θ, φ, ψ, θ', φ', ψ', ∫e_θ, ∫e_ψ]; rates by differences.
 """
+import os
+
 import numpy as np
 import rclpy
 import scipy.linalg
+from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -45,6 +48,7 @@ def main() -> None:
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(JointState, "/voltages", qos)
     law, reference, waiting = LqrFeedForward(), {}, []  # reference: stamp ns -> (pos, vel)
+    readers = int(os.environ.get("HELI_SIL_MIN_SUBSCRIBERS", "2"))  # the plant, the recorder..
 
     def on_reference(msg: JointTrajectory) -> None:
         t0 = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
@@ -53,8 +57,8 @@ def main() -> None:
             reference[t] = (np.array(p.positions), np.array(p.velocities))
         answer_waiting()
 
-    def answer_waiting() -> None:  # in order, once the reference and both readers are there
-        while waiting and pub.get_subscription_count() >= 2:
+    def answer_waiting() -> None:  # in order, once the reference and every reader are there
+        while waiting and pub.get_subscription_count() >= readers:
             state = waiting[0]
             t = state.header.stamp.sec * 10**9 + state.header.stamp.nanosec
             if t not in reference:
@@ -74,7 +78,7 @@ def main() -> None:
     node.create_timer(0.05, answer_waiting)  # the recorder may match after the first state
     try:
         rclpy.spin(node)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ExternalShutdownException):  # SIGINT: the run is over
         pass
     rclpy.try_shutdown()
 

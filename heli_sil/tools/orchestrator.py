@@ -49,6 +49,9 @@ DOMAIN_RANGE = range(1, 101)
 
 
 RUN_DONE_MARK = "]: done: "  # the plant's summary line: its run is over (contract.plant)
+# an external controller's environment: how many subscriptions its /voltages publisher must
+# have matched before it publishes (docs/controller_contract.md)
+MIN_SUBSCRIBERS_ENV = "HELI_SIL_MIN_SUBSCRIBERS"
 
 
 class DomainInUse(HeliSilError):
@@ -264,8 +267,10 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
             per_node[controller_name]["swap.deactivate_at_s"] = req.swap_at_s
         write_params_file(params, values, per_node)
         ros_args = ["--ros-args", "--params-file", str(params)]
-        # an external controller finds the run's parameters here (docs/controller_contract.md)
+        # an external controller finds the run's parameters here, and how many readers its
+        # /voltages has, to wait for before it publishes (docs/controller_contract.md)
         env["HELI_SIL_PARAMS_FILE"] = str(params)
+        env[MIN_SUBSCRIBERS_ENV] = str(spec.readers(VOLTAGES, spec.controllers()[0]))
         nodes = [NodeProcess(d.name, req.controller_cmd if d.executable is None
                              else [str(bindir / d.executable), *ros_args])
                  for d in spec.start_order()]

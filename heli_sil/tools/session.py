@@ -41,6 +41,7 @@ from heli_sil.contract.session import (
     unserved,
 )
 from heli_sil.tools.orchestrator import (
+    MIN_SUBSCRIBERS_ENV,
     DomainLease,
     Graph,
     NodeProcess,
@@ -57,7 +58,10 @@ SESSION_GRAPH = GraphSpec((RECORDER, REFERENCE_NODE, CONTROLLERS["pid"], CONTROL
                            PLANT))
 RESEND_S = 0.1  # a reset not answered by every node (matched) is sent again
 END_POLL_S = 0.005  # the end order is repeated this often until nothing is in flight
-LOST_AFTER_S = 1.0  # a reader's missing count that has not moved for this long is lost
+# a reader's missing count that has not moved for this long is lost: 1 s was seen to be
+# too short with two graphs on 2 cores (a starved recorder took the "lost" messages later,
+# into the next run's bag)
+LOST_AFTER_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -346,8 +350,12 @@ class PersistentGraph:
         write_params_file(params, {"scenario_file": str(self.scenario_file), "mode": "lockstep",
                                    **values})
         assert run.controller_cmd is not None
-        node = NodeProcess(external_controller_decl().name, list(run.controller_cmd))
-        self.graph.start_one(node, env=dict(self.graph.env, HELI_SIL_PARAMS_FILE=str(params)))
+        guest = external_controller_decl()
+        # its /voltages has our inactive controllers as readers too (they watch it for swaps)
+        readers = GraphSpec((*SESSION_GRAPH.nodes, guest)).readers(VOLTAGES, guest)
+        node = NodeProcess(guest.name, list(run.controller_cmd))
+        self.graph.start_one(node, env=dict(self.graph.env, HELI_SIL_PARAMS_FILE=str(params),
+                                            **{MIN_SUBSCRIBERS_ENV: str(readers)}))
         return node
 
     def _missing(self, run_id: int, guest: NodeDecl | None) -> dict[str, dict[str, int]]:

@@ -7,6 +7,7 @@ contract with scripts and checks). One module per subcommand group; this one ass
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Callable, Sequence
 
@@ -33,6 +34,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``heli-sil``."""
     args = build_parser().parse_args(argv)
     func: Callable[[argparse.Namespace], int] = args.func
+    terminated = {"flag": False}
+
+    def on_sigterm(signum: int, frame: object) -> None:
+        # a supervisor's stop (systemd, docker stop, kill): as Ctrl-C, so that a Monte Carlo
+        # stops its graphs and keeps its rows (``run`` handles it itself, in order)
+        terminated["flag"] = True
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_sigterm)
     try:
         return func(args)
     except HeliSilError as err:  # a user error (heli_core.errors): one line, never a traceback
@@ -43,6 +53,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"heli-sil: error: {err.strerror or err}{where}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("heli-sil: interrupted", file=sys.stderr)
-        return 130
+        print(f"heli-sil: interrupted{' (SIGTERM)' if terminated['flag'] else ''}",
+              file=sys.stderr)
+        return 143 if terminated["flag"] else 130
 
