@@ -26,6 +26,7 @@ from heli_sil.contract.graph import (
     NODE_PARAMETERS,
     NODE_READ_ONLY,
     REFERENCE,
+    REFERENCE_HISTORY_DEPTH,
     REFERENCE_JOINTS,
     SampleClock,
 )
@@ -41,6 +42,11 @@ from heli_sil.ros.session import SessionLink, Tally, declare_session
 
 CHUNK_SAMPLES = 500  # points per message (5 s): a 40 s run is 9 messages
 HORIZON_CHUNKS = 20  # published ahead of the plant's clock (100 s; a lockstep run: seconds)
+# The transient-local history a reader that comes late is sent (REFERENCE_HISTORY_DEPTH):
+# the horizon and its top-up, never more is in flight. Not the graph's 1000: in a session each
+# run publishes its circle again, and a controller started for run 100 was sent the last 1000
+# chunks of earlier runs first (500,000 points: it fell 10 states behind, runs took 3x longer).
+assert REFERENCE_HISTORY_DEPTH >= 2 * HORIZON_CHUNKS
 
 
 class ReferenceNode(Node):
@@ -50,7 +56,8 @@ class ReferenceNode(Node):
         super().__init__("reference")
         self.cpu = SampleCpu()
         self._pub = MatchedPublisher(self, self.create_publisher(
-            JointTrajectory, REFERENCE, graph_qos(durability=DurabilityPolicy.TRANSIENT_LOCAL)),
+            JointTrajectory, REFERENCE, graph_qos(REFERENCE_HISTORY_DEPTH,
+                                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)),
             declare_min_subscribers(self))
         self._clock_sub: Any = None  # only while a long run is not all published
         self._next, self._n, self._now = 0, 0, 0  # next sample to publish, samples, clock's

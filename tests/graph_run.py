@@ -106,3 +106,15 @@ class RosClient:
         self.executor.shutdown()
         self.node.destroy_node()
         self.rclpy.shutdown(context=self.context)
+
+
+def assert_no_graph_left(within_s: float = 60.0) -> None:
+    """No node of a session graph runs (they may still be on their way out)."""
+    deadline = time.monotonic() + within_s
+    while True:
+        left = subprocess.run(["pgrep", "-af", "heli-sil-session-"], capture_output=True,
+                              text=True).stdout
+        if not left:
+            return
+        assert time.monotonic() < deadline, f"graph processes left behind: {left}"
+        time.sleep(0.2)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from graph_run import assert_no_graph_left
 
 from heli_sil.evaluation.analysis import analyze_bag, read_trajectory
 
@@ -153,8 +154,7 @@ def test_in_process_and_through_graph_agree_and_an_interrupted_run_resumes(tmp_p
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=90)
     assert proc.returncode == 143 and "interrupted (SIGTERM)" in err, err
-    left = subprocess.run(["pgrep", "-f", "heli-sil-session-"], capture_output=True, text=True)
-    assert left.stdout == "", f"graph processes left behind: {left.stdout}"
+    assert_no_graph_left()
     if len(rows(out)) == 4:  # the short runs all finished first: cut back as an interrupt would
         lines = csv_path.read_text().splitlines(keepends=True)
         csv_path.write_text("".join(lines[:3]))

@@ -167,3 +167,20 @@ def test_a_run_the_nodes_refuse_names_the_reason_and_the_graph_goes_on(session, 
     after = session_run(session, bags, "after_refusal")
     assert after.outcome == "complete"
     assert_equals_in_process(after.bag_dir)
+
+
+def test_an_external_controller_that_never_connects_fails_its_run_and_the_graph_goes_on(
+        session, bags):
+    import sys
+    session.order_timeout_s, saved = 5.0, session.order_timeout_s
+    try:
+        result = session_run(session, bags, "unconnected", controller="sleeper",
+                             controller_cmd=[sys.executable, "-c", "import time; "
+                                             "time.sleep(600)"])
+    finally:
+        session.order_timeout_s = saved
+    assert result.outcome == "stopped", result
+    assert result.controller_exit.startswith("did not connect to the graph within 5.0 s")
+    after = session_run(session, bags, "after_unconnected")  # the graph is fine
+    assert after.outcome == "complete" and not after.lost, after
+    assert_equals_in_process(after.bag_dir)

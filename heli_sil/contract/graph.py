@@ -49,6 +49,9 @@ MOTOR_NAMES = ("front_motor", "rear_motor")
 
 QOS_DEPTH = 1000  # every endpoint: reliable, volatile, keep-last this many (see above)
 RECORDER_QOS_DEPTH = 1000
+# /reference's transient-local history: what a reader that comes late is sent (the reference
+# node's horizon and its top-up; reference_node says why it is not QOS_DEPTH)
+REFERENCE_HISTORY_DEPTH = 40
 
 class Role(enum.Enum):
     """What a node is to the graph; the order is the start order (the plant last)."""
@@ -181,10 +184,11 @@ def topic_table_markdown() -> str:
         pubs = [d.name for d in every.nodes if topic in d.publishes]
         subs = [d.name for d in every.nodes if topic in d.subscribes or (
             d is RECORDER and topic in every.recorded())]
-        durability = "transient local" if topic == REFERENCE else "volatile"
+        durability, depth = (("transient local", REFERENCE_HISTORY_DEPTH) if topic == REFERENCE
+                             else ("volatile", QOS_DEPTH))
         lines.append(f"| `{topic}` | `{TOPIC_TYPES[topic]}` | {', '.join(pubs)} | "
                      f"{', '.join(subs) or '(any tool)'} | reliable, {durability}, keep-last "
-                     f"{QOS_DEPTH} |")
+                     f"{depth} |")
     return "\n".join(lines)
 
 

@@ -208,13 +208,36 @@ def run_failure(result: Any) -> str | None:
     """Why a session run (tools.session.SessionResult) is not a valid result, or None."""
     from heli_sil.contract.plant import summary_problems
     if result.controller_exit is not None:
-        return f"the controller exited: {result.controller_exit}"
+        return f"the controller {result.controller_exit}"
     problems = summary_problems(result.summary)
     if result.outcome != "complete":
         return f"the run ended with a {result.outcome}" + (f": {problems}" if problems else "")
     if result.lost:
         return f"messages lost (reader: topic: count): {result.lost}"
     return problems
+
+
+def run_in_graph(graph: Any, settings: MonteCarloSettings, controller: str, run: int,
+                 seed: int, bag: Path, stop: Any = None, loaded: LoadedScenario | None = None
+                 ) -> dict[str, Any] | None:
+    """One run in a graph that stays up (tools.session.PersistentGraph): its row.
+
+    None when ``stop`` stopped it (not a result); a failed row when it did not end well.
+    """
+    from heli_sil.tools.orchestrator import run_info
+    from heli_sil.tools.session import SessionRun
+    loaded = loaded or load_scenario(settings.scenario_file)
+    command = settings.command_of(controller)
+    extra = {} if command is None else {"controller_cmd": command}
+    result = graph.run(SessionRun(
+        controller, seed, bag, run_info(loaded, seed, controller=controller, mode="lockstep",
+                                        montecarlo_run=run, **extra),
+        settings.duration_s, dict(settings.overrides), stop=stop, controller_cmd=command))
+    if result.outcome == "stopped" and result.controller_exit is None:
+        return None
+    failure = run_failure(result)
+    return (failed_row(controller, run, seed, failure) if failure is not None
+            else bag_row(loaded, settings, controller, run, seed, bag))
 
 
 def _session_worker(index: int, settings: MonteCarloSettings, tasks: list[tuple[str, int, int]],
@@ -227,8 +250,7 @@ def _session_worker(index: int, settings: MonteCarloSettings, tasks: list[tuple[
     """
     import signal
 
-    from heli_sil.tools.orchestrator import run_info
-    from heli_sil.tools.session import PersistentGraph, SessionRun
+    from heli_sil.tools.session import PersistentGraph
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     loaded = load_scenario(settings.scenario_file)
     bags = out_dir / "bags"
@@ -244,20 +266,10 @@ def _session_worker(index: int, settings: MonteCarloSettings, tasks: list[tuple[
                 bag = bags / f"{controller}_{run:04d}"
                 if bag.exists():
                     shutil.rmtree(bag)  # an unfinished bag from an interrupted run: redo it
-                command = settings.command_of(controller)
-                result = graph.run(SessionRun(
-                    controller, seed, bag, run_info(loaded, seed, controller=controller,
-                                                    mode="lockstep", montecarlo_run=run,
-                                                    **({} if command is None
-                                                       else {"controller_cmd": command})),
-                    settings.duration_s, dict(settings.overrides), stop=stop,
-                    controller_cmd=command))
-                if result.outcome == "stopped" and result.controller_exit is None:
+                row = run_in_graph(graph, settings, controller, run, seed, bag, stop, loaded)
+                if row is None:
                     break  # stopped by us (Ctrl-C): not a result, redone on resume
-                failure = run_failure(result)
-                results.put(("row", failed_row(controller, run, seed, failure)
-                             if failure is not None
-                             else bag_row(loaded, settings, controller, run, seed, bag)))
+                results.put(("row", row))
     except BaseException as err:  # the parent reports it; the log holds the graph's output
         results.put(("error", f"{type(err).__name__}: {err} (graph output: {log})"))
     finally:
@@ -265,12 +277,18 @@ def _session_worker(index: int, settings: MonteCarloSettings, tasks: list[tuple[
 
 
 def run_montecarlo(settings: MonteCarloSettings, out_dir: Path, jobs: int, chunk: int = 250,
-                   progress: bool = True, stats: dict[str, float] | None = None
+                   progress: bool = True, stats: dict[str, float] | None = None,
+                   engine: str = "pool", cluster: str | None = None
                    ) -> tuple[dict[str, dict[str, Stat]], list[dict]]:
     """Run (or resume) a Monte Carlo; returns the table and every run's row.
 
-    Through the graph, ``stats`` (if given) gets the graphs' start-up and run wall times.
+    ``engine``: ``pool`` (processes of this machine: ``jobs`` graphs, or chunks in-process)
+    or ``dask`` (tools.cluster: the cluster at ``cluster``, else a local one of ``jobs``
+    workers). Both give the same rows. Through the graph with the pool, ``stats`` (if given)
+    gets the graphs' start-up and run wall times.
     """
+    if engine not in ("pool", "dask"):
+        raise ConfigError(f"unknown engine {engine!r}; choose pool or dask")
     out_dir.mkdir(parents=True, exist_ok=True)
     meta_path, rows_path = out_dir / "montecarlo.json", out_dir / "runs.csv"
     if meta_path.exists():
@@ -305,7 +323,9 @@ def run_montecarlo(settings: MonteCarloSettings, out_dir: Path, jobs: int, chunk
             os.fsync(fh.fileno())
             bar.update(len(new_rows))
 
-        if settings.through_graph:
+        if engine == "dask":
+            _run_dask(settings, out_dir, jobs, chunk, pending, seeds, record, cluster)
+        elif settings.through_graph:
             _run_graphs(settings, out_dir, jobs, pending, seeds, record, stats)
         else:
             _run_in_process(settings, jobs, chunk, pending, seeds, record)
@@ -331,6 +351,37 @@ def load_results(out_dir: Path) -> tuple[MonteCarloSettings, list[dict[str, Any]
     except (ValueError, KeyError, TypeError) as err:
         raise ConfigError(f"{meta_path}: not a Monte Carlo's settings file ({err!r})") from None
     return settings, _read_rows(out_dir / "runs.csv", settings)
+
+
+def _run_dask(settings: MonteCarloSettings, out_dir: Path, jobs: int, chunk: int,
+              pending: dict[str, list[int]], seeds: list[int], record: Any,
+              address: str | None) -> None:
+    """The runs (through the graph) or the chunks (in-process) as Dask tasks."""
+    from heli_sil.tools.cluster import connect, run_on_cluster
+    todo = [(c, i, seeds[i]) for i in range(settings.runs) for c in settings.controllers
+            if i in pending[c]]
+    if not todo:
+        return
+    client, local = connect(address, jobs)
+    try:
+        if settings.through_graph:
+            run_on_cluster(client, settings, todo, out_dir, record)
+        else:
+            from distributed import as_completed
+            futures = [client.submit(_chunk_worker, settings.scenario_file, settings.overrides,
+                                     c, runs[i:i + chunk], [seeds[r] for r in runs[i:i + chunk]],
+                                     settings.duration_s, pure=False)
+                       for c, runs in pending.items() for i in range(0, len(runs), chunk)]
+            try:
+                for f in as_completed(futures):
+                    record(f.result())
+            finally:
+                for f in futures:
+                    f.cancel()
+    finally:
+        client.close()
+        if local is not None:
+            local.close()
 
 
 def _run_in_process(settings: MonteCarloSettings, jobs: int, chunk: int,

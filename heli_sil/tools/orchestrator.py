@@ -8,6 +8,7 @@ a timeout; the recorder last, so it drains what the others published.
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import fcntl
 import json
@@ -109,6 +110,21 @@ class NodeProcess:
         return f"exit {code}"
 
 
+_LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform == "linux" else None
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """In a node's process before exec: SIGTERM when the thread that started it is gone.
+
+    A killed orchestrator or Monte Carlo worker (SIGKILL, a Dask worker's death) would else
+    leave its nodes running on a domain whose lease died with it, where the next graph to
+    take that domain would meet them. Only a C call here: the child of a threaded parent.
+    """
+    if _LIBC is not None:
+        _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
 def _pump(stream: IO[str], node: NodeProcess, out: IO[str], lock: threading.Lock) -> None:
     for line in stream:
         line = line.rstrip("\n")
@@ -144,7 +160,7 @@ class Graph:
         node.process = subprocess.Popen(
             node.argv, env=self.env if env is None else env, stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True, bufsize=1,
-            start_new_session=True)
+            start_new_session=True, preexec_fn=_die_with_parent)
         assert node.process.stdout is not None
         node.reader = threading.Thread(target=_pump, args=(node.process.stdout, node,
                                                            self.out, self._lock), daemon=True)

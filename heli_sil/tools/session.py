@@ -93,7 +93,8 @@ class SessionResult:
     wall_s: dict[str, float]  # reset, run, end, close (seconds of wall time)
     bag_dir: Path
     lost: dict[str, dict[str, int]] = field(default_factory=dict)  # reader: topic: count
-    # an external controller that exited before it was stopped: how, and its last output
+    # an external controller that exited before it was stopped (how, its last output), or
+    # that never connected: what went wrong, said after "the controller "
     controller_exit: str | None = None
 
     @property
@@ -251,6 +252,7 @@ class PersistentGraph:
         def gone() -> bool:  # the guest exited before it was stopped
             return ext is not None and ext.process is not None and ext.process.poll() is not None
 
+        unconnected = None  # a guest that never matched: its run goes and stops at once
         try:
             self._send(reset)
 
@@ -268,16 +270,20 @@ class PersistentGraph:
             except SessionTimeout as err:
                 got = {n: r["ready"] for n, r in self._reports.get(run_id, {}).items()
                        if "ready" in r}
-                raise SessionError(f"{err}; readers short of writers (node: topic: (matched, "
-                                   f"writers)): {unmatched(got, writers)}; writers short of "
-                                   f"readers: {unserved(got, readers)}") from None
+                why = (f"readers short of writers (node: topic: (matched, writers)): "
+                       f"{unmatched(got, writers)}; writers short of readers: "
+                       f"{unserved(got, readers)}")
+                if guest is None or not self._states(run_id, "ready", self._names):
+                    raise SessionError(f"{err}; {why}") from None
+                unconnected = (f"did not connect to the graph within {self.order_timeout_s} s"
+                               f" ({why})")
             marks.append(time.monotonic())
             self._send(RunOrder(run_id, "go"))
             stopped = {"sent": False}
 
             def plant_done() -> bool:
-                if not stopped["sent"] and (gone() or (run.stop is not None
-                                                       and run.stop.is_set())):
+                if not stopped["sent"] and (gone() or unconnected is not None or (
+                        run.stop is not None and run.stop.is_set())):
                     stopped["sent"] = True
                     self._send(RunOrder(run_id, "stop"))
                 return self._states(run_id, "done", [plant])
@@ -315,10 +321,12 @@ class PersistentGraph:
         finally:
             exited = None
             if ext is not None:
-                if gone():
+                if unconnected is not None:
+                    exited = unconnected
+                elif gone():
                     tail = " | ".join(list(ext.tail)[-5:])
-                    exited = (f"{ext.describe_exit()} before the end of the run; last "
-                              f"output: {tail}")
+                    exited = (f"exited: {ext.describe_exit()} before the end of the run; "
+                              f"last output: {tail}")
                 self.graph.stop(ext)
                 if ext.reader is not None:
                     ext.reader.join(timeout=2.0)

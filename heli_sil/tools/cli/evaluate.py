@@ -182,7 +182,11 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         f"_seed{args.seed}")
     jobs = args.jobs or (os.cpu_count() or 1)
     start = time.perf_counter()
-    t, rows = run_montecarlo(settings, out, jobs=jobs, progress=not args.no_progress)
+    if args.cluster is not None and args.engine == "pool":
+        raise ConfigError("--cluster runs on Dask: leave out --engine pool")
+    engine = args.engine or ("dask" if args.through_graph or args.cluster else "pool")
+    t, rows = run_montecarlo(settings, out, jobs=jobs, progress=not args.no_progress,
+                             engine=engine, cluster=args.cluster)
     wall = time.perf_counter() - start
     failures = failed(rows, settings.controllers)
     print(format_table(t, failures if any(failures.values()) else None))
@@ -253,6 +257,13 @@ def add_parsers(sub: Any) -> None:
                     help="results directory (default results/montecarlo_<mode>_n<N>_seed<S>); "
                          "re-running with the same settings resumes")
     mc.add_argument("--no-progress", action="store_true", help="no progress bar")
+    mc.add_argument("--cluster", default=None, metavar="tcp://HOST:PORT",
+                    help="run on this Dask scheduler's workers (start each with --nthreads 1; "
+                         "README, 'Monte Carlo on a cluster'); default: through the graph, a "
+                         "local Dask cluster of --jobs workers")
+    mc.add_argument("--engine", choices=("dask", "pool"), default=None,
+                    help="dask (default through the graph, or with --cluster) or pool (this "
+                         "machine's processes; the default in-process): the same rows")
     mc.add_argument("--controller-cmd", action="append", metavar="CMD",
                     help="a user's controller node, run as the active controller of every run "
                          "(with --through-graph; repeatable, each with a --label; "
