@@ -25,6 +25,7 @@ import sys
 import time
 from concurrent.futures import (
     FIRST_COMPLETED,
+    Executor,
     Future,
     ProcessPoolExecutor,
     wait,
@@ -292,11 +293,7 @@ def run_montecarlo(settings: MonteCarloSettings, out_dir: Path, jobs: int, chunk
     out_dir.mkdir(parents=True, exist_ok=True)
     meta_path, rows_path = out_dir / "montecarlo.json", out_dir / "runs.csv"
     if meta_path.exists():
-        try:
-            previous = json.loads(meta_path.read_text())["settings"]
-        except (ValueError, KeyError, TypeError) as err:
-            raise ConfigError(f"{meta_path}: not a Monte Carlo's settings file ({err!r}); use "
-                              "another --out") from None
+        previous = _saved_settings(meta_path, "; use another --out")
         if previous != json.loads(json.dumps(asdict(settings))):
             raise ConfigError(f"{out_dir} holds a Monte Carlo with other settings "
                               f"({previous}); use another --out")
@@ -336,21 +333,39 @@ def run_montecarlo(settings: MonteCarloSettings, out_dir: Path, jobs: int, chunk
     return t, rows
 
 
+def _saved_settings(meta_path: Path, hint: str = "") -> dict[str, Any]:
+    """The settings (as JSON) that ``montecarlo.json`` holds (ConfigError if it holds none)."""
+    try:
+        raw = json.loads(meta_path.read_text(encoding="utf-8"))["settings"]
+        if not isinstance(raw, dict):
+            raise TypeError(f"settings are a {type(raw).__name__}")
+        return raw
+    except (ValueError, KeyError, TypeError) as err:
+        raise ConfigError(f"{meta_path}: not a Monte Carlo's settings file ({err!r}){hint}"
+                          ) from None
+
+
 def load_results(out_dir: Path) -> tuple[MonteCarloSettings, list[dict[str, Any]]]:
     """The settings and finished rows of the Monte Carlo in ``out_dir`` (ConfigError if none)."""
     meta_path = out_dir / "montecarlo.json"
+    if not meta_path.exists():
+        raise ConfigError(f"{out_dir}: no montecarlo.json (not a Monte Carlo's directory)")
+    raw = _saved_settings(meta_path)
     try:
-        raw = json.loads(meta_path.read_text(encoding="utf-8"))["settings"]
         settings = MonteCarloSettings(**{
             **raw, "controllers": tuple(raw["controllers"]),
             "overrides": tuple(tuple(o) for o in raw.get("overrides", ())),
             "external": tuple((label, tuple(argv)) for label, argv in raw.get("external", ()))})
-    except FileNotFoundError:
-        raise ConfigError(f"{out_dir}: no montecarlo.json (not a Monte Carlo's directory)"
-                          ) from None
-    except (ValueError, KeyError, TypeError) as err:
+    except (KeyError, TypeError) as err:
         raise ConfigError(f"{meta_path}: not a Monte Carlo's settings file ({err!r})") from None
     return settings, _read_rows(out_dir / "runs.csv", settings)
+
+
+def _graph_runs(settings: MonteCarloSettings, pending: dict[str, list[int]], seeds: list[int]
+                ) -> list[tuple[str, int, int]]:
+    """(controller, run, seed) of the pending runs, run by run (controllers interleaved)."""
+    return [(c, i, seeds[i]) for i in range(settings.runs) for c in settings.controllers
+            if i in pending[c]]
 
 
 def _run_dask(settings: MonteCarloSettings, out_dir: Path, jobs: int, chunk: int,
@@ -358,26 +373,15 @@ def _run_dask(settings: MonteCarloSettings, out_dir: Path, jobs: int, chunk: int
               address: str | None) -> None:
     """The runs (through the graph) or the chunks (in-process) as Dask tasks."""
     from heli_sil.tools.cluster import connect, run_on_cluster
-    todo = [(c, i, seeds[i]) for i in range(settings.runs) for c in settings.controllers
-            if i in pending[c]]
+    todo = _graph_runs(settings, pending, seeds)
     if not todo:
         return
     client, local = connect(address, jobs)
     try:
         if settings.through_graph:
             run_on_cluster(client, settings, todo, out_dir, record)
-        else:
-            from distributed import as_completed
-            futures = [client.submit(_chunk_worker, settings.scenario_file, settings.overrides,
-                                     c, runs[i:i + chunk], [seeds[r] for r in runs[i:i + chunk]],
-                                     settings.duration_s, pure=False)
-                       for c, runs in pending.items() for i in range(0, len(runs), chunk)]
-            try:
-                for f in as_completed(futures):
-                    record(f.result())
-            finally:
-                for f in futures:
-                    f.cancel()
+        else:  # the cluster as a concurrent.futures executor: the pool's own loop
+            _run_chunks(settings, chunk, pending, seeds, record, client.get_executor(pure=False))
     finally:
         client.close()
         if local is not None:
@@ -386,21 +390,26 @@ def _run_dask(settings: MonteCarloSettings, out_dir: Path, jobs: int, chunk: int
 
 def _run_in_process(settings: MonteCarloSettings, jobs: int, chunk: int,
                     pending: dict[str, list[int]], seeds: list[int], record: Any) -> None:
+    if any(pending.values()):
+        with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+            _run_chunks(settings, chunk, pending, seeds, record, pool)
+
+
+def _run_chunks(settings: MonteCarloSettings, chunk: int, pending: dict[str, list[int]],
+                seeds: list[int], record: Any, executor: Executor) -> None:
+    """The pending runs in vectorised chunks of ``chunk`` on ``executor``, recorded as done."""
     tasks = [(c, runs[i:i + chunk]) for c, runs in pending.items()
              for i in range(0, len(runs), chunk)]
-    if not tasks:
-        return
-    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
-        futures = [pool.submit(_chunk_worker, settings.scenario_file, settings.overrides, c,
+    futures = [executor.submit(_chunk_worker, settings.scenario_file, settings.overrides, c,
                                runs, [seeds[i] for i in runs], settings.duration_s)
-                   for c, runs in tasks]
-        try:
-            for f in _as_completed(futures):
-                record(f.result())
-        except BaseException:
-            for f in futures:
-                f.cancel()
-            raise
+               for c, runs in tasks]
+    try:
+        for f in _as_completed(futures):
+            record(f.result())
+    except BaseException:
+        for f in futures:
+            f.cancel()
+        raise
 
 
 def _run_graphs(settings: MonteCarloSettings, out_dir: Path, jobs: int,
@@ -412,8 +421,7 @@ def _run_graphs(settings: MonteCarloSettings, out_dir: Path, jobs: int,
     """
     import multiprocessing
     import queue
-    todo = [(c, i, seeds[i]) for i in range(settings.runs) for c in settings.controllers
-            if i in pending[c]]
+    todo = _graph_runs(settings, pending, seeds)
     shares = [share for j in range(max(1, jobs)) if (share := todo[j::max(1, jobs)])]
     if not shares:
         return

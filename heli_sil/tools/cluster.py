@@ -91,8 +91,7 @@ class GraphKeeper(WorkerPlugin):
 
 def _run_task(settings: Any, controller: str, run: int, seed: int) -> dict[str, Any]:
     """On a worker: one run in its graph; the row and the bag (tar bytes)."""
-    worker = get_worker()  # here: the graph's thread is not a task's
-    keeper: GraphKeeper | None = getattr(worker, "heli_sil_graph_keeper", None)
+    keeper: GraphKeeper | None = getattr(get_worker(), "heli_sil_graph_keeper", None)
     if keeper is None:
         raise RuntimeError("this Dask worker has no heli-sil graph keeper (plugin not set up)")
 
@@ -108,7 +107,7 @@ def _run_task(settings: Any, controller: str, run: int, seed: int) -> dict[str, 
         with tarfile.open(fileobj=data, mode="w") as tar:
             tar.add(bag, arcname=bag.name)
         shutil.rmtree(bag)
-        return {"row": row, "bag": data.getvalue(), "worker": worker.address}
+        return {"row": row, "bag": data.getvalue()}
 
     return keeper.run(job, settings.scenario_file)  # type: ignore[no-any-return]
 
@@ -141,14 +140,10 @@ def run_on_cluster(client: Client, settings: Any, todo: list[tuple[str, int, int
     futures = {client.submit(_run_task, settings, c, run, seed, pure=False,
                              key=f"heli-sil-run-{c}-{run}-{os.getpid()}-{id(todo)}"): (c, run)
                for c, run, seed in todo}
-    seen: set[tuple[str, int]] = set()
-    try:
+    try:  # one future per run, each completes once: one row per run, even after a retry
         for future in as_completed(futures):
             key = futures[future]
             result = future.result()  # a run that raised: the Monte Carlo stops (its error)
-            if key in seen:  # cannot happen (one future per run); never two rows for one
-                continue
-            seen.add(key)
             target = bags / f"{key[0]}_{key[1]:04d}"
             if target.exists():
                 shutil.rmtree(target)

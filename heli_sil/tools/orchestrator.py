@@ -42,6 +42,7 @@ from heli_sil.contract.graph import (
     RESTING_MARK,
     VOLTAGES,
     GraphSpec,
+    NodeDecl,
     external_controller_decl,
 )
 
@@ -283,10 +284,8 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
             per_node[controller_name]["swap.deactivate_at_s"] = req.swap_at_s
         write_params_file(params, values, per_node)
         ros_args = ["--ros-args", "--params-file", str(params)]
-        # an external controller finds the run's parameters here, and how many readers its
-        # /voltages has, to wait for before it publishes (docs/controller_contract.md)
-        env["HELI_SIL_PARAMS_FILE"] = str(params)
-        env[MIN_SUBSCRIBERS_ENV] = str(spec.readers(VOLTAGES, spec.controllers()[0]))
+        if req.controller_cmd is not None:
+            env.update(external_controller_env(spec, spec.controllers()[0], params))
         nodes = [NodeProcess(d.name, req.controller_cmd if d.executable is None
                              else [str(bindir / d.executable), *ros_args])
                  for d in spec.start_order()]
@@ -358,6 +357,17 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
         if failed is not None or not ok:
             return 1
         return 0
+
+
+def external_controller_env(spec: GraphSpec, controller: NodeDecl, params: Path
+                            ) -> dict[str, str]:
+    """What a user's controller finds in its environment (docs/controller_contract.md).
+
+    The run's parameter file, and how many readers its /voltages has, to wait for before it
+    publishes.
+    """
+    return {"HELI_SIL_PARAMS_FILE": str(params),
+            MIN_SUBSCRIBERS_ENV: str(spec.readers(VOLTAGES, controller))}
 
 
 def graph_spec(req: RunRequest) -> GraphSpec:

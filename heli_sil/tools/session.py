@@ -41,11 +41,11 @@ from heli_sil.contract.session import (
     unserved,
 )
 from heli_sil.tools.orchestrator import (
-    MIN_SUBSCRIBERS_ENV,
     DomainLease,
     Graph,
     NodeProcess,
     derived_settings,
+    external_controller_env,
     write_params_file,
 )
 
@@ -247,7 +247,7 @@ class PersistentGraph:
         writers = {t: spec.writers(t) for t in TOPIC_TYPES}
         readers = self._readers if guest is None else _readers_of(spec, SESSION_GRAPH.nodes)
         marks = [time.monotonic()]
-        ext = self._start_guest(run, run_id, values) if run.controller_cmd is not None else None
+        ext = self._start_guest(run, run_id, values, spec, guest) if guest is not None else None
 
         def gone() -> bool:  # the guest exited before it was stopped
             return ext is not None and ext.process is not None and ext.process.poll() is not None
@@ -340,8 +340,8 @@ class PersistentGraph:
         return SessionResult(run_id, done[plant].outcome, done[plant].detail, done, wall,
                              run.bag_dir, lost, exited)
 
-    def _start_guest(self, run: SessionRun, run_id: int, values: dict[str, object]
-                     ) -> NodeProcess:
+    def _start_guest(self, run: SessionRun, run_id: int, values: dict[str, object],
+                     spec: GraphSpec, guest: NodeDecl) -> NodeProcess:
         """Start the run's external controller, once the last one has left the graph.
 
         A controller that was stopped leaves DDS at once (a killed one: after its lease); the
@@ -358,12 +358,10 @@ class PersistentGraph:
         write_params_file(params, {"scenario_file": str(self.scenario_file), "mode": "lockstep",
                                    **values})
         assert run.controller_cmd is not None
-        guest = external_controller_decl()
-        # its /voltages has our inactive controllers as readers too (they watch it for swaps)
-        readers = GraphSpec((*SESSION_GRAPH.nodes, guest)).readers(VOLTAGES, guest)
         node = NodeProcess(guest.name, list(run.controller_cmd))
-        self.graph.start_one(node, env=dict(self.graph.env, HELI_SIL_PARAMS_FILE=str(params),
-                                            **{MIN_SUBSCRIBERS_ENV: str(readers)}))
+        # its /voltages has our inactive controllers as readers too (they watch it for swaps)
+        self.graph.start_one(node, env={**self.graph.env,
+                                        **external_controller_env(spec, guest, params)})
         return node
 
     def _missing(self, run_id: int, guest: NodeDecl | None) -> dict[str, dict[str, int]]:
