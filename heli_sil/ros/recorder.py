@@ -146,12 +146,22 @@ class RecorderNode(Node):
                                  lambda data, topic=topic: self._on_message(topic, data),
                                  graph_qos(RECORDER_QOS_DEPTH), raw=True)
 
-    def _on_message(self, topic: str, data: bytes) -> None:
-        self.last_message_wall = time.monotonic()
-        if self._later:  # the reference is in: now the rest (see __init__)
+    def subscribe_the_rest(self, executor: Any) -> None:
+        """Once the reference is in, the other topics (see __init__); from the main loop.
+
+        Not from the callback: subscriptions made inside an EventsExecutor callback were seen
+        to miss messages (a CI bag had 271 of 600 states and no /nnpd/nn_voltages). The node
+        leaves the executor while they are made and joins it again with all of them.
+        """
+        if self._later and self.tally.received[REFERENCE]:
+            executor.remove_node(self)
             for later in self._later:
                 self._subscribe(later)
             self._later = []
+            executor.add_node(self)
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        self.last_message_wall = time.monotonic()
         self.tally.received[topic] += 1
         if topic == JOINT_STATES:
             self.cpu.tick()
@@ -210,6 +220,7 @@ def main() -> int:
     try:
         while not stop["requested"] and node.write_error is None:
             executor.spin_once(timeout_sec=0.1)
+            node.subscribe_the_rest(executor)
             try:
                 node.flush_if_due()  # idle too: what came last is on disk soon
             except OSError as err:
