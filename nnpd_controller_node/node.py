@@ -1,9 +1,8 @@
 """Entry point of the NNPD controller node; the wiring is heli_sil.ros.controller_node."""
 
-from heli_sil.ros.common import run_node
-from heli_sil.ros.controller_node import ControllerNode
+from heli_sil.ros.controller_node import run_controller
 
 
 def main() -> int:
     """Console script ``nnpd_controller_node``."""
-    return run_node(lambda: ControllerNode("nnpd"))
+    return run_controller("nnpd")

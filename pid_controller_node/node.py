@@ -1,9 +1,8 @@
 """Entry point of the PID controller node; the wiring is heli_sil.ros.controller_node."""
 
-from heli_sil.ros.common import run_node
-from heli_sil.ros.controller_node import ControllerNode
+from heli_sil.ros.controller_node import run_controller
 
 
 def main() -> int:
     """Console script ``pid_controller_node``."""
-    return run_node(lambda: ControllerNode("pid"))
+    return run_controller("pid")

@@ -61,15 +61,17 @@ class GraphRun:
 
 
 def wait_until_answering(domain: str, controller: str, at_least: int,
-                         timeout_s: float = 60.0) -> None:
+                         timeout_s: float = 60.0, prefix: tuple[str, ...] = (),
+                         env: dict[str, str] | None = None) -> None:
     """Block until ``controller``'s diagnostics say it is active and has answered at least
-    ``at_least`` states (a fixed wait races a slow start on a loaded machine)."""
+    ``at_least`` states (a fixed wait races a slow start on a loaded machine). ``prefix`` and
+    ``env``: where to ask from (another network namespace)."""
     pattern = re.compile(rf"{controller}: law OK \(ok\): state=active answered=(\d+)")
     deadline = time.monotonic() + timeout_s
     while True:
-        diag = subprocess.run([str(BIN / "heli-sil"), "diagnostics", "--duration", "1.5",
-                               "--domain-id", domain], capture_output=True, text=True,
-                              timeout=60).stdout
+        diag = subprocess.run([*prefix, str(BIN / "heli-sil"), "diagnostics", "--duration",
+                               "1.5", "--domain-id", domain], capture_output=True, text=True,
+                              timeout=60, env=env).stdout
         answered = pattern.findall(diag)
         if answered and int(answered[-1]) >= at_least:
             return

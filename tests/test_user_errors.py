@@ -54,6 +54,12 @@ CASES = {
     "run, bad parameter value": ("run", "--controller", "nnpd", "--param", "nnpd.f_gain=abc"),
     "run, unknown parameter": ("run", "--controller", "nnpd", "--param", "no.such=1"),
     "run, domain out of range": ("run", "--controller", "nnpd", "--domain-id", "300"),
+    "run, remote controller without a domain": ("run", "--controller", "nnpd",
+                                                "--remote-controller"),
+    "run, netns with a user's controller": ("run", "--netns", "--controller-cmd", "true"),
+    "controller, broken YAML": ("controller", "nnpd", "--domain-id", "5", "--scenario",
+                                "{d}/bad.yaml"),
+    "controller, no domain": ("controller", "pid"),
     "analyze, empty file": ("analyze", "{d}/empty.mcap"),
     "analyze, not MCAP": ("analyze", "{d}/junk.mcap"),
     "analyze, cut off before a message": ("analyze", "{d}/header_only.mcap"),
@@ -118,7 +124,8 @@ def test_every_user_error_class_derives_from_the_one_base():
     from heli_sil.evaluation.bag import BagError
     from heli_sil.evaluation.montecarlo import MonteCarloError
     from heli_sil.ros.swap import SwapError
+    from heli_sil.tools.hosts import NetnsError
     from heli_sil.tools.orchestrator import DomainInUse
     for cls in (ConfigError, PlantFault, CdrError, SessionError, BagError, MonteCarloError,
-                SwapError, DomainInUse):
+                SwapError, DomainInUse, NetnsError):
         assert issubclass(cls, HeliSilError), cls

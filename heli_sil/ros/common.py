@@ -185,12 +185,12 @@ def make_executor() -> Executor:
     return EventsExecutor()
 
 
-def spin_until_shutdown(node: Node) -> None:
-    """spin() built from spin_once (see make_executor)."""
+def spin_until_shutdown(node: Node, until: Callable[[], bool] = lambda: False) -> None:
+    """spin() built from spin_once (see make_executor), or until ``until()``."""
     executor = make_executor()
     executor.add_node(node)
     try:
-        while node.context.ok():
+        while node.context.ok() and not until():
             try:
                 executor.spin_once(timeout_sec=0.1)
             except RCLError:

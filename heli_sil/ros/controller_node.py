@@ -54,6 +54,8 @@ from heli_sil.ros.common import (
     diagnostic_array,
     graph_qos,
     publish_unless_shut_down,
+    run_node,
+    spin_until_shutdown,
 )
 from heli_sil.ros.params import ScenarioParameters
 from heli_sil.ros.session import SessionLink, Tally, declare_session
@@ -113,6 +115,13 @@ class ControllerNode(LifecycleNode):
                 description=f"{what} this controller at the first state at or after this "
                             "simulated time (negative: never) [unit: s]",
                 read_only=True)).value) for what in ("activate", "deactivate")}
+        # a controller started on its own on another host (heli-sil controller) ends with
+        # the run: once the plant it answered has left the graph
+        self.exit_when_plant_leaves = bool(self.declare_parameter(
+            "exit_when_plant_leaves", False, ParameterDescriptor(
+                description="end (exit 0) once the /joint_states publisher that was matched "
+                            "has gone: the plant's run is over", read_only=True)).value)
+        self._plant_seen, self._plant_checked_at = False, 0.0
         self._starting = True  # autostart: the MatchedPublisher holds, nothing waits
         self._active = False
         k = self._design.lqr.k
@@ -324,6 +333,19 @@ class ControllerNode(LifecycleNode):
             self._last_stamp, f"{self.get_name()}: law", refused > 0,
             f"refused {dict(self.refused_states)} joint states" if refused else "ok", values))
 
+    def plant_left(self) -> bool:
+        """With ``exit_when_plant_leaves``: the plant was matched and is gone (checked at 2 Hz)."""
+        now = time.monotonic()
+        if not self.exit_when_plant_leaves or now - self._plant_checked_at < 0.5:
+            return False
+        self._plant_checked_at = now
+        plants = self.count_publishers(JOINT_STATES)
+        self._plant_seen = self._plant_seen or plants > 0
+        if self._plant_seen and plants == 0:
+            self.get_logger().info("the plant has left the graph: its run is over; ending")
+            return True
+        return False
+
     @property
     def loaded(self) -> LoadedScenario:
         """The scenario as the parameters currently say."""
@@ -441,3 +463,10 @@ class ControllerNode(LifecycleNode):
             self._nn_pub.publish(self._command_cdr.encode(stamp, (half, half)))
             self.tally.published[NN_VOLTAGES] += 1
         self.answered += 1
+
+
+def run_controller(kind: str) -> int:
+    """A controller node's main(): spin until Ctrl-C, shutdown, or the plant has left."""
+    def spin(node: ControllerNode) -> None:
+        spin_until_shutdown(node, until=node.plant_left)
+    return run_node(lambda: ControllerNode(kind), spin=spin)  # type: ignore[arg-type]

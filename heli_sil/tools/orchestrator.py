@@ -50,7 +50,9 @@ DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "heli-sil-domains"
 DOMAIN_RANGE = range(1, 101)
 
 
+REMOTE_STARTUP_TIMEOUT_S = 600.0  # --remote-controller: the plant waits this long for it
 RUN_DONE_MARK = "]: done: "  # the plant's summary line: its run is over (contract.plant)
+TIMEOUT_MARK = "command timeout: "  # the plant applies 0 V: no valid command (contract.plant)
 # an external controller's environment: how many subscriptions its /voltages publisher must
 # have matched before it publishes (docs/controller_contract.md)
 MIN_SUBSCRIBERS_ENV = "HELI_SIL_MIN_SUBSCRIBERS"
@@ -234,6 +236,7 @@ class RunRequest:
     foxglove_port: int | None = None  # stream the topics to Foxglove on this port
     failure_settle_timeout_s: float = 120.0  # after a death: wait this long for the rest
     plant_linger_s: float = 60.0  # the plant's publishers stay up until the recorder drained
+    remote_controller: bool = False  # the controller runs on another host: not started here
 
 
 def write_params_file(path: Path, values: dict[str, object],
@@ -252,46 +255,32 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
     Ctrl-C (in the main thread) or ``stop`` (from any thread) stops the graph cleanly: 130.
     """
     lease = DomainLease(req.domain_id)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id),
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-    env.pop("ROS_STATIC_PEERS", None)
+    env = discovery_env(dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id),
+                             PYTHONUNBUFFERED="1"), remote=req.remote_controller)
     bindir = Path(sys.executable).parent
     with tempfile.TemporaryDirectory(prefix="heli-sil-") as tmp:
         params = Path(tmp) / "params.yaml"
         spec = graph_spec(req)
-        # One file for all nodes; each declares what it uses (undeclared values are ignored).
-        values: dict[str, object] = {
-            "scenario_file": str(req.scenario_file), "seed": req.seed, "mode": req.mode,
-            "bag_dir": str(req.bag_dir), "run_info": req.run_info}
-        if req.duration_s is not None:
-            values["duration_s"] = req.duration_s
-        values.update(req.overrides)
-        per_node = derived_settings(spec)
-        for node_values in per_node.values():  # what the user sets wins over what derives
-            node_values.update({k: v for k, v in req.overrides.items() if k in node_values})
-        if req.foxglove_port is not None:
-            per_node[FOXGLOVE.name]["port"] = req.foxglove_port
-        # the plant keeps its publishers up after the run until stopped: the recorder is
-        # stopped first and takes what it has not taken yet (a gone writer's samples are
-        # dropped from the readers' histories by Fast DDS: bags lost their last states)
-        per_node[PLANT.name]["linger_s"] = req.plant_linger_s
-        controller_name = spec.controllers()[0].name
-        incoming = spec.controllers()[1].name if req.swap_to is not None else None
-        if incoming is not None:
-            # the scheduled swap, done by the controllers themselves at the sample boundary
-            per_node[incoming].update({"autostart": "inactive",
-                                       "swap.activate_at_s": req.swap_at_s})
-            per_node[controller_name]["swap.deactivate_at_s"] = req.swap_at_s
+        values, per_node = node_parameters(req, spec)
+        if req.remote_controller and "startup_timeout_s" not in req.overrides:
+            # a person starts the controller on the other host: give them time
+            per_node[PLANT.name]["startup_timeout_s"] = REMOTE_STARTUP_TIMEOUT_S
         write_params_file(params, values, per_node)
         ros_args = ["--ros-args", "--params-file", str(params)]
         if req.controller_cmd is not None:
             env.update(external_controller_env(spec, spec.controllers()[0], params))
+        here = [d for d in spec.start_order()
+                if not (req.remote_controller and d in spec.controllers())]
         nodes = [NodeProcess(d.name, req.controller_cmd if d.executable is None
                              else [str(bindir / d.executable), *ros_args])
-                 for d in spec.start_order()]
+                 for d in here]
         graph = Graph(nodes, env, out)
         graph.say(f"domain {lease.domain_id}; bag {req.bag_dir}; controller {req.controller}; "
                   f"mode {req.mode}; seed {req.seed}")
+        if req.remote_controller:
+            graph.say(f"the controller runs on another host: start it there with `heli-sil "
+                      f"controller {req.controller} --domain-id {lease.domain_id} --seed "
+                      f"{req.seed}` and this run's scenario; waiting for it")
         interrupted: dict[str, Any] = {"flag": False, "signal": signal.SIGINT}
 
         def on_signal(signum: int, _frame: object) -> None:
@@ -304,12 +293,14 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                                                                      signal.SIGTERM)}
                     if in_main else {})
         failed: NodeProcess | None = None
+        link_lost = False  # a remote controller's commands stopped coming
         try:
             graph.start()
             plant = graph.find(PLANT.name)
             assert plant.process is not None
             resting = plant.watch(RESTING_MARK)
             finished = plant.watch(RUN_DONE_MARK)
+            silent = plant.watch(TIMEOUT_MARK)
             while not interrupted["flag"]:
                 if stop is not None and stop.is_set():
                     interrupted["flag"] = True
@@ -325,7 +316,16 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                 if dead:
                     failed = dead[0]
                     break
+                if req.remote_controller and silent.is_set():
+                    # no process of ours died: the commands stopped coming over the network
+                    link_lost = True
+                    break
                 time.sleep(0.05)
+            if link_lost:
+                graph.say(f"no commands from {req.controller} on the other host: "
+                          f"{_last_line(plant, TIMEOUT_MARK)}; the link to it is down, or "
+                          "it stopped")
+                _settle(graph, plant, resting, req.failure_settle_timeout_s)
             if failed is not None:
                 graph.say(f"{failed.name} died ({failed.describe_exit()}); last output:")
                 for line in list(failed.tail)[-5:]:
@@ -335,7 +335,8 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                     # timeout turns the motors off and the body lands now, not when the
                     # horizon the controllers hold runs out
                     for c in spec.controllers():
-                        graph.stop(graph.find(c.name))
+                        if c in here:  # a remote one lands the body when its horizon ends
+                            graph.stop(graph.find(c.name))
                 if failed.name not in (RECORDER.name, PLANT.name):
                     _settle(graph, plant, resting, req.failure_settle_timeout_s)
             elif interrupted["flag"]:
@@ -343,7 +344,7 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                           "stopping the graph")
             if finished.is_set() and failed is None and not interrupted["flag"]:
                 graph.stop(graph.find(RECORDER.name))  # while every writer is still up
-            graph.stop_all([d.name for d in spec.stop_order()])
+            graph.stop_all([d.name for d in spec.stop_order() if d in here])
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
@@ -354,9 +355,55 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
         ok = graph.report()
         if interrupted["flag"]:
             return 128 + int(interrupted["signal"])  # 130 after SIGINT, 143 after SIGTERM
-        if failed is not None or not ok:
+        if failed is not None or link_lost or not ok:
             return 1
         return 0
+
+
+def node_parameters(req: RunRequest, spec: GraphSpec
+                    ) -> tuple[dict[str, object], dict[str, dict[str, object]]]:
+    """A run's parameter file: values for every node, and each node's own ones.
+
+    One file for all nodes; each declares what it uses (undeclared values are ignored). A
+    controller started on another host (``heli-sil controller``) gets the same values.
+    """
+    values: dict[str, object] = {
+        "scenario_file": str(req.scenario_file), "seed": req.seed, "mode": req.mode,
+        "bag_dir": str(req.bag_dir), "run_info": req.run_info}
+    if req.duration_s is not None:
+        values["duration_s"] = req.duration_s
+    values.update(req.overrides)
+    per_node = derived_settings(spec)
+    for node_values in per_node.values():  # what the user sets wins over what derives
+        node_values.update({k: v for k, v in req.overrides.items() if k in node_values})
+    if req.foxglove_port is not None:
+        per_node[FOXGLOVE.name]["port"] = req.foxglove_port
+    # the plant keeps its publishers up after the run until stopped: the recorder is
+    # stopped first and takes what it has not taken yet (a gone writer's samples are
+    # dropped from the readers' histories by Fast DDS: bags lost their last states)
+    per_node[PLANT.name]["linger_s"] = req.plant_linger_s
+    if req.swap_to is not None:
+        # the scheduled swap, done by the controllers themselves at the sample boundary
+        outgoing, incoming = (c.name for c in spec.controllers())
+        per_node[incoming].update({"autostart": "inactive", "swap.activate_at_s": req.swap_at_s})
+        per_node[outgoing]["swap.deactivate_at_s"] = req.swap_at_s
+    return values, per_node
+
+
+def discovery_env(env: dict[str, str], remote: bool) -> dict[str, str]:
+    """``env`` with the run's DDS discovery settings.
+
+    One host: LOCALHOST only, no static peers (a graph stays on its machine). A controller on
+    another host (--remote-controller, --netns): the user's settings, SUBNET by default, so
+    that ROS_STATIC_PEERS and FASTDDS_BUILTIN_TRANSPORTS reach the nodes (README, "The
+    controller on a second machine").
+    """
+    if remote:
+        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
+        return env
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.pop("ROS_STATIC_PEERS", None)
+    return env
 
 
 def external_controller_env(spec: GraphSpec, controller: NodeDecl, params: Path
@@ -403,6 +450,12 @@ def derived_settings(spec: GraphSpec) -> dict[str, dict[str, object]]:
     if FOXGLOVE in spec.nodes:
         counts[FOXGLOVE.name]["topics"] = spec.published()
     return counts
+
+
+def _last_line(node: NodeProcess, text: str) -> str:
+    """The text from ``text`` on of the node's last output line that holds it."""
+    line = next((x for x in reversed(node.tail) if text in x), "")
+    return line[line.index(text):] if text in line else text
 
 
 def _settle(graph: Graph, plant: NodeProcess, resting: threading.Event,

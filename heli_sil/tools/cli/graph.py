@@ -1,8 +1,13 @@
-"""Graph subcommand: ``run`` (the scenario through the ROS 2 graph, recorded)."""
+"""Graph subcommands: ``run`` and ``controller``.
+
+``run``: the scenario through the ROS 2 graph, recorded. ``controller``: one of our
+controllers on its own, for a plant on another host.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import sys
 import time
@@ -28,10 +33,25 @@ def default_bag_dir(controller: str, seed: int) -> Path:
     return Path("bags") / f"{time.strftime('%Y%m%d-%H%M%S')}_{controller}_seed{seed}"
 
 
+def checked_overrides(args: argparse.Namespace, loaded: Any) -> dict[str, object]:
+    """The --param values, the scenario's among them checked with the core's messages."""
+    overrides = dict(args.param)
+    if overrides:
+        scenario_keys = set(flatten(loaded.scenario))
+        # dotted names are scenario settings (or a controller's swap.*); a typo in one would
+        # otherwise be declared by no node and silently change nothing
+        from heli_sil.contract.plant import SETTINGS as PLANT_SETTINGS
+        unknown = sorted(k for k in overrides if "." in k and k not in scenario_keys
+                         and k not in PLANT_SETTINGS and not k.startswith("swap."))
+        if unknown:
+            raise ConfigError(f"unknown scenario setting(s) in --param: {', '.join(unknown)} "
+                              "(`heli-sil scenario show` lists them)")
+        with_overrides(loaded, {k: v for k, v in overrides.items() if k in scenario_keys})
+    return overrides
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     """Run the scenario through the ROS 2 graph and print the MAE computed from the bag."""
-    from heli_sil.evaluation.analysis import read_trajectory
-    from heli_sil.evaluation.bag import BagError
     from heli_sil.tools.orchestrator import RunRequest, run_graph, run_info
 
     loaded = load(args)  # reject a bad scenario before starting any process
@@ -48,21 +68,29 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--swap-to {args.swap_to} is the controller already running")
     if args.swap_to is not None and external is not None:
         raise ConfigError("--swap-to needs one of our controllers (--controller)")
+    for flag in ("netns", "remote_controller"):
+        option = "--" + flag.replace("_", "-")
+        if getattr(args, flag) and (external is not None or args.swap_to is not None):
+            raise ConfigError(f"{option} runs one of our controllers on the other host "
+                              "(--controller), without --swap-to")
+    if args.netns and args.remote_controller:
+        raise ConfigError("--netns starts both hosts' commands itself: no --remote-controller")
+    if args.remote_controller and args.domain_id is None:
+        raise ConfigError("--remote-controller needs --domain-id: the controller's host "
+                          "uses the same one")
     bag = args.bag if args.bag is not None else default_bag_dir(controller, seed)
     if bag.exists():
         raise ConfigError(f"bag directory {bag} exists already, not overwriting")
-    overrides = dict(args.param)
-    if overrides:  # validate scenario settings here, with the core's messages
-        scenario_keys = set(flatten(loaded.scenario))
-        # dotted names are scenario settings (or a controller's swap.*); a typo in one would
-        # otherwise be declared by no node and silently change nothing
-        from heli_sil.contract.plant import SETTINGS as PLANT_SETTINGS
-        unknown = sorted(k for k in overrides if "." in k and k not in scenario_keys
-                         and k not in PLANT_SETTINGS and not k.startswith("swap."))
-        if unknown:
-            raise ConfigError(f"unknown scenario setting(s) in --param: {', '.join(unknown)} "
-                              "(`heli-sil scenario show` lists them)")
-        with_overrides(loaded, {k: v for k, v in overrides.items() if k in scenario_keys})
+    overrides = checked_overrides(args, loaded)
+    if args.netns:
+        from heli_sil.tools.hosts import run_in_namespaces
+        common = ["--mode", args.mode, "--seed", str(seed), "--scenario",
+                  str(loaded.path.resolve()), *_passed_on(args)]
+        plant = ["run", "--remote-controller", "--controller", controller,
+                 "--bag", str(bag.resolve()), *common,
+                 *(["--foxglove", str(args.foxglove)] if args.foxglove is not None else [])]
+        return report_bag(bag, run_in_namespaces(plant, ["controller", controller, *common],
+                                                 args.domain_id))
     req = RunRequest(controller=controller, mode=args.mode, seed=seed, overrides=overrides,
                      scenario_file=loaded.path.resolve(), bag_dir=bag.resolve(),
                      duration_s=args.duration, domain_id=args.domain_id,
@@ -70,8 +98,23 @@ def cmd_run(args: argparse.Namespace) -> int:
                                        controller_cmd=args.controller_cmd,
                                        duration_s=args.duration or loaded.scenario.duration_s),
                      controller_cmd=external, swap_to=args.swap_to, swap_at_s=args.swap_at,
-                     foxglove_port=args.foxglove)
-    code = run_graph(req)
+                     foxglove_port=args.foxglove, remote_controller=args.remote_controller)
+    return report_bag(bag, run_graph(req))
+
+
+def _passed_on(args: argparse.Namespace) -> list[str]:
+    """--duration and --param as given, for the other host's command line (JSON is YAML)."""
+    out = ["--duration", repr(args.duration)] if args.duration is not None else []
+    for name, value in args.param:
+        out += ["--param", f"{name}={json.dumps(value)}"]
+    return out
+
+
+def report_bag(bag: Path, code: int) -> int:
+    """After a run: the bag's sample count and the MAE line (last); the run's exit code."""
+    from heli_sil.evaluation.analysis import read_trajectory
+    from heli_sil.evaluation.bag import BagError
+
     if not (bag / "metadata.yaml").exists():
         print(f"heli-sil: the bag at {bag} was not finished"
               + (f"; what it holds: heli-sil analyze {bag}" if bag.exists() else ""),
@@ -87,6 +130,33 @@ def cmd_run(args: argparse.Namespace) -> int:
     return code
 
 
+def cmd_controller(args: argparse.Namespace) -> int:
+    """One of our controllers on its own, for a plant on another host (heli_sil.tools.hosts)."""
+    from heli_sil.tools.hosts import run_controller_alone
+    from heli_sil.tools.orchestrator import RunRequest
+
+    loaded = load(args)
+    seed = loaded.scenario.seed if args.seed is None else args.seed
+    req = RunRequest(controller=args.kind, mode=args.mode, seed=seed,
+                     overrides=checked_overrides(args, loaded),
+                     scenario_file=loaded.path.resolve(), bag_dir=Path.cwd(),
+                     duration_s=args.duration, domain_id=args.domain_id, run_info="")
+    return run_controller_alone(req)
+
+
+def _add_run_settings(p: argparse.ArgumentParser) -> None:
+    """What a run and its controller on another host must agree on."""
+    p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
+                   help="lockstep: deterministic, as fast as the graph allows (default); "
+                        "realtime: 100 Hz on the wall clock")
+    p.add_argument("--duration", type=positive_float, default=None, metavar="S")
+    p.add_argument("--seed", type=nonnegative_int, default=None)
+    add_scenario_arg(p)
+    p.add_argument("--param", type=parameter, action="append", default=[],
+                   metavar="NAME=VALUE", help="set a node parameter for this run, e.g. "
+                   "nnpd.f_gain=10 or mass_step.interpretation=none (repeatable; YAML values)")
+
+
 def add_parsers(sub: Any) -> None:
     """Register run."""
     run = sub.add_parser("run", help="run the scenario through the ROS 2 graph, record a bag")
@@ -100,18 +170,24 @@ def add_parsers(sub: Any) -> None:
     run.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None,
                      metavar="PORT", help="stream the topics live to Foxglove "
                      "(ws://127.0.0.1:PORT, default 8765)")
-    run.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
-                     help="lockstep: deterministic, as fast as the graph allows (default); "
-                          "realtime: 100 Hz on the wall clock")
-    run.add_argument("--duration", type=positive_float, default=None, metavar="S")
-    run.add_argument("--seed", type=nonnegative_int, default=None)
-    add_scenario_arg(run)
+    _add_run_settings(run)
     run.add_argument("--bag", type=Path, default=None, metavar="DIR",
                      help="bag directory to create (default: bags/<time>_<controller>_seed<N>)")
     run.add_argument("--domain-id", type=domain_id, default=None, metavar="N",
                      help="ROS_DOMAIN_ID (default: a free one, 1-100)")
-    run.add_argument("--param", type=parameter, action="append", default=[],
-                     metavar="NAME=VALUE", help="set a node parameter for this run, e.g. "
-                     "nnpd.f_gain=10 or mass_step.interpretation=none (repeatable; YAML values)")
+    run.add_argument("--remote-controller", action="store_true",
+                     help="the controller runs on another host (`heli-sil controller` there): "
+                          "start the rest here and wait for it over the network; needs "
+                          "--domain-id (README, 'The controller on a second machine')")
+    run.add_argument("--netns", action="store_true",
+                     help="(root) the plant, reference and recorder in one network namespace, "
+                          "the controller in another, DDS over UDP across a veth pair")
     run.set_defaults(func=cmd_run)
+    ctl = sub.add_parser("controller", help="run one of our controllers on its own, for a "
+                         "plant on another host (`run --remote-controller` there)")
+    ctl.add_argument("kind", choices=list(CONTROLLERS))
+    ctl.add_argument("--domain-id", type=domain_id, required=True, metavar="N",
+                     help="ROS_DOMAIN_ID: the plant host's")
+    _add_run_settings(ctl)
+    ctl.set_defaults(func=cmd_controller)
 

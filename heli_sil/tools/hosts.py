@@ -1,0 +1,266 @@
+"""The controller on another host: ``heli-sil controller`` there, ``run --netns`` here.
+
+A run whose controller is on a second machine is two commands, one per host (README, "The
+controller on a second machine"):
+
+- the plant host: ``heli-sil run --remote-controller --controller K --domain-id D ...`` starts
+  the plant, the reference and the recorder, and waits for the controller;
+- the controller host: ``heli-sil controller K --domain-id D ...`` (same scenario, seed, mode
+  and --param values) starts that controller with the parameters the run gives it, and ends
+  when the plant has left the graph.
+
+DDS finds the other host the standard way: ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` and
+``ROS_STATIC_PEERS`` (the other host's address). ``run --netns`` (root) runs exactly these two
+commands on one machine, each in a network namespace of its own joined by a veth pair, with
+``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` so that no shared memory joins the two sides: every
+sample crosses the veth as UDP, as it would cross a wire.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from heli_core.errors import HeliSilError
+from heli_sil.contract.graph import CONTROLLERS
+from heli_sil.tools.orchestrator import (
+    DomainLease,
+    Graph,
+    NodeProcess,
+    RunRequest,
+    discovery_env,
+    graph_spec,
+    node_parameters,
+    write_params_file,
+)
+
+# what both hosts set for DDS (README, "The controller on a second machine")
+UDP_ONLY = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
+CONTROLLER_EXIT_GRACE_S = 10.0  # after the plant host ended: the controller sees it leave
+
+
+class NetnsError(HeliSilError):
+    """The network namespaces of a --netns run could not be made."""
+
+
+def rtps_ports(domain_id: int, participants: int = 10) -> tuple[int, int]:
+    """The UDP port range DDS uses on ``domain_id`` (RTPS well-known ports, PB 7400, DG 250).
+
+    Discovery multicast 7400 + 250 D, user multicast +1; each participant p's discovery and
+    user unicast 7410 + 250 D + 2p and 7411 + 250 D + 2p. The firewall opens this range.
+    """
+    base = 7400 + 250 * domain_id
+    return base, base + 11 + 2 * (participants - 1)
+
+
+def run_controller_alone(req: RunRequest, out: IO[str] = sys.stdout) -> int:
+    """``heli-sil controller``: one of our controllers, for a plant on another host.
+
+    Its parameters are the ones ``heli-sil run`` would give it in the same run (same scenario,
+    seed, mode, overrides), so the run is the one-host run. It ends once the plant has left.
+    """
+    assert req.domain_id is not None
+    spec = graph_spec(req)
+    controller = CONTROLLERS[req.controller]
+    env = discovery_env(dict(os.environ, ROS_DOMAIN_ID=str(req.domain_id),
+                             PYTHONUNBUFFERED="1"), remote=True)
+    with tempfile.TemporaryDirectory(prefix="heli-sil-") as tmp:
+        params = Path(tmp) / "params.yaml"
+        values, per_node = node_parameters(req, spec)
+        write_params_file(params, values, {controller.name: {
+            **per_node[controller.name], "exit_when_plant_leaves": True}})
+        assert controller.executable is not None
+        node = NodeProcess(controller.name, [str(Path(sys.executable).parent
+                                                 / controller.executable),
+                                             "--ros-args", "--params-file", str(params)])
+        graph = Graph([node], env, out)
+        graph.say(f"domain {req.domain_id}; controller {req.controller}; mode {req.mode}; "
+                  f"seed {req.seed}; discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}, static "
+                  f"peers {env.get('ROS_STATIC_PEERS') or 'none'}; waiting for the plant")
+        return _supervise(graph, [node])
+
+
+def _supervise(graph: Graph, order: list[NodeProcess],
+               first_ended: NodeProcess | None = None, grace_s: float = 0.0) -> int:
+    """Wait for the processes; Ctrl-C/SIGTERM stops them in ``order``; the first one's code.
+
+    With ``first_ended``: once it has exited, the others get ``grace_s`` to end by themselves
+    before they are stopped.
+    """
+    interrupted: dict[str, Any] = {"signal": None}
+
+    def on_signal(signum: int, _frame: object) -> None:
+        interrupted["signal"] = signum
+
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = ({sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+                if in_main else {})
+    try:
+        graph.start()
+        ended_at: float | None = None
+        while interrupted["signal"] is None:
+            running = [n for n in order if n.process is not None and n.process.poll() is None]
+            if not running:
+                break
+            if first_ended is not None and first_ended not in running:
+                ended_at = ended_at or time.monotonic()
+                if time.monotonic() - ended_at > grace_s:
+                    graph.say(f"{', '.join(n.name for n in running)} still running "
+                              f"{grace_s:.0f} s after {first_ended.name} ended: stopping it")
+                    break
+            time.sleep(0.05)
+        if interrupted["signal"] is not None:
+            graph.say(f"interrupted ({signal.Signals(interrupted['signal']).name}): stopping")
+        graph.stop_all([n.name for n in order])
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for n in order:
+            if n.process is not None and n.process.poll() is None:
+                n.process.kill()
+    if interrupted["signal"] is not None:
+        return 128 + int(interrupted["signal"])
+    first = order[0].process
+    assert first is not None
+    return first.returncode if first.returncode >= 0 else 1
+
+
+@dataclass(frozen=True)
+class Namespaces:
+    """Two network namespaces joined by a veth pair: the plant host's and the controller's."""
+
+    domain_id: int
+
+    @property
+    def plant(self) -> str:
+        """The plant host's namespace."""
+        return f"heli-sil-{self.domain_id}-plant"
+
+    @property
+    def controller(self) -> str:
+        """The controller host's namespace."""
+        return f"heli-sil-{self.domain_id}-controller"
+
+    @property
+    def plant_link(self) -> str:
+        """The plant side's veth end."""
+        return f"hs{self.domain_id}plant"  # interface names: at most 15 characters
+
+    @property
+    def controller_link(self) -> str:
+        """The controller side's veth end."""
+        return f"hs{self.domain_id}ctrl"
+
+    @property
+    def plant_ip(self) -> str:
+        """The plant host's address."""
+        return f"10.231.{self.domain_id}.1"
+
+    @property
+    def controller_ip(self) -> str:
+        """The controller host's address."""
+        return f"10.231.{self.domain_id}.2"
+
+    def create(self) -> None:
+        """Make both namespaces, the veth between them, their addresses and routes."""
+        for ns in (self.plant, self.controller):
+            self._clear_stale(ns)
+        _ip("netns", "add", self.plant)
+        _ip("netns", "add", self.controller)
+        _ip("link", "add", self.plant_link, "type", "veth", "peer", "name",
+            self.controller_link)
+        for ns, link, ip in ((self.plant, self.plant_link, self.plant_ip),
+                             (self.controller, self.controller_link, self.controller_ip)):
+            _ip("link", "set", link, "netns", ns)
+            _ip("-n", ns, "addr", "add", f"{ip}/24", "dev", link)
+            _ip("-n", ns, "link", "set", "lo", "up")
+            _ip("-n", ns, "link", "set", link, "up")
+            # as on a LAN host: multicast (SUBNET discovery) leaves through the interface
+            _ip("-n", ns, "route", "add", "224.0.0.0/4", "dev", link)
+
+    def delete(self) -> None:
+        """Remove both namespaces (the veth pair goes with them)."""
+        for ns in (self.plant, self.controller):
+            subprocess.run(["ip", "netns", "delete", ns], capture_output=True, check=False)
+
+    def exec_argv(self, ns: str, argv: list[str]) -> list[str]:
+        """``argv`` run inside namespace ``ns`` (``ip netns exec`` execs it: same pid)."""
+        return ["ip", "netns", "exec", ns, *argv]
+
+    def _clear_stale(self, ns: str) -> None:
+        listed = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True,
+                                check=False).stdout.split()
+        if ns not in listed:
+            return
+        pids = subprocess.run(["ip", "netns", "pids", ns], capture_output=True, text=True,
+                              check=False).stdout.split()
+        if pids:
+            raise NetnsError(f"network namespace {ns} is in use (pids {' '.join(pids)}): "
+                             f"another --netns run on domain {self.domain_id}?")
+        _ip("netns", "delete", ns)  # left by a run that was killed
+
+
+def _ip(*args: str) -> None:
+    done = subprocess.run(["ip", *args], capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise NetnsError(f"`ip {' '.join(args)}` failed: {done.stderr.strip()}")
+
+
+def check_netns_possible() -> None:
+    """--netns needs root and iproute2's ``ip``: say which is missing."""
+    if os.geteuid() != 0:
+        raise NetnsError("--netns makes network namespaces: it needs root")
+    if shutil.which("ip") is None:
+        raise NetnsError("--netns needs `ip` from iproute2 (apt install iproute2)")
+
+
+def run_in_namespaces(plant_args: list[str], controller_args: list[str],
+                      domain_id: int | None, out: IO[str] = sys.stdout) -> int:
+    """``run --netns``: the two hosts' commands, each in its namespace; the plant host's code.
+
+    ``plant_args`` and ``controller_args`` are the two ``heli-sil`` command lines (without
+    the domain), as the README gives them for two machines.
+    """
+    check_netns_possible()
+    lease = DomainLease(domain_id)  # a free domain here; the plant host's run takes it
+    ns = Namespaces(lease.domain_id)
+    lease.release()
+    heli_sil = str(Path(sys.executable).parent / "heli-sil")
+    domain = ["--domain-id", str(ns.domain_id)]
+    ns.create()
+    try:
+        base = dict(os.environ, PYTHONUNBUFFERED="1", **UDP_ONLY)
+        plant = NodeProcess("plant host", ns.exec_argv(ns.plant, [heli_sil, *plant_args,
+                                                                  *domain]))
+        controller = NodeProcess("controller host", ns.exec_argv(
+            ns.controller, [heli_sil, *controller_args, *domain]))
+        graph = _TwoHosts([controller, plant], base, out, {
+            plant.name: ns.controller_ip, controller.name: ns.plant_ip})
+        graph.say(f"namespaces {ns.plant} ({ns.plant_ip}, {ns.plant_link}) and "
+                  f"{ns.controller} ({ns.controller_ip}, {ns.controller_link}); domain "
+                  f"{ns.domain_id}; DDS over UDP only")
+        return _supervise(graph, [plant, controller], first_ended=plant,
+                          grace_s=CONTROLLER_EXIT_GRACE_S)
+    finally:
+        ns.delete()
+
+
+class _TwoHosts(Graph):
+    """A Graph whose processes each see the other host as their static peer."""
+
+    def __init__(self, nodes: list[NodeProcess], env: dict[str, str], out: IO[str],
+                 peers: dict[str, str]) -> None:
+        super().__init__(nodes, env, out)
+        self.peers = peers
+
+    def start_one(self, node: NodeProcess, env: dict[str, str] | None = None) -> None:
+        super().start_one(node, dict(env or self.env, ROS_STATIC_PEERS=self.peers[node.name]))
