@@ -196,34 +196,50 @@ def test_diagnostics_are_published_and_printed_live(live_graph):
         assert key in law[-1], law[-1]
 
 
-def test_a_scheduled_swap_in_lockstep_is_bumpless_and_recorded(tmp_path):
+def test_a_scheduled_swap_in_lockstep_is_bumpless_recorded_and_the_same_each_time(tmp_path):
+    """Twice the same swap run: both bags hold every sample, and the same ones.
+
+    A run that started before the recorder had heard the inactive controller lost that
+    controller's commands, and its activation waited for the recorder (samples at 0 V); a
+    missed message waited 3 s for its repair (heli_sil/ros/fastdds_profile.xml).
+    """
     import numpy as np
 
     from heli_sil.evaluation.analysis import analyze_bag, read_trajectory
-    bag = tmp_path / "swap"
-    res = subprocess.run([str(BIN / "heli-sil"), "run", "--controller", "pid", "--swap-at", "3",
-                          "--swap-to", "nnpd", "--duration", "6", "--bag", str(bag)],
-                         capture_output=True, text=True, timeout=180)
-    assert res.returncode == 0, res.stdout + res.stderr
-    # each controller switches itself at the sample boundary; the plant knows nothing of it
-    assert "[pid_controller] " in res.stdout and re.search(
-        r"\[pid_controller\].*scheduled swap: deactivated at t = 3\.00 s", res.stdout)
-    assert re.search(r"\[nnpd_controller\].*scheduled swap: activated at t = 3\.00 s",
-                     res.stdout)
-    done = [ln for ln in res.stdout.splitlines() if "done:" in ln]
-    assert done and "600 commands applied, 0 missing" in done[0], res.stdout
-    for name in ("pid_controller", "nnpd_controller"):
-        assert f"[heli-sil] {name}: exit 0" in res.stdout
-    traj = read_trajectory(bag)
-    assert len(traj.stamp_ns) == 600 and not np.isnan(traj.volts).any()
-    k = int(np.searchsorted(traj.stamp_ns, 3_000_000_000))
-    assert set(traj.source[:k]) == {"pid_controller"}
-    assert set(traj.source[k:]) == {"nnpd_controller"}
-    # bumpless: the NNPD's first sum voltage continues the PID's last one
-    assert traj.volts[k].sum() == pytest.approx(traj.volts[k - 1].sum(), abs=1e-6)
-    report = analyze_bag(bag)
-    assert [s["controller"] for s in report.segments] == ["pid_controller", "nnpd_controller"]
-    assert report.segments[1]["from_s"] == pytest.approx(3.0)
+    trajectories = []
+    for attempt in ("first", "second"):
+        bag = tmp_path / attempt
+        res = subprocess.run([str(BIN / "heli-sil"), "run", "--controller", "pid", "--swap-at",
+                              "3", "--swap-to", "nnpd", "--duration", "6", "--bag", str(bag)],
+                             capture_output=True, text=True, timeout=180)
+        assert res.returncode == 0, res.stdout + res.stderr
+        # each controller switches itself at the sample boundary; the plant knows nothing
+        assert "[pid_controller] " in res.stdout and re.search(
+            r"\[pid_controller\].*scheduled swap: deactivated at t = 3\.00 s", res.stdout)
+        assert re.search(r"\[nnpd_controller\].*scheduled swap: activated at t = 3\.00 s",
+                         res.stdout)
+        done = [ln for ln in res.stdout.splitlines() if "done:" in ln]
+        assert done and "600 commands applied, 0 missing" in done[0], res.stdout
+        for name in ("pid_controller", "nnpd_controller"):
+            assert f"[heli-sil] {name}: exit 0" in res.stdout
+        traj = read_trajectory(bag)
+        assert len(traj.stamp_ns) == 600 and not np.isnan(traj.volts).any()
+        k = int(np.searchsorted(traj.stamp_ns, 3_000_000_000))
+        assert set(traj.source[:k]) == {"pid_controller"}
+        assert set(traj.source[k:]) == {"nnpd_controller"}
+        assert not np.isnan(traj.nn_volts[k:]).any()  # the NN part of every NNPD command
+        # bumpless: the NNPD's first sum voltage continues the PID's last one
+        assert traj.volts[k].sum() == pytest.approx(traj.volts[k - 1].sum(), abs=1e-6)
+        report = analyze_bag(bag)
+        assert [s["controller"] for s in report.segments] == ["pid_controller",
+                                                               "nnpd_controller"]
+        assert report.segments[1]["from_s"] == pytest.approx(3.0)
+        trajectories.append(traj)
+    first, second = trajectories
+    for field in ("stamp_ns", "angles_rad", "reference_rad", "volts", "nn_volts"):
+        np.testing.assert_array_equal(getattr(first, field), getattr(second, field),
+                                      err_msg=field)
+    assert first.source == second.source
 
 
 def test_a_swap_through_the_lifecycle_services_on_a_running_graph(tmp_path):

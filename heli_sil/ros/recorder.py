@@ -66,6 +66,15 @@ class RecorderNode(Node):
             description="write the open chunk to the file this often, so that a killed "
                         "recorder loses at most this much wall time [unit: s]",
             read_only=True)).value)
+        min_publishers = list(self.declare_parameter(
+            "min_publishers", [0], ParameterDescriptor(
+                description="per topic of `topics`: how many publishers each must have "
+                            "matched before /joint_states is read (the orchestrator sets "
+                            "the run's writers); [0]: none", read_only=True)).value)
+        self.publisher_wait_s = float(self.declare_parameter(
+            "publisher_wait_s", 20.0, ParameterDescriptor(
+                description="bound on that wait; then it records what it has, with a "
+                            "warning [unit: s]", read_only=True)).value)
         self._flushed_at = time.monotonic()
         session = declare_session(self)
         if not bag_dir and not session:
@@ -73,6 +82,12 @@ class RecorderNode(Node):
         unknown = [t for t in topics if t not in TOPIC_TYPES]
         if unknown:
             raise ValueError(f"no known type for topic(s) {unknown}")
+        if min_publishers != [0] and len(min_publishers) != len(topics):
+            raise ValueError(f"min_publishers has {len(min_publishers)} entries for "
+                             f"{len(topics)} topics")
+        self._min_publishers = (dict(zip(topics, min_publishers, strict=True))
+                                if min_publishers != [0] else {})
+        self._readers: dict[str, Any] = {}
         self.writer: BagWriter | None = None  # in a session: between runs, none
         self._added: set[str] = set()
         if not session:
@@ -89,10 +104,15 @@ class RecorderNode(Node):
         # gate does not see that match (an external controller need not read /reference).
         # So the recorder reads the reference first and subscribes to the rest, /joint_states
         # among them, only once it has it: the plant, waiting for the recorder's /joint_states
-        # reader, cannot start a run whose reference the bag would lack. A session has the
-        # protocol's readiness instead.
+        # reader, cannot start a run whose reference the bag would lack. /joint_states comes
+        # last, once every other topic has matched the writers the run has (min_publishers):
+        # endpoint discovery between two nodes was seen to take 2.3 s more now and then, and
+        # a run that started meanwhile lost the commands of the controller not yet heard (and
+        # in a swap the incoming one waited for the recorder: samples went at 0 V). A session
+        # has the protocol's readiness instead.
         self._later = [t for t in topics if t != REFERENCE] if (
             not session and REFERENCE in topics) else []
+        self._waiting_since: float | None = None
         for topic in [REFERENCE] if self._later else topics:
             self._subscribe(topic)
         if session:  # a bag per run, on a conductor's orders (heli_sil.contract.session)
@@ -142,23 +162,46 @@ class RecorderNode(Node):
         return profiles or [qos_profile_dict()]
 
     def _subscribe(self, topic: str) -> None:
-        self.create_subscription(self._classes[topic], topic,
-                                 lambda data, topic=topic: self._on_message(topic, data),
-                                 graph_qos(RECORDER_QOS_DEPTH), raw=True)
+        self._readers[topic] = self.create_subscription(
+            self._classes[topic], topic, lambda data, topic=topic: self._on_message(topic, data),
+            graph_qos(RECORDER_QOS_DEPTH), raw=True)
 
     def subscribe_the_rest(self, executor: Any) -> None:
-        """Once the reference is in, the other topics (see __init__); from the main loop.
+        """Once the reference is in, the other topics; /joint_states once they hear all.
 
-        Not from the callback: subscriptions made inside an EventsExecutor callback were seen
-        to miss messages (a CI bag had 271 of 600 states and no /nnpd/nn_voltages). The node
-        leaves the executor while they are made and joins it again with all of them.
+        From the main loop, between spins (see __init__); the node leaves the executor while
+        its subscriptions are made and joins it again with all of them.
         """
-        if self._later and self.tally.received[REFERENCE]:
-            executor.remove_node(self)
-            for later in self._later:
-                self._subscribe(later)
-            self._later = []
-            executor.add_node(self)
+        if not self._later or not self.tally.received[REFERENCE]:
+            return
+        now = time.monotonic()
+        if self._waiting_since is None:
+            topics = [t for t in self._later if t != JOINT_STATES]
+            self._later = [t for t in self._later if t == JOINT_STATES]
+            self._waiting_since = now
+        elif self._writers_heard(now):
+            topics, self._later = self._later, []
+        else:
+            return
+        executor.remove_node(self)
+        for topic in topics:
+            self._subscribe(topic)
+        executor.add_node(self)
+
+    def _writers_heard(self, now: float) -> bool:
+        """Every subscription has the publishers the run has (or the wait is over)."""
+        assert self._waiting_since is not None
+        short = {t: (s.get_publisher_count(), self._min_publishers.get(t, 0))
+                 for t, s in self._readers.items()
+                 if s.get_publisher_count() < self._min_publishers.get(t, 0)}
+        if not short:
+            return True
+        if now - self._waiting_since > self.publisher_wait_s:
+            self.get_logger().warn(f"after {self.publisher_wait_s} s these topics have not "
+                                   f"matched all their publishers (have, want): {short}; "
+                                   "recording what comes")
+            return True
+        return False
 
     def _on_message(self, topic: str, data: bytes) -> None:
         self.last_message_wall = time.monotonic()

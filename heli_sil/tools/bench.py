@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from heli_sil.ros.dds import graph_env
 from heli_sil.tools.orchestrator import DomainLease, RunRequest, run_graph, run_info
 
 PING, PONG = "/bench/ping", "/bench/pong"
@@ -57,7 +58,7 @@ def pingpong_rate(round_trips: int, domain_id: int) -> tuple[float, float]:
     from heli_sil.contract.graph import MOTOR_NAMES
     from heli_sil.ros.common import graph_qos, joint_state
 
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = graph_env(dict(os.environ), domain_id)  # the graph's DDS settings
     echo = subprocess.Popen([sys.executable, "-m", "heli_sil.tools.bench", "echo"], env=env)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain_id)

@@ -32,12 +32,12 @@ from typing import IO, Any
 
 from heli_core.errors import HeliSilError
 from heli_sil.contract.graph import CONTROLLERS
+from heli_sil.ros.dds import graph_env
 from heli_sil.tools.orchestrator import (
     DomainLease,
     Graph,
     NodeProcess,
     RunRequest,
-    discovery_env,
     graph_spec,
     node_parameters,
     write_params_file,
@@ -71,8 +71,7 @@ def run_controller_alone(req: RunRequest, out: IO[str] = sys.stdout) -> int:
     assert req.domain_id is not None
     spec = graph_spec(req)
     controller = CONTROLLERS[req.controller]
-    env = discovery_env(dict(os.environ, ROS_DOMAIN_ID=str(req.domain_id),
-                             PYTHONUNBUFFERED="1"), remote=True)
+    env = graph_env(dict(os.environ), req.domain_id, remote=True)
     with tempfile.TemporaryDirectory(prefix="heli-sil-") as tmp:
         params = Path(tmp) / "params.yaml"
         values, per_node = node_parameters(req, spec)

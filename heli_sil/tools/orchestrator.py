@@ -45,6 +45,7 @@ from heli_sil.contract.graph import (
     NodeDecl,
     external_controller_decl,
 )
+from heli_sil.ros.dds import graph_env
 
 DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "heli-sil-domains"
 DOMAIN_RANGE = range(1, 101)
@@ -255,8 +256,7 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
     Ctrl-C (in the main thread) or ``stop`` (from any thread) stops the graph cleanly: 130.
     """
     lease = DomainLease(req.domain_id)
-    env = discovery_env(dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id),
-                             PYTHONUNBUFFERED="1"), remote=req.remote_controller)
+    env = graph_env(dict(os.environ), lease.domain_id, remote=req.remote_controller)
     bindir = Path(sys.executable).parent
     with tempfile.TemporaryDirectory(prefix="heli-sil-") as tmp:
         params = Path(tmp) / "params.yaml"
@@ -265,6 +265,7 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
         if req.remote_controller and "startup_timeout_s" not in req.overrides:
             # a person starts the controller on the other host: give them time
             per_node[PLANT.name]["startup_timeout_s"] = REMOTE_STARTUP_TIMEOUT_S
+            per_node[RECORDER.name]["publisher_wait_s"] = REMOTE_STARTUP_TIMEOUT_S
         write_params_file(params, values, per_node)
         ros_args = ["--ros-args", "--params-file", str(params)]
         if req.controller_cmd is not None:
@@ -390,22 +391,6 @@ def node_parameters(req: RunRequest, spec: GraphSpec
     return values, per_node
 
 
-def discovery_env(env: dict[str, str], remote: bool) -> dict[str, str]:
-    """``env`` with the run's DDS discovery settings.
-
-    One host: LOCALHOST only, no static peers (a graph stays on its machine). A controller on
-    another host (--remote-controller, --netns): the user's settings, SUBNET by default, so
-    that ROS_STATIC_PEERS and FASTDDS_BUILTIN_TRANSPORTS reach the nodes (README, "The
-    controller on a second machine").
-    """
-    if remote:
-        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET")
-        return env
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.pop("ROS_STATIC_PEERS", None)
-    return env
-
-
 def external_controller_env(spec: GraphSpec, controller: NodeDecl, params: Path
                             ) -> dict[str, str]:
     """What a user's controller finds in its environment (docs/controller_contract.md).
@@ -447,6 +432,7 @@ def derived_settings(spec: GraphSpec) -> dict[str, dict[str, object]]:
             counts[d.name] = {"min_subscribers": spec.readers(VOLTAGES, d),
                               "min_nn_subscribers": spec.readers(NN_VOLTAGES, d)}
     counts[RECORDER.name]["topics"] = spec.recorded()
+    counts[RECORDER.name]["min_publishers"] = [spec.writers(t) for t in spec.recorded()]
     if FOXGLOVE in spec.nodes:
         counts[FOXGLOVE.name]["topics"] = spec.published()
     return counts

@@ -40,6 +40,7 @@ from heli_sil.contract.session import (
     unmatched,
     unserved,
 )
+from heli_sil.ros.dds import graph_env
 from heli_sil.tools.orchestrator import (
     DomainLease,
     Graph,
@@ -126,9 +127,7 @@ class PersistentGraph:
         # how many others read what each node publishes; /clock has none to wait for (the
         # reference follows it only on long runs, and a missed tick is sent again next sample)
         self._readers = _readers_of(SESSION_GRAPH, SESSION_GRAPH.nodes)
-        env = dict(os.environ, ROS_DOMAIN_ID=str(self._lease.domain_id),
-                   ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-        env.pop("ROS_STATIC_PEERS", None)
+        env = graph_env(dict(os.environ), self._lease.domain_id)
         params = Path(self._tmp.name) / "params.yaml"
         per_node = derived_settings(SESSION_GRAPH)
         for c in SESSION_GRAPH.controllers():

@@ -1,0 +1,28 @@
+<?xml version="1.0" encoding="UTF-8" ?>
+<!--
+  The Fast DDS profile every node of a heli-sil graph loads (FASTRTPS_DEFAULT_PROFILES_FILE,
+  set by the orchestrator unless the user set one; heli_sil.ros.dds).
+
+  Why: a reliable reader that misses a DATA message (a receive buffer overflowed while its
+  process was not scheduled: 2 cores, 5 processes, 1500 samples/s in lockstep) holds every
+  later sample back until the gap is repaired, and Fast DDS repairs it when the writer's next
+  HEARTBEAT comes: by default every 3 s. Measured on the scheduled-swap run: in 3 of 14 runs
+  the recorder got only 20-328 of 600 commands before the run ended and the rest never
+  reached the bag. With a HEARTBEAT every 50 ms and immediate answers, 14 of 14 bags were
+  complete. Only timing settings: every QoS policy stays what ROS sets.
+-->
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <profiles>
+    <data_writer profile_name="heli_sil_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
+        <nackResponseDelay><sec>0</sec><nanosec>0</nanosec></nackResponseDelay>
+      </times>
+    </data_writer>
+    <data_reader profile_name="heli_sil_reader" is_default_profile="true">
+      <times>
+        <heartbeatResponseDelay><sec>0</sec><nanosec>0</nanosec></heartbeatResponseDelay>
+      </times>
+    </data_reader>
+  </profiles>
+</dds>
