@@ -95,6 +95,7 @@ def test_the_readme_steps_for_two_machines_run_across_namespaces(tmp_path, one_h
     (tmp_path / "bags").mkdir()
     config = f"D={ns.domain_id}; PLANT_IP={ns.plant_ip}; CONTROLLER_IP={ns.controller_ip}\n"
     env = {k: v for k, v in os.environ.items() if not k.startswith(("ROS_", "FASTDDS_"))}
+    hosts: dict[str, subprocess.Popen[str]] = {}
     ns.create()
     try:
         hosts = {side: subprocess.Popen(
@@ -155,3 +156,15 @@ def test_a_link_killed_mid_run_ends_in_the_plants_timeout_and_a_clear_report(tmp
     cut = int(np.argmin(answered))
     assert cut >= strike_at and not answered[cut:].any(), (cut, strike_at)
     assert traj.angles_rad[-1, 0] - table < np.deg2rad(1e-3), np.rad2deg(traj.angles_rad[-1])
+
+
+def test_a_controller_host_that_fails_stops_the_plant_host_at_once(tmp_path):
+    """A value only the controller rejects: its host exits 2; the plant host is stopped then,
+    not after its 10-minute wait for the controller."""
+    done = subprocess.run([str(BIN / "heli-sil"), "run", "--netns", *RUN, "--param",
+                           "activation_timeout_s=-1.0", "--bag", str(tmp_path / "bag")],
+                          capture_output=True, text=True, timeout=120)
+    out = done.stdout + done.stderr
+    assert done.returncode == 1, out[-3000:]
+    assert "controller host ended (exit 2): stopping the rest" in out, out[-3000:]
+    assert "activation_timeout_s must be a finite number > 0" in out, out[-3000:]

@@ -342,7 +342,8 @@ class ControllerNode(LifecycleNode):
         plants = self.count_publishers(JOINT_STATES)
         self._plant_seen = self._plant_seen or plants > 0
         if self._plant_seen and plants == 0:
-            self.get_logger().info("the plant has left the graph: its run is over; ending")
+            self.get_logger().info("the plant has left the graph (its run ended, or the link "
+                                   "to it is lost); ending")
             return True
         return False
 

@@ -6,10 +6,9 @@
   Why: a reliable reader that misses a DATA message (a receive buffer overflowed while its
   process was not scheduled: 2 cores, 5 processes, 1500 samples/s in lockstep) holds every
   later sample back until the gap is repaired, and Fast DDS repairs it when the writer's next
-  HEARTBEAT comes: by default every 3 s. Measured on the scheduled-swap run: in 3 of 14 runs
-  the recorder got only 20-328 of 600 commands before the run ended and the rest never
-  reached the bag. With a HEARTBEAT every 50 ms and immediate answers, 14 of 14 bags were
-  complete. Only timing settings: every QoS policy stays what ROS sets.
+  HEARTBEAT comes: by default every 3 s. Bags of a scheduled swap then ended without the
+  commands held back (measurements: docs/graph.md, "What the start waits for, and the DDS
+  profile"). Only timing settings: every QoS policy stays what ROS sets.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>

@@ -331,7 +331,9 @@ def child_rss_mb() -> dict[str, float]:
             argv = (status.parent / "cmdline").read_bytes().split(b"\0")
         except OSError:  # gone meanwhile
             continue
-        name = Path(argv[1].decode() if len(argv) > 1 and argv[0].endswith(b"python")
+        # a console script runs as "<venv>/bin/python[3[.11]] <script>": name the script
+        interpreter = Path(argv[0].decode()).name.startswith("python")
+        name = Path(argv[1].decode() if len(argv) > 1 and interpreter
                     else argv[0].decode()).name
         out[name] = float(fields.get("VmRSS", "0 kB").split()[0]) / 1024.0
     return out

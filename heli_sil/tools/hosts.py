@@ -18,6 +18,7 @@ sample crosses the veth as UDP, as it would cross a wire.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 import signal
@@ -30,7 +31,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
+import yaml
+
 from heli_core.errors import HeliSilError
+from heli_core.scenario import default_scenario_path
 from heli_sil.contract.graph import CONTROLLERS
 from heli_sil.ros.dds import graph_env
 from heli_sil.tools.orchestrator import (
@@ -46,6 +50,7 @@ from heli_sil.tools.orchestrator import (
 # what both hosts set for DDS (README, "The controller on a second machine")
 UDP_ONLY = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4", "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
 CONTROLLER_EXIT_GRACE_S = 10.0  # after the plant host ended: the controller sees it leave
+PLANT_HOST_STOP_S = 90.0  # after Ctrl-C: the plant host's run stops its graph in order
 
 
 class NetnsError(HeliSilError):
@@ -60,6 +65,39 @@ def rtps_ports(domain_id: int, participants: int = 10) -> tuple[int, int]:
     """
     base = 7400 + 250 * domain_id
     return base, base + 11 + 2 * (participants - 1)
+
+
+def _yaml_text(value: object) -> str:
+    """``value`` as the YAML text of a --param (inf and NaN stay numbers)."""
+    return yaml.safe_dump(value, default_flow_style=True).removesuffix("...\n").strip()
+
+
+def shared_settings(req: RunRequest) -> list[str]:
+    """What both hosts' commands must agree on: mode, seed, scenario, duration, --param.
+
+    The shipped scenario is left out (each host has its own checkout path to it).
+    """
+    out = ["--mode", req.mode, "--seed", str(req.seed)]
+    if req.scenario_file.resolve() != default_scenario_path().resolve():
+        out += ["--scenario", str(req.scenario_file)]
+    if req.duration_s is not None:
+        out += ["--duration", repr(req.duration_s)]
+    for name, value in req.overrides.items():
+        out += ["--param", f"{name}={_yaml_text(value)}"]
+    return out
+
+
+def controller_command(req: RunRequest) -> list[str]:
+    """The controller host's command for the run ``req`` (its domain given)."""
+    return ["heli-sil", "controller", req.controller, "--domain-id", str(req.domain_id),
+            *shared_settings(req)]
+
+
+def plant_command(req: RunRequest) -> list[str]:
+    """The plant host's command for the run ``req`` (its domain given)."""
+    return ["heli-sil", "run", "--remote-controller", "--controller", req.controller,
+            "--domain-id", str(req.domain_id), "--bag", str(req.bag_dir),
+            *shared_settings(req)]
 
 
 def run_controller_alone(req: RunRequest, out: IO[str] = sys.stdout) -> int:
@@ -89,11 +127,13 @@ def run_controller_alone(req: RunRequest, out: IO[str] = sys.stdout) -> int:
 
 
 def _supervise(graph: Graph, order: list[NodeProcess],
-               first_ended: NodeProcess | None = None, grace_s: float = 0.0) -> int:
+               first_ended: NodeProcess | None = None, grace_s: float = 0.0,
+               stop_timeout_s: float = 5.0) -> int:
     """Wait for the processes; Ctrl-C/SIGTERM stops them in ``order``; the first one's code.
 
     With ``first_ended``: once it has exited, the others get ``grace_s`` to end by themselves
-    before they are stopped.
+    before they are stopped. Another one that fails first stops the rest. Each gets
+    ``stop_timeout_s`` after SIGINT (a whole ``heli-sil run`` stops its graph in order).
     """
     interrupted: dict[str, Any] = {"signal": None}
 
@@ -103,12 +143,19 @@ def _supervise(graph: Graph, order: list[NodeProcess],
     in_main = threading.current_thread() is threading.main_thread()
     previous = ({sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
                 if in_main else {})
+    failed: list[NodeProcess] = []
     try:
         graph.start()
         ended_at: float | None = None
         while interrupted["signal"] is None:
             running = [n for n in order if n.process is not None and n.process.poll() is None]
             if not running:
+                break
+            failed = [n for n in order if n is not first_ended and n.process is not None
+                      and n.process.poll() not in (None, 0)]
+            if failed:
+                graph.say(f"{failed[0].name} ended ({failed[0].describe_exit()}): stopping "
+                          "the rest")
                 break
             if first_ended is not None and first_ended not in running:
                 ended_at = ended_at or time.monotonic()
@@ -119,7 +166,8 @@ def _supervise(graph: Graph, order: list[NodeProcess],
             time.sleep(0.05)
         if interrupted["signal"] is not None:
             graph.say(f"interrupted ({signal.Signals(interrupted['signal']).name}): stopping")
-        graph.stop_all([n.name for n in order])
+        for n in order:
+            graph.stop(n, sigint_timeout_s=stop_timeout_s)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
@@ -128,8 +176,13 @@ def _supervise(graph: Graph, order: list[NodeProcess],
                 n.process.kill()
     if interrupted["signal"] is not None:
         return 128 + int(interrupted["signal"])
+    if failed:
+        return 1  # another host failed first
     first = order[0].process
     assert first is not None
+    if first.returncode == 0 and any(n.process is not None and n.process.returncode != 0
+                                     and not n.stopped_by_us for n in order[1:]):
+        return 1  # the plant host finished, but another host failed
     return first.returncode if first.returncode >= 0 else 1
 
 
@@ -173,6 +226,8 @@ class Namespaces:
         """Make both namespaces, the veth between them, their addresses and routes."""
         for ns in (self.plant, self.controller):
             self._clear_stale(ns)
+        subprocess.run(["ip", "link", "delete", self.plant_link], capture_output=True,
+                       check=False)  # a killed run's, made before it moved
         _ip("netns", "add", self.plant)
         _ip("netns", "add", self.controller)
         _ip("link", "add", self.plant_link, "type", "veth", "peer", "name",
@@ -187,9 +242,11 @@ class Namespaces:
             _ip("-n", ns, "route", "add", "224.0.0.0/4", "dev", link)
 
     def delete(self) -> None:
-        """Remove both namespaces (the veth pair goes with them)."""
+        """Remove both namespaces (the veth pair goes with them, or alone if still here)."""
         for ns in (self.plant, self.controller):
             subprocess.run(["ip", "netns", "delete", ns], capture_output=True, check=False)
+        subprocess.run(["ip", "link", "delete", self.plant_link], capture_output=True,
+                       check=False)
 
     def exec_argv(self, ns: str, argv: list[str]) -> list[str]:
         """``argv`` run inside namespace ``ns`` (``ip netns exec`` execs it: same pid)."""
@@ -222,35 +279,37 @@ def check_netns_possible() -> None:
         raise NetnsError("--netns needs `ip` from iproute2 (apt install iproute2)")
 
 
-def run_in_namespaces(plant_args: list[str], controller_args: list[str],
-                      domain_id: int | None, out: IO[str] = sys.stdout) -> int:
+def run_in_namespaces(req: RunRequest, out: IO[str] = sys.stdout) -> int:
     """``run --netns``: the two hosts' commands, each in its namespace; the plant host's code.
 
-    ``plant_args`` and ``controller_args`` are the two ``heli-sil`` command lines (without
-    the domain), as the README gives them for two machines.
+    The commands are the README's for two machines (``plant_command``, ``controller_command``).
     """
     check_netns_possible()
-    lease = DomainLease(domain_id)  # a free domain here; the plant host's run takes it
-    ns = Namespaces(lease.domain_id)
-    lease.release()
+    if req.domain_id is None:
+        free = DomainLease()  # a free domain here; the plant host's run then takes it
+        free.release()
+        req = dataclasses.replace(req, domain_id=free.domain_id)
+    assert req.domain_id is not None
+    names = DomainLease(req.domain_id, kind="netns-")  # this run's namespaces, veth, addresses
+    ns = Namespaces(req.domain_id)
     heli_sil = str(Path(sys.executable).parent / "heli-sil")
-    domain = ["--domain-id", str(ns.domain_id)]
-    ns.create()
     try:
+        ns.create()
         base = dict(os.environ, PYTHONUNBUFFERED="1", **UDP_ONLY)
-        plant = NodeProcess("plant host", ns.exec_argv(ns.plant, [heli_sil, *plant_args,
-                                                                  *domain]))
+        plant = NodeProcess("plant host", ns.exec_argv(ns.plant, [heli_sil,
+                                                                  *plant_command(req)[1:]]))
         controller = NodeProcess("controller host", ns.exec_argv(
-            ns.controller, [heli_sil, *controller_args, *domain]))
+            ns.controller, [heli_sil, *controller_command(req)[1:]]))
         graph = _TwoHosts([controller, plant], base, out, {
             plant.name: ns.controller_ip, controller.name: ns.plant_ip})
         graph.say(f"namespaces {ns.plant} ({ns.plant_ip}, {ns.plant_link}) and "
                   f"{ns.controller} ({ns.controller_ip}, {ns.controller_link}); domain "
                   f"{ns.domain_id}; DDS over UDP only")
         return _supervise(graph, [plant, controller], first_ended=plant,
-                          grace_s=CONTROLLER_EXIT_GRACE_S)
+                          grace_s=CONTROLLER_EXIT_GRACE_S, stop_timeout_s=PLANT_HOST_STOP_S)
     finally:
         ns.delete()
+        names.release()
 
 
 class _TwoHosts(Graph):

@@ -13,6 +13,7 @@ import dataclasses
 import fcntl
 import json
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -20,6 +21,7 @@ import tempfile
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -54,6 +56,10 @@ DOMAIN_RANGE = range(1, 101)
 REMOTE_STARTUP_TIMEOUT_S = 600.0  # --remote-controller: the plant waits this long for it
 RUN_DONE_MARK = "]: done: "  # the plant's summary line: its run is over (contract.plant)
 TIMEOUT_MARK = "command timeout: "  # the plant applies 0 V: no valid command (contract.plant)
+RESUMED_MARK = "commands resumed at t = "  # ... and valid commands again
+# a remote controller: this long (wall s) with no command after the plant's timeout, and the
+# link counts as lost (one late command on a real network resumes well before)
+LINK_LOST_AFTER_S = 2.0
 # an external controller's environment: how many subscriptions its /voltages publisher must
 # have matched before it publishes (docs/controller_contract.md)
 MIN_SUBSCRIBERS_ENV = "HELI_SIL_MIN_SUBSCRIBERS"
@@ -66,11 +72,12 @@ class DomainInUse(HeliSilError):
 class DomainLease:
     """Exclusive use of one ROS_DOMAIN_ID on this machine (an flock held while running)."""
 
-    def __init__(self, domain_id: int | None = None) -> None:
+    def __init__(self, domain_id: int | None = None, kind: str = "") -> None:
+        """``kind``: a lease of its own on the domain (``netns-``: a --netns run's names)."""
         DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
         candidates = [domain_id] if domain_id is not None else list(DOMAIN_RANGE)
         for d in candidates:
-            fh = (DOMAIN_LOCK_DIR / f"{d}.lock").open("w")
+            fh = (DOMAIN_LOCK_DIR / f"{kind}{d}.lock").open("w")
             try:
                 fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
@@ -279,9 +286,12 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
         graph.say(f"domain {lease.domain_id}; bag {req.bag_dir}; controller {req.controller}; "
                   f"mode {req.mode}; seed {req.seed}")
         if req.remote_controller:
-            graph.say(f"the controller runs on another host: start it there with `heli-sil "
-                      f"controller {req.controller} --domain-id {lease.domain_id} --seed "
-                      f"{req.seed}` and this run's scenario; waiting for it")
+            from heli_sil.tools.hosts import controller_command, rtps_ports
+            low, high = rtps_ports(lease.domain_id)
+            graph.say(f"the controller runs on another host; discovery "
+                      f"{env['ROS_AUTOMATIC_DISCOVERY_RANGE']}, static peers "
+                      f"{env.get('ROS_STATIC_PEERS') or 'none'}, UDP ports {low}-{high}; "
+                      f"start it there with: {shlex.join(controller_command(req))}")
         interrupted: dict[str, Any] = {"flag": False, "signal": signal.SIGINT}
 
         def on_signal(signum: int, _frame: object) -> None:
@@ -302,6 +312,7 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
             resting = plant.watch(RESTING_MARK)
             finished = plant.watch(RUN_DONE_MARK)
             silent = plant.watch(TIMEOUT_MARK)
+            silent_since: float | None = None
             while not interrupted["flag"]:
                 if stop is not None and stop.is_set():
                     interrupted["flag"] = True
@@ -318,15 +329,21 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                     failed = dead[0]
                     break
                 if req.remote_controller and silent.is_set():
-                    # no process of ours died: the commands stopped coming over the network
-                    link_lost = True
-                    break
+                    # no process of ours died: are the commands still not coming?
+                    if _last_of(plant, (TIMEOUT_MARK, RESUMED_MARK)) == TIMEOUT_MARK:
+                        silent_since = silent_since or time.monotonic()
+                        if time.monotonic() - silent_since > LINK_LOST_AFTER_S:
+                            link_lost = True
+                            break
+                    else:
+                        silent_since = None
                 time.sleep(0.05)
             if link_lost:
                 graph.say(f"no commands from {req.controller} on the other host: "
                           f"{_last_line(plant, TIMEOUT_MARK)}; the link to it is down, or "
                           "it stopped")
-                _settle(graph, plant, resting, req.failure_settle_timeout_s)
+                _settle(graph, plant, resting, req.failure_settle_timeout_s,
+                        lambda: bool(interrupted["flag"]))
             if failed is not None:
                 graph.say(f"{failed.name} died ({failed.describe_exit()}); last output:")
                 for line in list(failed.tail)[-5:]:
@@ -339,7 +356,8 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                         if c in here:  # a remote one lands the body when its horizon ends
                             graph.stop(graph.find(c.name))
                 if failed.name not in (RECORDER.name, PLANT.name):
-                    _settle(graph, plant, resting, req.failure_settle_timeout_s)
+                    _settle(graph, plant, resting, req.failure_settle_timeout_s,
+                        lambda: bool(interrupted["flag"]))
             elif interrupted["flag"]:
                 graph.say(f"interrupted ({signal.Signals(interrupted['signal']).name}): "
                           "stopping the graph")
@@ -438,6 +456,11 @@ def derived_settings(spec: GraphSpec) -> dict[str, dict[str, object]]:
     return counts
 
 
+def _last_of(node: NodeProcess, texts: tuple[str, ...]) -> str | None:
+    """Which of ``texts`` the node's output held last (None: none of them)."""
+    return next((t for line in reversed(node.tail) for t in texts if t in line), None)
+
+
 def _last_line(node: NodeProcess, text: str) -> str:
     """The text from ``text`` on of the node's last output line that holds it."""
     line = next((x for x in reversed(node.tail) if text in x), "")
@@ -445,7 +468,7 @@ def _last_line(node: NodeProcess, text: str) -> str:
 
 
 def _settle(graph: Graph, plant: NodeProcess, resting: threading.Event,
-            timeout_s: float) -> None:
+            timeout_s: float, interrupted: Callable[[], bool] = lambda: False) -> None:
     """After a death: keep the plant (and the recorder) running until the body rests.
 
     Without commands the plant applies 0 V and the body-heavy rig falls onto its table; the
@@ -455,7 +478,7 @@ def _settle(graph: Graph, plant: NodeProcess, resting: threading.Event,
     resting.clear()
     graph.say("waiting for the plant to bring the body to rest on its table (motors off)")
     deadline = time.monotonic() + timeout_s
-    while not resting.is_set() and plant.process.poll() is None:
+    while not resting.is_set() and plant.process.poll() is None and not interrupted():
         if time.monotonic() > deadline:
             graph.say(f"the body did not come to rest within {timeout_s} s; stopping anyway")
             return

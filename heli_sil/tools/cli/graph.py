@@ -7,7 +7,6 @@ controllers on its own, for a plant on another host.
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import sys
 import time
@@ -75,6 +74,9 @@ def cmd_run(args: argparse.Namespace) -> int:
                               "(--controller), without --swap-to")
     if args.netns and args.remote_controller:
         raise ConfigError("--netns starts both hosts' commands itself: no --remote-controller")
+    if args.netns and args.foxglove is not None:
+        raise ConfigError("--foxglove with --netns: the bridge would listen inside the plant's "
+                          "namespace, out of this machine's reach")
     if args.remote_controller and args.domain_id is None:
         raise ConfigError("--remote-controller needs --domain-id: the controller's host "
                           "uses the same one")
@@ -82,15 +84,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     if bag.exists():
         raise ConfigError(f"bag directory {bag} exists already, not overwriting")
     overrides = checked_overrides(args, loaded)
-    if args.netns:
-        from heli_sil.tools.hosts import run_in_namespaces
-        common = ["--mode", args.mode, "--seed", str(seed), "--scenario",
-                  str(loaded.path.resolve()), *_passed_on(args)]
-        plant = ["run", "--remote-controller", "--controller", controller,
-                 "--bag", str(bag.resolve()), *common,
-                 *(["--foxglove", str(args.foxglove)] if args.foxglove is not None else [])]
-        return report_bag(bag, run_in_namespaces(plant, ["controller", controller, *common],
-                                                 args.domain_id))
     req = RunRequest(controller=controller, mode=args.mode, seed=seed, overrides=overrides,
                      scenario_file=loaded.path.resolve(), bag_dir=bag.resolve(),
                      duration_s=args.duration, domain_id=args.domain_id,
@@ -99,15 +92,10 @@ def cmd_run(args: argparse.Namespace) -> int:
                                        duration_s=args.duration or loaded.scenario.duration_s),
                      controller_cmd=external, swap_to=args.swap_to, swap_at_s=args.swap_at,
                      foxglove_port=args.foxglove, remote_controller=args.remote_controller)
+    if args.netns:
+        from heli_sil.tools.hosts import run_in_namespaces
+        return report_bag(bag, run_in_namespaces(req))
     return report_bag(bag, run_graph(req))
-
-
-def _passed_on(args: argparse.Namespace) -> list[str]:
-    """--duration and --param as given, for the other host's command line (JSON is YAML)."""
-    out = ["--duration", repr(args.duration)] if args.duration is not None else []
-    for name, value in args.param:
-        out += ["--param", f"{name}={json.dumps(value)}"]
-    return out
 
 
 def report_bag(bag: Path, code: int) -> int:
