@@ -25,11 +25,10 @@ import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO
 
 import yaml
 
@@ -44,6 +43,7 @@ from heli_sil.tools.orchestrator import (
     RunRequest,
     graph_spec,
     node_parameters,
+    supervising,
     write_params_file,
 )
 
@@ -135,19 +135,11 @@ def _supervise(graph: Graph, order: list[NodeProcess],
     before they are stopped. Another one that fails first stops the rest. Each gets
     ``stop_timeout_s`` after SIGINT (a whole ``heli-sil run`` stops its graph in order).
     """
-    interrupted: dict[str, Any] = {"signal": None}
-
-    def on_signal(signum: int, _frame: object) -> None:
-        interrupted["signal"] = signum
-
-    in_main = threading.current_thread() is threading.main_thread()
-    previous = ({sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-                if in_main else {})
     failed: list[NodeProcess] = []
-    try:
+    with supervising(order) as interrupted:
         graph.start()
         ended_at: float | None = None
-        while interrupted["signal"] is None:
+        while not interrupted["flag"]:
             running = [n for n in order if n.process is not None and n.process.poll() is None]
             if not running:
                 break
@@ -164,17 +156,11 @@ def _supervise(graph: Graph, order: list[NodeProcess],
                               f"{grace_s:.0f} s after {first_ended.name} ended: stopping it")
                     break
             time.sleep(0.05)
-        if interrupted["signal"] is not None:
+        if interrupted["flag"]:
             graph.say(f"interrupted ({signal.Signals(interrupted['signal']).name}): stopping")
         for n in order:
             graph.stop(n, sigint_timeout_s=stop_timeout_s)
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        for n in order:
-            if n.process is not None and n.process.poll() is None:
-                n.process.kill()
-    if interrupted["signal"] is not None:
+    if interrupted["flag"]:
         return 128 + int(interrupted["signal"])
     if failed:
         return 1  # another host failed first

@@ -21,7 +21,8 @@ import tempfile
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -247,6 +248,33 @@ class RunRequest:
     remote_controller: bool = False  # the controller runs on another host: not started here
 
 
+@contextmanager
+def supervising(processes: list[NodeProcess]) -> Iterator[dict[str, Any]]:
+    """While ``processes`` run: SIGINT and SIGTERM only set ``flag`` and ``signal``.
+
+    Ctrl-C, or a SIGTERM from a supervisor (systemd, docker stop, CI): the caller sees the flag
+    and stops its processes in order, finishing the bag, and exits 128 + the signal. Signals
+    are caught in the main thread only (a worker thread's run has ``stop`` instead). On the way
+    out, any process still running is killed.
+    """
+    interrupted: dict[str, Any] = {"flag": False, "signal": signal.SIGINT}
+
+    def on_signal(signum: int, _frame: object) -> None:
+        interrupted.update(flag=True, signal=signum)
+
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = ({sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+                if in_main else {})
+    try:
+        yield interrupted
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for n in processes:
+            if n.process is not None and n.process.poll() is None:
+                n.process.kill()
+
+
 def write_params_file(path: Path, values: dict[str, object],
                       per_node: dict[str, dict[str, object]] | None = None) -> None:
     """A --params-file: ``values`` for every node, ``per_node`` for the named ones."""
@@ -292,84 +320,69 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                       f"{env['ROS_AUTOMATIC_DISCOVERY_RANGE']}, static peers "
                       f"{env.get('ROS_STATIC_PEERS') or 'none'}, UDP ports {low}-{high}; "
                       f"start it there with: {shlex.join(controller_command(req))}")
-        interrupted: dict[str, Any] = {"flag": False, "signal": signal.SIGINT}
-
-        def on_signal(signum: int, _frame: object) -> None:
-            # Ctrl-C, or a SIGTERM from a supervisor (systemd, docker stop, CI): stop the
-            # graph in order and finish the bag, as for Ctrl-C
-            interrupted.update(flag=True, signal=signum)
-
-        in_main = threading.current_thread() is threading.main_thread()
-        previous = ({sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT,
-                                                                     signal.SIGTERM)}
-                    if in_main else {})
         failed: NodeProcess | None = None
         link_lost = False  # a remote controller's commands stopped coming
         try:
-            graph.start()
-            plant = graph.find(PLANT.name)
-            assert plant.process is not None
-            resting = plant.watch(RESTING_MARK)
-            finished = plant.watch(RUN_DONE_MARK)
-            silent = plant.watch(TIMEOUT_MARK)
-            silent_since: float | None = None
-            while not interrupted["flag"]:
-                if stop is not None and stop.is_set():
-                    interrupted["flag"] = True
-                    break
-                if finished.is_set():  # the run is over: the recorder drains first, below
-                    break
-                if plant.process.poll() is not None:
-                    if plant.process.returncode != 0:  # a fault, or killed: name it
-                        failed = plant
-                    break
-                dead = [n for n in nodes if n is not plant and n.process is not None
-                        and n.process.poll() is not None]
-                if dead:
-                    failed = dead[0]
-                    break
-                if req.remote_controller and silent.is_set():
-                    # no process of ours died: are the commands still not coming?
-                    if _last_of(plant, (TIMEOUT_MARK, RESUMED_MARK)) == TIMEOUT_MARK:
-                        silent_since = silent_since or time.monotonic()
-                        if time.monotonic() - silent_since > LINK_LOST_AFTER_S:
-                            link_lost = True
-                            break
-                    else:
-                        silent_since = None
-                time.sleep(0.05)
-            if link_lost:
-                graph.say(f"no commands from {req.controller} on the other host: "
-                          f"{_last_line(plant, TIMEOUT_MARK)}; the link to it is down, or "
-                          "it stopped")
-                _settle(graph, plant, resting, req.failure_settle_timeout_s,
-                        lambda: bool(interrupted["flag"]))
-            if failed is not None:
-                graph.say(f"{failed.name} died ({failed.describe_exit()}); last output:")
-                for line in list(failed.tail)[-5:]:
-                    graph.say(f"  {line}")
-                if failed.name == REFERENCE_NODE.name:
-                    # no reference to follow: the controllers go, so that the plant's
-                    # timeout turns the motors off and the body lands now, not when the
-                    # horizon the controllers hold runs out
-                    for c in spec.controllers():
-                        if c in here:  # a remote one lands the body when its horizon ends
-                            graph.stop(graph.find(c.name))
-                if failed.name not in (RECORDER.name, PLANT.name):
+            with supervising(nodes) as interrupted:
+                graph.start()
+                plant = graph.find(PLANT.name)
+                assert plant.process is not None
+                resting = plant.watch(RESTING_MARK)
+                finished = plant.watch(RUN_DONE_MARK)
+                silent = plant.watch(TIMEOUT_MARK)
+                silent_since: float | None = None
+                while not interrupted["flag"]:
+                    if stop is not None and stop.is_set():
+                        interrupted["flag"] = True
+                        break
+                    if finished.is_set():  # the run is over: the recorder drains first, below
+                        break
+                    if plant.process.poll() is not None:
+                        if plant.process.returncode != 0:  # a fault, or killed: name it
+                            failed = plant
+                        break
+                    dead = [n for n in nodes if n is not plant and n.process is not None
+                            and n.process.poll() is not None]
+                    if dead:
+                        failed = dead[0]
+                        break
+                    if req.remote_controller and silent.is_set():
+                        # no process of ours died: are the commands still not coming?
+                        if _last_of(plant, (TIMEOUT_MARK, RESUMED_MARK)) == TIMEOUT_MARK:
+                            silent_since = silent_since or time.monotonic()
+                            if time.monotonic() - silent_since > LINK_LOST_AFTER_S:
+                                link_lost = True
+                                break
+                        else:
+                            silent_since = None
+                    time.sleep(0.05)
+                if link_lost:
+                    graph.say(f"no commands from {req.controller} on the other host: "
+                              f"{_last_line(plant, TIMEOUT_MARK)}; the link to it is down, or "
+                              "it stopped")
                     _settle(graph, plant, resting, req.failure_settle_timeout_s,
-                        lambda: bool(interrupted["flag"]))
-            elif interrupted["flag"]:
-                graph.say(f"interrupted ({signal.Signals(interrupted['signal']).name}): "
-                          "stopping the graph")
-            if finished.is_set() and failed is None and not interrupted["flag"]:
-                graph.stop(graph.find(RECORDER.name))  # while every writer is still up
-            graph.stop_all([d.name for d in spec.stop_order() if d in here])
+                            lambda: bool(interrupted["flag"]))
+                if failed is not None:
+                    graph.say(f"{failed.name} died ({failed.describe_exit()}); last output:")
+                    for line in list(failed.tail)[-5:]:
+                        graph.say(f"  {line}")
+                    if failed.name == REFERENCE_NODE.name:
+                        # no reference to follow: the controllers go, so that the plant's
+                        # timeout turns the motors off and the body lands now, not when the
+                        # horizon the controllers hold runs out
+                        for c in spec.controllers():
+                            if c in here:  # a remote one lands the body when its horizon ends
+                                graph.stop(graph.find(c.name))
+                    if failed.name not in (RECORDER.name, PLANT.name):
+                        _settle(graph, plant, resting, req.failure_settle_timeout_s,
+                                lambda: bool(interrupted["flag"]))
+                elif interrupted["flag"]:
+                    graph.say(f"interrupted ({signal.Signals(interrupted['signal']).name}): "
+                              "stopping the graph")
+                if finished.is_set() and failed is None and not interrupted["flag"]:
+                    graph.stop(graph.find(RECORDER.name))  # while every writer is still up
+                graph.stop_all([d.name for d in spec.stop_order() if d in here])
         finally:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
-            for n in nodes:
-                if n.process is not None and n.process.poll() is None:
-                    n.process.kill()
             lease.release()
         ok = graph.report()
         if interrupted["flag"]:
