@@ -120,3 +120,10 @@ def assert_no_graph_left(within_s: float = 60.0) -> None:
             return
         assert time.monotonic() < deadline, f"graph processes left behind: {left}"
         time.sleep(0.2)
+
+
+def clean_stale_shm() -> None:
+    """Remove the shared-memory files a SIGKILLed node leaves in /dev/shm (ROS_NOTES: later
+    participants then fail to open those ports); live ones are kept (``fastdds shm clean``)."""
+    subprocess.run([str(BIN / "fastdds"), "shm", "clean"], capture_output=True, timeout=60,
+                   check=False)

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from graph_run import assert_no_graph_left
+from graph_run import assert_no_graph_left, clean_stale_shm
 
 from heli_sil.evaluation.montecarlo import run_montecarlo, settings_for
 
@@ -85,3 +85,4 @@ def test_a_killed_worker_s_runs_are_redone_elsewhere_no_row_lost_none_twice(tmp_
     assert len(got) == runs and len({r[:2] for r in got}) == runs  # none lost, none twice
     same(got, rows(local))
     assert_no_graph_left()  # the killed worker's nodes got SIGTERM, the others were stopped
+    clean_stale_shm()  # what the killed worker's own participant left

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from graph_run import GraphRun, free_domain, wait_until_answering
+from graph_run import GraphRun, clean_stale_shm, free_domain, wait_until_answering
 
 from heli_sil.evaluation.analysis import analyze_bag, read_trajectory
 
@@ -80,6 +80,7 @@ def test_sigkill_of_a_node_is_named_the_rest_stops_and_the_bag_holds_up_to_it(tm
         pids = _pids("".join(run.lines))
         os.kill(pids[victim], signal.SIGKILL)
         out = run.wait(240)
+        clean_stale_shm()  # what the killed node left, before the next graph starts
         assert run.proc.returncode == 1, out
         assert f"{victim} died (killed by SIGKILL)" in out, out
         for name in NODES:  # every node ended and was reported

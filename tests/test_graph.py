@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from graph_run import GraphRun, RosClient, free_domain, wait_until_answering
+from graph_run import GraphRun, RosClient, clean_stale_shm, free_domain, wait_until_answering
 
 from heli_core.scenario import load_scenario
 from heli_core.simulate import simulate
@@ -132,6 +132,7 @@ def test_killing_the_controller_lands_the_body_on_its_table_and_reports_it(tmp_p
     wait_until_answering(domain, "pid_controller", 500)  # kill it once it flies the circle
     os.kill(pid, signal.SIGKILL)
     out = run.wait(180)
+    clean_stale_shm()  # what the killed node left, before the next graph starts
     assert run.proc.returncode == 1, out
     assert "pid_controller died (killed by SIGKILL)" in out
     assert "command timeout: no valid command" in out and "applying 0 V" in out

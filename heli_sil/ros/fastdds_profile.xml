@@ -15,13 +15,7 @@
     <data_writer profile_name="heli_sil_writer" is_default_profile="true">
       <times>
         <heartbeatPeriod><sec>0</sec><nanosec>50000000</nanosec></heartbeatPeriod>
-        <nackResponseDelay><sec>0</sec><nanosec>0</nanosec></nackResponseDelay>
       </times>
     </data_writer>
-    <data_reader profile_name="heli_sil_reader" is_default_profile="true">
-      <times>
-        <heartbeatResponseDelay><sec>0</sec><nanosec>0</nanosec></heartbeatResponseDelay>
-      </times>
-    </data_reader>
   </profiles>
 </dds>
