@@ -65,17 +65,44 @@ def wait_until_answering(domain: str, controller: str, at_least: int,
                          env: dict[str, str] | None = None) -> None:
     """Block until ``controller``'s diagnostics say it is active and has answered at least
     ``at_least`` states (a fixed wait races a slow start on a loaded machine). ``prefix`` and
-    ``env``: where to ask from (another network namespace)."""
+    ``env``: where to ask from (another network namespace).
+
+    One ``heli-sil diagnostics`` listens for the whole bound and its lines are read as they
+    come: polling with short windows raced the listener's own discovery, which on a loaded
+    machine took longer than the window again and again (a CI run failed so).
+    """
     pattern = re.compile(rf"{controller}: law OK \(ok\): state=active answered=(\d+)")
-    deadline = time.monotonic() + timeout_s
-    while True:
-        diag = subprocess.run([*prefix, str(BIN / "heli-sil"), "diagnostics", "--duration",
-                               "1.5", "--domain-id", domain], capture_output=True, text=True,
-                              timeout=60, env=env).stdout
-        answered = pattern.findall(diag)
-        if answered and int(answered[-1]) >= at_least:
-            return
-        assert time.monotonic() < deadline, diag
+    proc = subprocess.Popen([*prefix, str(BIN / "heli-sil"), "diagnostics", "--duration",
+                             str(timeout_s), "--domain-id", domain], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=env)
+    seen: list[str] = []
+    reached = threading.Event()
+
+    def read() -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            seen.append(line)
+            m = pattern.search(line)
+            if m and int(m.group(1)) >= at_least:
+                reached.set()
+        reached.set()  # the listener ended: the caller looks at what came
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        reached.wait(timeout_s + 30.0)
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=10)
+        reader.join(timeout=10)
+    answered = [int(m.group(1)) for line in seen if (m := pattern.search(line))]
+    assert answered and answered[-1] >= at_least, \
+        f"{controller} did not report {at_least} answers within {timeout_s} s:\n" + "".join(seen)
 
 
 def free_domain():
