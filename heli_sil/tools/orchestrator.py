@@ -50,7 +50,9 @@ from heli_sil.contract.graph import (
 )
 from heli_sil.ros.dds import graph_env
 
-DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "heli-sil-domains"
+# One place per machine, as DDS domains are: not under TMPDIR, or two processes with different
+# TMPDIRs (a test that moves one, a user's shell) would lease the same domain twice.
+DOMAIN_LOCK_DIR = Path("/tmp") / "heli-sil-domains"
 DOMAIN_RANGE = range(1, 101)
 
 
