@@ -1,5 +1,6 @@
 """A `heli-sil run` in the background, as the graph tests drive it."""
 
+import os
 import re
 import signal
 import subprocess
@@ -105,12 +106,24 @@ def wait_until_answering(domain: str, controller: str, at_least: int,
         f"{controller} did not report {at_least} answers within {timeout_s} s:\n" + "".join(seen)
 
 
-def free_domain():
-    """A ROS domain no heli-sil run holds right now."""
-    from heli_sil.tools.orchestrator import DomainLease
-    lease = DomainLease()
-    lease.release()
-    return lease.domain_id
+def free_domain() -> int:
+    """A ROS domain no heli-sil run holds right now.
+
+    Taken from this test process's own range: pytest-xdist workers (make test runs two) take
+    disjoint ranges at the top, while a run that picks its own domain takes the lowest free
+    one. The lease is given back at once (the test's run takes it), so without the ranges a
+    domain one worker found free could be found free by the other too, and its run refused.
+    """
+    from heli_sil.tools.orchestrator import DomainInUse, DomainLease
+    worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw"))
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    for domain in range(51 + worker, 101, workers):
+        try:
+            DomainLease(domain).release()
+        except DomainInUse:
+            continue
+        return domain
+    raise AssertionError("no free ROS domain in this test process's range")
 
 
 class RosClient:
@@ -137,12 +150,15 @@ class RosClient:
         self.rclpy.shutdown(context=self.context)
 
 
-def assert_no_graph_left(within_s: float = 60.0) -> None:
-    """No node of a session graph runs (they may still be on their way out)."""
+def assert_no_graph_left(tmp_dir: Path, within_s: float = 60.0) -> None:
+    """No node of a session graph started with TMPDIR=``tmp_dir`` runs (they may still be on
+    their way out). Only the test's own: another test process may have a session up now."""
+    pattern = f"{tmp_dir}/heli-sil-session-"
     deadline = time.monotonic() + within_s
     while True:
-        left = subprocess.run(["pgrep", "-af", "heli-sil-session-"], capture_output=True,
+        left = subprocess.run(["pgrep", "-af", pattern], capture_output=True,
                               text=True).stdout
+        left = "\n".join(ln for ln in left.splitlines() if "pgrep" not in ln)
         if not left:
             return
         assert time.monotonic() < deadline, f"graph processes left behind: {left}"

@@ -52,8 +52,12 @@ def test_a_local_dask_cluster_gives_the_in_process_rows(tmp_path):
     same(rows(tmp_path / "c"), rows(tmp_path / "l"))
 
 
-def test_a_killed_worker_s_runs_are_redone_elsewhere_no_row_lost_none_twice(tmp_path):
+def test_a_killed_worker_s_runs_are_redone_elsewhere_no_row_lost_none_twice(tmp_path,
+                                                                            monkeypatch):
     from distributed import Client, LocalCluster
+    graphs_tmp = tmp_path / "tmp"  # the workers' session graphs: which processes are theirs
+    graphs_tmp.mkdir()
+    monkeypatch.setenv("TMPDIR", str(graphs_tmp))
     runs = 6
     graph_settings = settings_for(None, runs, ("pid",), 11, True, 3.0)
     local = tmp_path / "local"
@@ -84,5 +88,5 @@ def test_a_killed_worker_s_runs_are_redone_elsewhere_no_row_lost_none_twice(tmp_
     got = rows(out)
     assert len(got) == runs and len({r[:2] for r in got}) == runs  # none lost, none twice
     same(got, rows(local))
-    assert_no_graph_left()  # the killed worker's nodes got SIGTERM, the others were stopped
+    assert_no_graph_left(graphs_tmp)  # the killed worker's nodes got SIGTERM, the rest stopped
     clean_stale_shm()  # what the killed worker's own participant left

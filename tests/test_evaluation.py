@@ -1,6 +1,7 @@
 """Evaluation: bag analysis and the Monte Carlo."""
 
 import csv
+import os
 import re
 import signal
 import subprocess
@@ -143,7 +144,10 @@ def test_in_process_and_through_graph_agree_and_an_interrupted_run_resumes(tmp_p
     out = tmp_path / "g"
     args = [str(BIN / "heli-sil"), "montecarlo", "--no-progress", "--runs", "2", "--duration",
             "2", "--seed", "9", "--through-graph", "--jobs", "1", "--out", str(out)]
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    graphs_tmp = tmp_path / "tmp"  # the session graph's files: which processes are its own
+    graphs_tmp.mkdir()
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, TMPDIR=str(graphs_tmp)))
     deadline = time.monotonic() + 120
     csv_path = out / "runs.csv"
     while not (csv_path.exists() and len(csv_path.read_text().splitlines()) >= 2):
@@ -154,7 +158,7 @@ def test_in_process_and_through_graph_agree_and_an_interrupted_run_resumes(tmp_p
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=90)
     assert proc.returncode == 143 and "interrupted (SIGTERM)" in err, err
-    assert_no_graph_left()
+    assert_no_graph_left(graphs_tmp)
     if len(rows(out)) == 4:  # the short runs all finished first: cut back as an interrupt would
         lines = csv_path.read_text().splitlines(keepends=True)
         csv_path.write_text("".join(lines[:3]))
