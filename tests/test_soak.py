@@ -11,12 +11,13 @@ import pytest
 
 from heli_sil.tools.bench import bench_soak
 
-pytestmark = pytest.mark.faults
+pytestmark = [pytest.mark.faults, pytest.mark.soak]
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 
 def test_a_two_minute_soak_loses_nothing_grossly_and_grows_no_memory():
     text = bench_soak(2.0)
+    print(text)  # the figures, for the log (pytest -rA shows them)
     m = re.search(r"(\d+) missing, (\d+) late, (\d+) samples at 0 V; loop jitter p50 ([\d.]+) "
                   r"ms, p99 ([\d.]+) ms", text)
     assert m, text
