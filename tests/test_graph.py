@@ -146,7 +146,7 @@ def test_killing_the_controller_lands_the_body_on_its_table_and_reports_it(tmp_p
     assert_safe(traj, stops)
     flying = np.flatnonzero(traj.angles_rad[:, 0] > stops.lower_rad[0] + np.deg2rad(5))
     assert len(flying) and flying[-1] > 400  # it flew before the kill
-    assert traj.angles_rad[-1, 0] == stops.lower_rad[0]  # and ends on its table
+    assert traj.angles_rad[-1, 0] == stops.lower_rad[0], out  # and ends on its table
 
 
 def test_a_plant_fault_stops_the_plant_and_the_bag_says_where(tmp_path):
