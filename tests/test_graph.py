@@ -121,6 +121,39 @@ def assert_safe(traj, stops):
     assert np.all(traj.angles_rad[:, :2] <= np.asarray(stops.upper_rad[:2]) + 1e-12)
 
 
+def test_a_killed_orchestrator_s_nodes_hold_its_domain_until_the_last_is_gone(tmp_path):
+    """SIGKILL of `heli-sil run`: its nodes get SIGTERM and go, but the domain stays leased
+    until the last of them has gone, so no graph that takes it meets them (a dying controller
+    answered another graph's plant). The recorder is held stopped (SIGSTOP) to make "not yet
+    gone" certain."""
+    from heli_sil.tools.orchestrator import DomainInUse, DomainLease
+    domain = free_domain()
+    with GraphRun("--controller", "pid", "--duration", "600", "--domain-id", str(domain),
+                  "--bag", str(tmp_path / "b")) as run:
+        pids = [int(p) for p in re.findall(r"started \S+ \(pid (\d+)\)", "".join(run.lines))]
+        recorder = int(re.search(r"started recorder \(pid (\d+)\)", "".join(run.lines))[1])
+        wait_until_answering(str(domain), "pid_controller", 20)
+        os.kill(recorder, signal.SIGSTOP)
+        run.proc.kill()
+        run.proc.wait(timeout=30)
+        with pytest.raises(DomainInUse):
+            DomainLease(domain)  # the stopped recorder still holds it
+        os.kill(recorder, signal.SIGCONT)  # its pending SIGTERM (parent death) ends it
+        deadline = time.monotonic() + 60
+        while any(os.path.exists(f"/proc/{p}") and "zombie" not in _status(p) for p in pids):
+            assert time.monotonic() < deadline, "the nodes did not go"
+            time.sleep(0.1)
+        DomainLease(domain).release()  # all gone: the domain is free
+    clean_stale_shm()
+
+
+def _status(pid):
+    try:
+        return open(f"/proc/{pid}/status").read().lower()
+    except OSError:
+        return "zombie"  # gone meanwhile
+
+
 def test_killing_the_controller_lands_the_body_on_its_table_and_reports_it(tmp_path):
     """SIGKILL of the active controller mid-run: the plant times out and applies 0 V, the
     body-heavy rig falls onto its table, and the bag ends there, every state finite and

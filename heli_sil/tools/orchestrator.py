@@ -93,8 +93,16 @@ class DomainLease:
         raise DomainInUse("no free ROS domain in 1..100")
 
     def release(self) -> None:
-        """Give the domain back."""
+        """Give the domain back (nodes that inherited the lease keep it until they exit)."""
         self._fh.close()
+
+    def fileno(self) -> int:
+        """The locked file's descriptor, for a graph's nodes to inherit (Graph).
+
+        The domain then stays leased until the last of them has exited, not only while the
+        process that leased it runs.
+        """
+        return self._fh.fileno()
 
 
 @dataclass
@@ -153,11 +161,18 @@ def _pump(stream: IO[str], node: NodeProcess, out: IO[str], lock: threading.Lock
 class Graph:
     """The processes of one run."""
 
-    def __init__(self, nodes: list[NodeProcess], env: dict[str, str], out: IO[str]) -> None:
+    def __init__(self, nodes: list[NodeProcess], env: dict[str, str], out: IO[str],
+                 lease: DomainLease | None = None) -> None:
         self.nodes = nodes
         self.env = env
         self.out = out
         self._lock = threading.Lock()
+        # Every node holds the domain's lease too: a killed orchestrator or Monte Carlo
+        # worker releases its own at once, while its nodes take a while to go (SIGTERM on the
+        # parent's death, then landing and draining). A graph that took the domain meanwhile
+        # met them: a dying controller answered its plant (duplicate commands, seen under
+        # load).
+        self._inherit = () if lease is None else (lease.fileno(),)
 
     def say(self, text: str) -> None:
         """Print an orchestrator line."""
@@ -174,7 +189,7 @@ class Graph:
         node.process = subprocess.Popen(
             node.argv, env=self.env if env is None else env, stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True, bufsize=1,
-            start_new_session=True, preexec_fn=_die_with_parent)
+            start_new_session=True, preexec_fn=_die_with_parent, pass_fds=self._inherit)
         assert node.process.stdout is not None
         node.reader = threading.Thread(target=_pump, args=(node.process.stdout, node,
                                                            self.out, self._lock), daemon=True)
@@ -312,7 +327,7 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
         nodes = [NodeProcess(d.name, req.controller_cmd if d.executable is None
                              else [str(bindir / d.executable), *ros_args])
                  for d in here]
-        graph = Graph(nodes, env, out)
+        graph = Graph(nodes, env, out, lease)
         graph.say(f"domain {lease.domain_id}; bag {req.bag_dir}; controller {req.controller}; "
                   f"mode {req.mode}; seed {req.seed}")
         if req.remote_controller:

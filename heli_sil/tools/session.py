@@ -137,7 +137,7 @@ class PersistentGraph:
         bindir = Path(sys.executable).parent
         self.graph = Graph([NodeProcess(d.name, [str(bindir / str(d.executable)), "--ros-args",
                                                  "--params-file", str(params)])
-                            for d in SESSION_GRAPH.start_order()], env, out)
+                            for d in SESSION_GRAPH.start_order()], env, out, self._lease)
         self._context: Any = None
         try:
             self.graph.say(f"session graph: domain {self._lease.domain_id}")
