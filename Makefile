@@ -3,6 +3,10 @@ VENV      := ros_ws/.venv
 PY        := $(VENV)/bin/python
 STAMP     := $(VENV)/.installed
 PYTHON    ?= python3
+# pytest-xdist processes for the suite but the soak (a module stays in one, with its shared
+# graph). The suite is half waiting on graphs and half CPU, so two overlap on 2 cores; with
+# three, the soak beside them missed its deadlines (README, "Tests").
+TEST_WORKERS ?= 2
 
 .PHONY: env run test lint typecheck unit lock clean
 
@@ -32,7 +36,8 @@ typecheck: env
 
 unit: env
 	$(PY) -m heli_core.compile  # quick when the kernels' cache is current
-	$(VENV)/bin/pytest -q --durations=15  # no reruns: a test that needs one has found a race
+	$(VENV)/bin/pytest -q -n $(TEST_WORKERS) --dist loadfile -m "not soak" --durations=15  # no reruns: a test that needs one has found a race
+	$(VENV)/bin/pytest -q -rA -m soak  # alone: a real-time soak beside the CPU-bound tests misses its deadlines
 
 # Regenerate the pins from requirements.in in a scratch environment.
 lock:
