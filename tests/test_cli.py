@@ -59,3 +59,17 @@ def test_scenario_show_prints_hover_and_gain():
     assert "rest angle at 0 V: -27.50 deg" in res.stdout
     assert "rule 'rests on its table at 0 V': holds" in res.stdout
     assert "closed-loop poles" in res.stdout
+
+
+def test_a_whole_number_for_a_plant_setting_in_seconds_is_taken():
+    """`--param lockstep_wait_s=60`: YAML reads an int, which rclpy refuses for a double
+    parameter (the plant would exit 2); the CLI passes it as 60.0, and leaves counts ints."""
+    import argparse
+
+    from heli_core.scenario import load_scenario
+    from heli_sil.tools.cli.graph import checked_overrides
+    args = argparse.Namespace(param=[("lockstep_wait_s", 60), ("min_clock_subscribers", 2)])
+    got = checked_overrides(args, load_scenario())
+    assert got == {"lockstep_wait_s": 60.0, "min_clock_subscribers": 2}
+    assert isinstance(got["lockstep_wait_s"], float) and isinstance(got["min_clock_subscribers"],
+                                                                     int)
