@@ -29,6 +29,10 @@ class GraphRun:
             if time.monotonic() > deadline:
                 self.proc.kill()
                 raise AssertionError("no 'graph ready' in time:\n" + "".join(self.lines))
+        else:  # the run ended before its graph was ready (a refused parameter, say)
+            self.proc.wait(timeout=30)
+            raise AssertionError(f"the run ended (exit {self.proc.returncode}) before 'graph "
+                                 "ready':\n" + "".join(self.lines))
         self._drain = threading.Thread(target=self._read, daemon=True)
         self._drain.start()
 

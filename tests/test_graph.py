@@ -297,7 +297,9 @@ def test_bad_commands_are_rejected_and_counted_while_the_run_continues(tmp_path)
 
 def test_ctrl_c_stops_the_whole_graph_cleanly(tmp_path):
     domain = str(free_domain())
-    run = GraphRun("--controller", "nnpd", "--duration", "120", "--domain-id", domain,
+    # long enough for any machine (a 120 s run ended, under load, before the test saw it
+    # answering); the test ends it
+    run = GraphRun("--controller", "nnpd", "--duration", "50000", "--domain-id", domain,
                    "--bag", str(tmp_path / "intr"))
     wait_until_answering(domain, "nnpd_controller", 20)  # running, not starting up
     run.interrupt()

@@ -9,18 +9,14 @@ import time
 from pathlib import Path
 
 import pytest
-from graph_run import GraphRun, RosClient, wait_until_answering
-
-from heli_sil.tools.orchestrator import DomainLease
+from graph_run import GraphRun, RosClient, free_domain, wait_until_answering
 
 BIN = Path(sys.executable).parent
 
 
 @pytest.fixture(scope="module")
 def live_graph(tmp_path_factory):
-    lease = DomainLease()
-    domain = lease.domain_id
-    lease.release()
+    domain = free_domain()
     bag = tmp_path_factory.mktemp("live") / "bag"
     # real time: what an operator watches, and light on the machine while the tests inspect it
     run = GraphRun("--controller", "nnpd", "--mode", "realtime", "--duration", "600",
@@ -69,9 +65,7 @@ def test_topic_echo(live_graph):
 def test_topic_echo_waits_for_a_topic_that_is_not_published_yet():
     import rclpy
     from std_msgs.msg import String
-    lease = DomainLease()
-    domain = str(lease.domain_id)
-    lease.release()
+    domain = str(free_domain())
     gone = cli(domain, "topic", "echo", "/later", "--once", "--timeout", "2")
     assert gone.returncode == 1 and "does not appear to be published yet" in gone.stderr
     assert "Unknown topic '/later'" in gone.stderr
@@ -248,14 +242,15 @@ def test_a_swap_through_the_lifecycle_services_on_a_running_graph(tmp_path):
     from lifecycle_msgs.srv import ChangeState
 
     from heli_sil.evaluation.analysis import read_trajectory
-    lease = DomainLease()
-    domain = lease.domain_id
-    lease.release()
+    domain = free_domain()
     bag = tmp_path / "live_swap"
     # both controllers up; the scheduled swap lies beyond the run, so only the test swaps
-    # long enough for any machine; the test ends it (Ctrl-C) once the PID acts again
+    # long enough for any machine; the test ends it (Ctrl-C) once the PID acts again. A swap
+    # by hand: the plant waits for the next controller as long as a person may take (the
+    # default 1 s is for a controller that died; two service calls took longer under load)
     run = GraphRun("--controller", "pid", "--swap-at", "100000", "--swap-to", "nnpd",
-                   "--duration", "50000", "--domain-id", str(domain), "--bag", str(bag))
+                   "--duration", "50000", "--domain-id", str(domain), "--bag", str(bag),
+                   "--param", "lockstep_wait_s=60")
     # swap only once the PID is acting (it holds its first commands until every expected
     # subscriber is matched, which can take a moment on a loaded machine)
     wait_until_answering(str(domain), "pid_controller", 1)
@@ -291,12 +286,10 @@ def test_a_swap_through_the_lifecycle_services_on_a_running_graph(tmp_path):
     assert not np.isnan(traj.volts[:-1]).any()  # every state got a command
 
 
-def test_a_swap_to_a_controller_nobody_hears_is_refused_and_undone():
+def test_a_swap_to_a_controller_nobody_hears_is_refused_and_undone(held_domain):
     """The target waits for 50 matched /voltages readers that never come: its activation
     fails, and the swap leaves the controller it stopped active again."""
-    lease = DomainLease()
-    domain = str(lease.domain_id)
-    lease.release()
+    domain = str(held_domain)  # nodes started by hand: the test holds the domain's lease
     env = {**os.environ, "ROS_DOMAIN_ID": domain}
     nodes = [subprocess.Popen([str(BIN / "nnpd_controller_node"), "--ros-args", "-p",
                                "min_subscribers:=0"], env=env, stdout=subprocess.PIPE,
@@ -449,9 +442,7 @@ def test_two_separate_lifecycle_commands_land_the_body_and_the_next_controller_l
     from heli_core.stops import Stops
     from heli_sil.evaluation.analysis import read_trajectory
     from heli_sil.ros.common import graph_qos
-    lease = DomainLease()
-    domain = lease.domain_id
-    lease.release()
+    domain = free_domain()
     bag = tmp_path / "gap"
     table = Stops.of(load_scenario().parameters.params).lower_rad[0]
     run = GraphRun("--controller", "nnpd", "--swap-at", "1000", "--swap-to", "pid", "--mode",
