@@ -1,6 +1,7 @@
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -63,13 +64,14 @@ def test_scenario_show_prints_hover_and_gain():
 
 def test_a_whole_number_for_a_plant_setting_in_seconds_is_taken():
     """`--param lockstep_wait_s=60`: YAML reads an int, which rclpy refuses for a double
-    parameter (the plant would exit 2); the CLI passes it as 60.0, and leaves counts ints."""
-    import argparse
-
-    from heli_core.scenario import load_scenario
-    from heli_sil.tools.cli.graph import checked_overrides
-    args = argparse.Namespace(param=[("lockstep_wait_s", 60), ("min_clock_subscribers", 2)])
-    got = checked_overrides(args, load_scenario())
+    parameter (the plant would exit 2); the run's parameter file holds 60.0, and leaves
+    counts ints."""
+    from heli_sil.tools.orchestrator import RunRequest, graph_spec, node_parameters
+    req = RunRequest(controller="pid", mode="lockstep", seed=0, scenario_file=Path("x.yaml"),
+                     bag_dir=Path("b"), duration_s=1.0, domain_id=None, run_info="{}",
+                     overrides={"lockstep_wait_s": 60, "min_clock_subscribers": 2})
+    values, _ = node_parameters(req, graph_spec(req))
+    got = {k: values[k] for k in ("lockstep_wait_s", "min_clock_subscribers")}
     assert got == {"lockstep_wait_s": 60.0, "min_clock_subscribers": 2}
     assert isinstance(got["lockstep_wait_s"], float) and isinstance(got["min_clock_subscribers"],
                                                                      int)

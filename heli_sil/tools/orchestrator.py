@@ -421,10 +421,15 @@ def node_parameters(req: RunRequest, spec: GraphSpec
         "bag_dir": str(req.bag_dir), "run_info": req.run_info}
     if req.duration_s is not None:
         values["duration_s"] = req.duration_s
-    values.update(req.overrides)
+    from heli_sil.contract.plant import SETTINGS as PLANT_SETTINGS
+    # YAML reads 60 as an int, which rclpy refuses for a plant setting declared as a double
+    overrides = {k: float(v) if (k in PLANT_SETTINGS and isinstance(PLANT_SETTINGS[k][0], float)
+                                 and isinstance(v, int) and not isinstance(v, bool)) else v
+                 for k, v in req.overrides.items()}
+    values.update(overrides)
     per_node = derived_settings(spec)
     for node_values in per_node.values():  # what the user sets wins over what derives
-        node_values.update({k: v for k, v in req.overrides.items() if k in node_values})
+        node_values.update({k: v for k, v in overrides.items() if k in node_values})
     if req.foxglove_port is not None:
         per_node[FOXGLOVE.name]["port"] = req.foxglove_port
     # the plant keeps its publishers up after the run until stopped: the recorder is

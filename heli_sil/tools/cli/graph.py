@@ -46,10 +46,6 @@ def checked_overrides(args: argparse.Namespace, loaded: Any) -> dict[str, object
             raise ConfigError(f"unknown scenario setting(s) in --param: {', '.join(unknown)} "
                               "(`heli-sil scenario show` lists them)")
         with_overrides(loaded, {k: v for k, v in overrides.items() if k in scenario_keys})
-        for k, v in overrides.items():  # YAML reads 60 as an int, which rclpy refuses for a
-            if (k in PLANT_SETTINGS and isinstance(PLANT_SETTINGS[k][0], float)  # double
-                    and isinstance(v, int) and not isinstance(v, bool)):
-                overrides[k] = float(v)
     return overrides
 
 
