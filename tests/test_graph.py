@@ -139,11 +139,20 @@ def test_a_killed_orchestrator_s_nodes_hold_its_domain_until_the_last_is_gone(tm
         with pytest.raises(DomainInUse):
             DomainLease(domain)  # the stopped recorder still holds it
         os.kill(recorder, signal.SIGCONT)  # its pending SIGTERM (parent death) ends it
+        # Wait for the lease itself: a process's main thread shows "zombie" while its other
+        # threads are still exiting with the lease's file open (a CI run saw that), so "every
+        # pid gone" comes a little before the lease is free.
         deadline = time.monotonic() + 60
-        while any(os.path.exists(f"/proc/{p}") and "zombie" not in _status(p) for p in pids):
-            assert time.monotonic() < deadline, "the nodes did not go"
-            time.sleep(0.1)
-        DomainLease(domain).release()  # all gone: the domain is free
+        while True:
+            try:
+                lease = DomainLease(domain)
+                break
+            except DomainInUse:
+                assert time.monotonic() < deadline, "the domain stayed leased"
+                time.sleep(0.1)
+        alive = [p for p in pids if os.path.exists(f"/proc/{p}") and "zombie" not in _status(p)]
+        lease.release()
+        assert not alive, f"the domain was free while {alive} still ran"
     clean_stale_shm()
 
 

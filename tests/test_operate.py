@@ -32,10 +32,17 @@ def cli(domain, *args, timeout=60):
 
 
 def test_node_list(live_graph):
-    res = cli(live_graph, "node", "list")
-    assert res.returncode == 0, res.stderr
-    assert set(res.stdout.split()) >= {"/heli_plant", "/nnpd_controller", "/reference",
-                                       "/recorder"}
+    """Every node of the graph is listed. A new participant learns the others' node names as
+    each of them answers its discovery, which on a loaded machine took longer than one
+    listing's wait (a CI run listed all but /reference): ask again until all are there."""
+    expected = {"/heli_plant", "/nnpd_controller", "/reference", "/recorder"}
+    deadline = time.monotonic() + 90
+    while True:
+        res = cli(live_graph, "node", "list")
+        assert res.returncode == 0, res.stderr
+        if set(res.stdout.split()) >= expected or time.monotonic() > deadline:
+            break
+    assert set(res.stdout.split()) >= expected, res.stdout
 
 
 def test_topic_list_and_info(live_graph):
