@@ -23,6 +23,7 @@ from heli_plant_node.session import PlantSession
 from heli_sil.contract import cdr
 from heli_sil.contract import graph as g
 from heli_sil.contract import plant as report
+from heli_sil.process import console_script
 from heli_sil.ros import common as ros
 from heli_sil.ros.params import ScenarioParameters
 from heli_sil.ros.session import Tally, declare_session
@@ -147,3 +148,6 @@ class PlantNode(Node):
 def main() -> int:
     """Console script ``heli_plant_node``."""
     return ros.run_node(PlantNode, spin=PlantNode.run)  # type: ignore[arg-type]
+
+
+console = console_script(main)  # the console script heli_plant_node (heli_sil.process)

@@ -1,7 +1,5 @@
 """python -m reference_node."""
 
-import sys
+from reference_node.node import console
 
-from reference_node.node import main
-
-sys.exit(main())
+console()

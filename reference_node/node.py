@@ -30,6 +30,7 @@ from heli_sil.contract.graph import (
     REFERENCE_JOINTS,
     SampleClock,
 )
+from heli_sil.process import console_script
 from heli_sil.ros.common import (
     MatchedPublisher,
     SampleCpu,
@@ -119,3 +120,6 @@ class ReferenceNode(Node):
 def main() -> int:
     """Console script ``reference_node``."""
     return run_node(ReferenceNode)
+
+
+console = console_script(main)  # the console script reference_node (heli_sil.process)

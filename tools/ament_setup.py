@@ -34,13 +34,13 @@ def setup_node_package(setup_file: str) -> None:
         install_requires=["setuptools"],
         zip_safe=True,
         cmdclass={"build_py": _BuildPy},
-        entry_points={"console_scripts": [f"{package} = {package}.node:main"]},
+        entry_points={"console_scripts": [f"{package} = {package}.node:console"]},
     )
 
 
-LIBRARY_SCRIPTS = {"heli_sil": ["heli-sil = heli_sil.tools.cli:main",
-                                "heli_recorder = heli_sil.ros.recorder:main",
-                                "heli_foxglove_bridge = heli_sil.ros.foxglove_bridge:main"]}
+LIBRARY_SCRIPTS = {"heli_sil": ["heli-sil = heli_sil.tools.cli:console",
+                                "heli_recorder = heli_sil.ros.recorder:console",
+                                "heli_foxglove_bridge = heli_sil.ros.foxglove_bridge:console"]}
 
 
 def setup_library_package(setup_file: str, package_data: list[str]) -> None:

@@ -8,7 +8,6 @@ open Foxglove, "Open connection", ``ws://localhost:8765``.
 
 from __future__ import annotations
 
-import sys
 from typing import Any
 
 import foxglove
@@ -18,6 +17,7 @@ from rclpy.node import Node
 from heli_sil.contract.cdr import leading_stamp_ns
 from heli_sil.contract.graph import TOPIC_TYPES
 from heli_sil.evaluation.bag import message_definition
+from heli_sil.process import console_script
 from heli_sil.ros.common import graph_qos, run_node
 from heli_sil.ros.recorder import message_class
 
@@ -62,5 +62,7 @@ def main() -> int:
     return run_node(FoxgloveBridge)
 
 
+console = console_script(main)  # the console script heli_foxglove_bridge (heli_sil.process)
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

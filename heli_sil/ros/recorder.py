@@ -31,6 +31,7 @@ from heli_sil.contract.cdr import leading_stamp_ns
 from heli_sil.contract.graph import JOINT_STATES, RECORDER_QOS_DEPTH, REFERENCE, TOPIC_TYPES
 from heli_sil.contract.session import RunOrder
 from heli_sil.evaluation.bag import BagWriter, qos_profile_dict
+from heli_sil.process import console_script
 from heli_sil.ros.common import SampleCpu, graph_qos, make_executor
 from heli_sil.ros.session import SessionLink, Tally, declare_session
 
@@ -292,5 +293,7 @@ def main() -> int:
     return EXIT_WRITE_ERROR if node.write_error is not None else 0
 
 
+console = console_script(main)  # the console script heli_recorder (heli_sil.process)
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

@@ -12,11 +12,12 @@ import sys
 from collections.abc import Callable, Sequence
 
 from heli_core.errors import HeliSilError
+from heli_sil.process import console_script
 from heli_sil.tools.cli import bench, evaluate, graph, scenario
 from heli_sil.tools.cli.common import domain_id, mae_line
 from heli_sil.tools.cli.scenario import params_yaml
 
-__all__ = ["build_parser", "main", "mae_line", "params_yaml"]
+__all__ = ["build_parser", "console", "main", "mae_line", "params_yaml"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,3 +58,5 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return 143 if terminated["flag"] else 130
 
+
+console = console_script(main)  # the console script heli-sil (heli_sil.process)

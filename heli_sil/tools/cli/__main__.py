@@ -1,7 +1,5 @@
 """``python -m heli_sil.tools.cli``: the same as the ``heli-sil`` console script."""
 
-import sys
+from heli_sil.tools.cli import console
 
-from heli_sil.tools.cli import main
-
-sys.exit(main())
+console()
