@@ -3,8 +3,8 @@
 At exit, CPython runs one more full garbage collection over every object it holds
 (Py_FinalizeEx), then clears the modules. With NumPy, SciPy, Numba and rclpy loaded that
 collection is a large part of a short process's CPU: py-spy ``--native`` of a 1 s graph run
-found 44 % of all its samples in ``gc_collect_main`` with no Python frame above it. A graph start stops five such processes, and the test
-suite starts graphs by the hundred.
+found 44 % of all its samples in ``gc_collect_main`` with no Python frame above it. A graph
+start stops five such processes, and the test suite starts graphs by the hundred.
 
 So every console script ends through ``console_script``: once ``main`` has returned,
 ``gc.freeze()`` moves every object to the permanent generation, which that collection skips.
