@@ -110,6 +110,7 @@ class PlantNode(Node):
         self._stopped = stopped
         sample = self._lockstep_sample if self.mode == "lockstep" else self._realtime_sample
         pacer = report.Pacer(self.samples.sample_time_s, self._run_start, self.loop.schedule)
+        self._not_before = self._run_start  # lockstep_speed_limit: when state k may go out
         outcome = "complete"
         try:
             for k in range(self.n_samples):
@@ -125,6 +126,11 @@ class PlantNode(Node):
         return "fault" if self.loop.fault is not None else outcome
 
     def _lockstep_sample(self, k: int, executor: Executor, pacer: report.Pacer) -> bool:
+        limit = float(self.p["lockstep_speed_limit"])
+        if limit > 0 and self.mode == "lockstep":  # no catching up after a slow sample
+            while (remaining := self._not_before - time.monotonic()) > 0 and not self._stopped():
+                executor.spin_once(timeout_sec=remaining)
+            self._not_before = time.monotonic() + self.samples.sample_time_s / limit
         self._publish_state(k)
         deadline = time.monotonic() + report.lockstep_patience_s(k, self.arbiter, self.p)
         while (not self.arbiter.has_answer(k) and not self._stopped()

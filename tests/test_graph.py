@@ -90,9 +90,11 @@ def test_bag_decodes_with_rosbags_and_stores_the_run(lockstep_nnpd_run):
 
 
 def test_two_graphs_side_by_side_without_crosstalk(tmp_path):
+    """... and the PID's paced at real time (lockstep_speed_limit=1): its bag is the same."""
     runs = [("pid", 21), ("nnpd", 22)]
+    paced = {"pid": ["--param", "lockstep_speed_limit=1"], "nnpd": []}
     procs = [subprocess.Popen([str(BIN / "heli-sil"), "run", "--controller", c, "--duration",
-                               "1.5", "--seed", str(s), "--bag", str(tmp_path / c)],
+                               "1.5", "--seed", str(s), "--bag", str(tmp_path / c), *paced[c]],
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
              for c, s in runs]
     outs = [p.communicate(timeout=180)[0] for p in procs]
@@ -104,6 +106,8 @@ def test_two_graphs_side_by_side_without_crosstalk(tmp_path):
         assert len(graph.stamp_ns) == 150  # no foreign states
         local = simulate(load_scenario(), controller, seed=seed, duration_s=1.5)
         np.testing.assert_allclose(graph.angles_rad, local.angles_rad, atol=1e-12, err_msg=out)
+    wall_s = float(re.search(r"1\.50 s simulated in ([\d.]+) s wall", outs[0]).group(1))
+    assert wall_s >= 1.49, outs[0]  # 149 periods between the first state and the last
 
 
 def test_realtime_mode_runs_and_reports_jitter(tmp_path):
@@ -129,7 +133,7 @@ def test_a_killed_orchestrator_s_nodes_hold_its_domain_until_the_last_is_gone(tm
     from heli_sil.tools.orchestrator import DomainInUse, DomainLease
     domain = free_domain()
     with GraphRun("--controller", "pid", "--duration", "600", "--domain-id", str(domain),
-                  "--bag", str(tmp_path / "b")) as run:
+                  "--bag", str(tmp_path / "b"), "--param", "lockstep_speed_limit=1") as run:
         pids = [int(p) for p in re.findall(r"started \S+ \(pid (\d+)\)", "".join(run.lines))]
         recorder = int(re.search(r"started recorder \(pid (\d+)\)", "".join(run.lines))[1])
         wait_until_answering(str(domain), "pid_controller", 20)
@@ -307,9 +311,9 @@ def test_bad_commands_are_rejected_and_counted_while_the_run_continues(tmp_path)
 def test_ctrl_c_stops_the_whole_graph_cleanly(tmp_path):
     domain = str(free_domain())
     # long enough for any machine (a 120 s run ended, under load, before the test saw it
-    # answering); the test ends it
+    # answering); the test ends it. At real time: what it waits for needs no speed.
     run = GraphRun("--controller", "nnpd", "--duration", "50000", "--domain-id", domain,
-                   "--bag", str(tmp_path / "intr"))
+                   "--bag", str(tmp_path / "intr"), "--param", "lockstep_speed_limit=1")
     wait_until_answering(domain, "nnpd_controller", 20)  # running, not starting up
     run.interrupt()
     out = run.wait(60)

@@ -30,6 +30,9 @@ SETTINGS: dict[str, tuple[object, str]] = {
                           "the current one: apply 0 V (in the plant's samples) [unit: s]"),
     "lockstep_wait_s": (1.0, "lockstep: wall time to wait for the answer to a state before "
                         "the sample counts as missing [unit: s]"),
+    "lockstep_speed_limit": (0.0, "lockstep: publish states at most this many times faster "
+                             "than real time; 0: as fast as they are answered (a run to "
+                             "watch, or one that waits on a person, need not burn a core)"),
     "startup_timeout_s": (30.0, "bound on waiting for the graph [unit: s]"),
     "linger_s": (0.0, "after the run, keep the publishers up this long or until stopped: Fast "
                  "DDS drops a gone writer's samples that a slow reader (the recorder) has not "
@@ -49,6 +52,10 @@ def check_settings(values: dict[str, object]) -> None:
         value = float(values[name])  # type: ignore[arg-type]
         if not np.isfinite(value) or value <= 0:
             raise ConfigError(f"{name} must be a finite number > 0, got {value}")
+    limit = float(values["lockstep_speed_limit"])  # type: ignore[arg-type]
+    if not np.isfinite(limit) or limit < 0:
+        raise ConfigError(f"lockstep_speed_limit must be a finite number >= 0 (0: none), got "
+                          f"{limit}")
 
 
 def event_texts(decision: Decision, time_s: float, sample_time_s: float) -> list[tuple[str, str]]:
