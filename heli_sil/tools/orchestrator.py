@@ -136,15 +136,29 @@ _LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform == "linux" else None
 _PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent() -> None:
-    """In a node's process before exec: SIGTERM when the thread that started it is gone.
+def _node_setup(autogroup_nice: bytes) -> Callable[[], None]:
+    """A node's process before exec (after its setsid): dies with its parent, keeps its nice.
 
-    A killed orchestrator or Monte Carlo worker (SIGKILL, a Dask worker's death) would else
-    leave its nodes running on a domain whose lease died with it, where the next graph to
-    take that domain would meet them. Only a C call here: the child of a threaded parent.
+    - SIGTERM when the thread that started it is gone. A killed orchestrator or Monte Carlo
+      worker (SIGKILL, a Dask worker's death) would else leave its nodes running on a domain
+      whose lease died with it, where the next graph to take that domain would meet them.
+    - ``autogroup_nice`` (the parent's niceness, b"" for 0) becomes its session's: with the
+      kernel's autogroups (sched_autogroup_enabled, the default), a new session is scheduled
+      as a group of niceness 0 whatever its processes' own, so `nice heli-sil run` did not
+      make its graph yield. (The suite's real-time soak, beside a niced rest, missed 619 of
+      12,000 deadlines so.)
+    Only C calls here: the child of a threaded parent.
     """
-    if _LIBC is not None:
+    def setup() -> None:
+        if _LIBC is None:
+            return
         _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+        if autogroup_nice:
+            fd = _LIBC.open(b"/proc/self/autogroup", os.O_WRONLY)
+            if fd >= 0:  # no such file: no autogroups, and the niceness applies as it is
+                _LIBC.write(fd, autogroup_nice, len(autogroup_nice))
+                _LIBC.close(fd)
+    return setup
 
 
 def _pump(stream: IO[str], node: NodeProcess, out: IO[str], lock: threading.Lock) -> None:
@@ -173,6 +187,8 @@ class Graph:
         # met them: a dying controller answered its plant (duplicate commands, seen under
         # load).
         self._inherit = () if lease is None else (lease.fileno(),)
+        niceness = os.getpriority(os.PRIO_PROCESS, 0)
+        self._autogroup_nice = str(niceness).encode() if niceness > 0 else b""
 
     def say(self, text: str) -> None:
         """Print an orchestrator line."""
@@ -189,7 +205,8 @@ class Graph:
         node.process = subprocess.Popen(
             node.argv, env=self.env if env is None else env, stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True, bufsize=1,
-            start_new_session=True, preexec_fn=_die_with_parent, pass_fds=self._inherit)
+            start_new_session=True, preexec_fn=_node_setup(self._autogroup_nice),
+            pass_fds=self._inherit)
         assert node.process.stdout is not None
         node.reader = threading.Thread(target=_pump, args=(node.process.stdout, node,
                                                            self.out, self._lock), daemon=True)
