@@ -276,7 +276,7 @@ def test_bad_commands_are_rejected_and_counted_while_the_run_continues(tmp_path)
         k = 0
         # discovery is not symmetric: the plant may see this publisher (and start) before this
         # publisher sees the plant, and what it sends meanwhile reaches nobody; so the run is
-        # long (60 s simulated, seconds of wall time) and the injection starts once matched
+        # long (20 s of wall time: paced at real time) and the injection starts once matched
         while pub.get_subscription_count() < 3 and not stop.is_set():  # plant, pid, recorder
             time.sleep(0.01)
         while not stop.is_set():
@@ -289,9 +289,9 @@ def test_bad_commands_are_rejected_and_counted_while_the_run_continues(tmp_path)
     thread = threading.Thread(target=inject, daemon=True)
     thread.start()
     try:  # the plant starts once it is matched with the controller and this injector
-        res = heli_sil("run", "--controller", "pid", "--duration", "60", "--domain-id",
+        res = heli_sil("run", "--controller", "pid", "--duration", "20", "--domain-id",
                        str(domain), "--bag", str(tmp_path / "bad"), "--param",
-                       "min_command_publishers=2")
+                       "min_command_publishers=2", "--param", "lockstep_speed_limit=1")
     finally:
         stop.set()
         thread.join()
@@ -302,8 +302,8 @@ def test_bad_commands_are_rejected_and_counted_while_the_run_continues(tmp_path)
     assert m, out
     assert "'non_finite':" in m.group(1) and "'length':" in m.group(1)
     assert "rejected a command (non_finite)" in out
-    assert "6000 commands applied, 0 missing" in out
-    local = simulate(load_scenario(), "pid", duration_s=60.0)
+    assert "2000 commands applied, 0 missing" in out
+    local = simulate(load_scenario(), "pid", duration_s=20.0)
     np.testing.assert_allclose(read_trajectory(tmp_path / "bad").angles_rad, local.angles_rad,
                                atol=1e-12)
 
