@@ -53,6 +53,7 @@ class PlantNode(Node):
                         "/voltages": (self._command_sub, int(p["min_command_publishers"]))}
         self.publishing = not self.session  # diagnostics: only while a run is on (session)
         self._stopped: Callable[[], bool] = lambda: False  # run_samples' stop (a wait's too)
+        self._said_once_published: list[str] = []  # log lines that wait for the next state
 
     def start_run(self, loaded: LoadedScenario, p: dict[str, Any]) -> None:
         """The state of one run (contract.plant.new_run): plant, command rules, counters."""
@@ -82,10 +83,19 @@ class PlantNode(Node):
         self.tally.published.update((g.JOINT_STATES, g.CLOCK))
         self.loop.schedule.published(k, time.monotonic())
         self.cpu.tick()
+        if self._said_once_published:
+            ros.log_lines(self, self._said_once_published, [])
+            self._said_once_published = []
 
     def _step(self, k: int) -> bool:
         going_on, warnings, errors = self.loop.step(k)
-        ros.log_lines(self, warnings, errors)
+        # "the body rests" names the state this step made, which goes out with the next
+        # sample; the orchestrator stops the graph when it reads it, so it is said once that
+        # state is published (said at once, a stop was seen to land before it, and the bag
+        # ended a step above the table)
+        resting = [w for w in warnings if g.RESTING_MARK in w]
+        self._said_once_published += resting
+        ros.log_lines(self, [w for w in warnings if w not in resting], errors)
         if not going_on:
             self.publish_diagnostics()  # the ERROR status now, not at the next tick
         return going_on
