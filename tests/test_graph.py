@@ -291,7 +291,8 @@ def test_bad_commands_are_rejected_and_counted_while_the_run_continues(tmp_path)
     try:  # the plant starts once it is matched with the controller and this injector
         res = heli_sil("run", "--controller", "pid", "--duration", "20", "--domain-id",
                        str(domain), "--bag", str(tmp_path / "bad"), "--param",
-                       "min_command_publishers=2", "--param", "lockstep_speed_limit=1")
+                       "min_command_publishers=2", "--param", "lockstep_speed_limit=1",
+                       "--param", "lockstep_wait_s=30")  # every state answered, even starved
     finally:
         stop.set()
         thread.join()
@@ -302,7 +303,7 @@ def test_bad_commands_are_rejected_and_counted_while_the_run_continues(tmp_path)
     assert m, out
     assert "'non_finite':" in m.group(1) and "'length':" in m.group(1)
     assert "rejected a command (non_finite)" in out
-    assert "2000 commands applied, 0 missing" in out
+    assert "2000 commands applied, 0 missing" in out, out[-3000:]
     local = simulate(load_scenario(), "pid", duration_s=20.0)
     np.testing.assert_allclose(read_trajectory(tmp_path / "bad").angles_rad, local.angles_rad,
                                atol=1e-12)
