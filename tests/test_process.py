@@ -35,3 +35,24 @@ def test_every_console_script_of_the_project_ends_through_it():
                if ep.name in ours}
     assert set(scripts) == ours
     assert all(v.endswith(":console") for v in scripts.values()), scripts
+
+
+def test_a_node_s_session_keeps_its_orchestrator_s_niceness():
+    """Each node runs in a session of its own, which the kernel's autogroups schedule at
+    niceness 0 unless told: `nice heli-sil run` then did not make the graph yield."""
+    import os
+    from pathlib import Path
+
+    import pytest
+
+    from heli_sil.tools.orchestrator import _node_setup
+    if not Path("/proc/self/autogroup").exists():
+        pytest.skip("no autogroups on this kernel: the niceness applies as it is")
+    child = subprocess.Popen(["sleep", "30"], start_new_session=True,
+                             preexec_fn=_node_setup(b"7"))
+    try:
+        assert Path(f"/proc/{child.pid}/autogroup").read_text().split()[-1] == "7"
+        assert os.getpgid(child.pid) == child.pid  # its own session and group
+    finally:
+        child.kill()
+        child.wait()
