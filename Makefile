@@ -6,10 +6,10 @@ PYTHON    ?= python3
 # pytest-xdist processes for the suite but the soak (a module stays in one, with its shared
 # graph). The suite is half waiting on graphs and half CPU, so two overlap on 2 cores.
 TEST_WORKERS ?= 2
-# The soak runs beside them, and they run at this niceness: the soak's real-time graph (0.2 of
-# a core) then gets the CPU whenever it wakes. At the same priority, beside three workers, it
-# missed 209 of 12,000 deadlines (its bound is 120), so it used to run alone, after the rest.
-TEST_NICE ?= 15
+# The soak runs alone, after the rest: beside the CPU-bound tests it misses its deadlines (209
+# of 12,000 beside three workers; its bound is 120). Running the rest at niceness 15 beside it
+# was tried and dropped: the soak passed, but a niced suite gets 36/1024 of a busy loop's share
+# of the CPU, and a run beside two busy loops had 6 errors and a failure in its first third.
 # Our own modules' bytecode: with PYTHONDONTWRITEBYTECODE set (as on CI machines) every
 # process compiled them from source again (pip compiles the installed packages' itself).
 SOURCES   := heli_core heli_sil heli_plant_node reference_node pid_controller_node \
@@ -42,16 +42,11 @@ lint: env
 typecheck: env
 	$(VENV)/bin/mypy heli_core
 
-# No reruns: a test that needs one has found a race. The soak's report follows the rest's.
 unit: env
 	$(PY) -m heli_core.compile  # quick when the kernels' cache is current
 	$(PY) -m compileall -q $(SOURCES)
-	@soak_log=$$(mktemp); \
-	$(VENV)/bin/pytest -q -rA -p no:cacheprovider -m soak > $$soak_log 2>&1 & soak=$$!; \
-	echo "the soak runs beside the rest (pid $$soak); its report follows"; \
-	nice -n $(TEST_NICE) $(VENV)/bin/pytest -q -n $(TEST_WORKERS) --dist loadfile -m "not soak" --durations=15; rest=$$?; \
-	wait $$soak; soaked=$$?; echo "== the soak"; cat $$soak_log; rm -f $$soak_log; \
-	test $$rest -eq 0 && test $$soaked -eq 0
+	$(VENV)/bin/pytest -q -n $(TEST_WORKERS) --dist loadfile -m "not soak" --durations=15  # no reruns: a test that needs one has found a race
+	$(VENV)/bin/pytest -q -rA -m soak  # alone (see above)
 
 # Regenerate the pins from requirements.in in a scratch environment.
 lock:
