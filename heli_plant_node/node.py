@@ -59,6 +59,9 @@ class PlantNode(Node):
         """The state of one run (contract.plant.new_run): plant, command rules, counters."""
         self.mode, self.p, self._run_start = str(p["mode"]), p, time.monotonic()
         self.samples, self.n_samples, self.arbiter, self.loop = report.new_run(loaded, p)
+        limit = float(p["lockstep_speed_limit"])  # once per run, not per sample
+        self._pace_s = (self.samples.sample_time_s / limit
+                        if limit > 0 and self.mode == "lockstep" else 0.0)
 
     def publish_diagnostics(self) -> None:
         """The plant's /diagnostics status (in a session, only while a run is on)."""
@@ -136,11 +139,10 @@ class PlantNode(Node):
         return "fault" if self.loop.fault is not None else outcome
 
     def _lockstep_sample(self, k: int, executor: Executor, pacer: report.Pacer) -> bool:
-        limit = float(self.p["lockstep_speed_limit"])
-        if limit > 0 and self.mode == "lockstep":  # no catching up after a slow sample
+        if self._pace_s > 0:  # lockstep_speed_limit; no catching up after a slow sample
             while (remaining := self._not_before - time.monotonic()) > 0 and not self._stopped():
                 executor.spin_once(timeout_sec=remaining)
-            self._not_before = time.monotonic() + self.samples.sample_time_s / limit
+            self._not_before = time.monotonic() + self._pace_s
         self._publish_state(k)
         deadline = time.monotonic() + report.lockstep_patience_s(k, self.arbiter, self.p)
         while (not self.arbiter.has_answer(k) and not self._stopped()
