@@ -319,23 +319,33 @@ def bench_montecarlo(runs: int, baseline_runs: int, graph_runs: int, jobs: int) 
 
 
 def child_rss_mb() -> dict[str, float]:
-    """{executable: resident set size in MB} of this process's children (the graph's nodes)."""
-    out: dict[str, float] = {}
-    me = str(os.getpid())
+    """{executable: resident set size in MB} of the graph's nodes.
+
+    They are this process's children, and the fork server's (heli_sil.tools.forkserver),
+    which is not itself counted.
+    """
+    procs: dict[str, tuple[str, list[str], float]] = {}  # pid: (parent, argv, MB)
     for status in Path("/proc").glob("[0-9]*/status"):
         try:
             fields = dict(line.split(":", 1) for line in status.read_text().splitlines()
                           if ":" in line)
-            if fields.get("PPid", "").strip() != me:
-                continue
-            argv = (status.parent / "cmdline").read_bytes().split(b"\0")
+            argv = (status.parent / "cmdline").read_bytes().rstrip(b"\0").decode().split("\0")
         except OSError:  # gone meanwhile
             continue
+        if len(argv) == 1:  # a title set with setproctitle: one string
+            argv = argv[0].split(" ")
+        procs[status.parent.name] = (fields.get("PPid", "").strip(), argv,
+                                     float(fields.get("VmRSS", "0 kB").split()[0]) / 1024.0)
+    me = str(os.getpid())
+    servers = {pid for pid, (parent, argv, _) in procs.items()
+               if parent == me and "heli_sil.tools.forkserver" in argv}
+    out: dict[str, float] = {}
+    for pid, (parent, argv, mb) in procs.items():
+        if pid in servers or not (parent == me or parent in servers):
+            continue
         # a console script runs as "<venv>/bin/python[3[.11]] <script>": name the script
-        interpreter = Path(argv[0].decode()).name.startswith("python")
-        name = Path(argv[1].decode() if len(argv) > 1 and interpreter
-                    else argv[0].decode()).name
-        out[name] = float(fields.get("VmRSS", "0 kB").split()[0]) / 1024.0
+        interpreter = Path(argv[0]).name.startswith("python")
+        out[Path(argv[1] if len(argv) > 1 and interpreter else argv[0]).name] = mb
     return out
 
 

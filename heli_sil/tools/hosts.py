@@ -160,6 +160,7 @@ def _supervise(graph: Graph, order: list[NodeProcess],
             graph.say(f"interrupted ({signal.Signals(interrupted['signal']).name}): stopping")
         for n in order:
             graph.stop(n, sigint_timeout_s=stop_timeout_s)
+        graph.close()
     if interrupted["flag"]:
         return 128 + int(interrupted["signal"])
     if failed:

@@ -49,6 +49,8 @@ from heli_sil.contract.graph import (
     external_controller_decl,
 )
 from heli_sil.ros.dds import graph_env
+from heli_sil.tools import forkserver
+from heli_sil.tools.forkserver import ForkedProcess, ForkServer, ForkServerError
 
 # One place per machine, as DDS domains are: not under TMPDIR, or two processes with different
 # TMPDIRs (a test that moves one, a user's shell) would lease the same domain twice.
@@ -111,7 +113,7 @@ class NodeProcess:
 
     name: str
     argv: list[str]
-    process: subprocess.Popen[str] | None = None
+    process: subprocess.Popen[str] | ForkedProcess | None = None
     tail: deque[str] = field(default_factory=lambda: deque(maxlen=20))
     reader: threading.Thread | None = None
     stopped_by_us: bool = False
@@ -189,6 +191,8 @@ class Graph:
         self._inherit = () if lease is None else (lease.fileno(),)
         niceness = os.getpriority(os.PRIO_PROCESS, 0)
         self._autogroup_nice = str(niceness).encode() if niceness > 0 else b""
+        self._forks: ForkServer | None = None  # our console scripts' nodes are forked by it
+        self._bindir = Path(sys.executable).parent
 
     def say(self, text: str) -> None:
         """Print an orchestrator line."""
@@ -197,16 +201,32 @@ class Graph:
 
     def start(self) -> None:
         """Start every node (own session: the terminal's Ctrl-C reaches only us)."""
+        forkable = [name for n in self.nodes
+                    if (name := forkserver.script_name(n.argv, self._bindir))]
+        # one node alone (a controller host) gains nothing: the server imports what it would
+        if len(forkable) > 1 and forkserver.enabled(self.env) and self._forks is None:
+            try:
+                room = max(len(" ".join(n.argv)) for n in self.nodes) + 512
+                self._forks = ForkServer(sorted(set(forkable)), self.env,
+                                         _node_setup(self._autogroup_nice), room)
+                self.say(f"fork server (pid {self._forks.process.pid}) forks the nodes of "
+                         f"{', '.join(sorted(set(forkable)))}")
+            except ForkServerError as exc:  # the nodes are exec'd then, as without it
+                self.say(f"{exc}; starting each node on its own")
         for node in self.nodes:
             self.start_one(node)
 
     def start_one(self, node: NodeProcess, env: dict[str, str] | None = None) -> None:
         """Start ``node`` (a graph's own, or one that joins it for a while: ``env``)."""
-        node.process = subprocess.Popen(
-            node.argv, env=self.env if env is None else env, stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True, bufsize=1,
-            start_new_session=True, preexec_fn=_node_setup(self._autogroup_nice),
-            pass_fds=self._inherit)
+        if (self._forks is not None and env in (None, self.env)
+                and forkserver.script_name(node.argv, self._bindir) is not None):
+            node.process = self._forks.spawn(node.argv, self.env, self._inherit)
+        else:
+            node.process = subprocess.Popen(
+                node.argv, env=self.env if env is None else env, stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True, bufsize=1,
+                start_new_session=True, preexec_fn=_node_setup(self._autogroup_nice),
+                pass_fds=self._inherit)
         assert node.process.stdout is not None
         node.reader = threading.Thread(target=_pump, args=(node.process.stdout, node,
                                                            self.out, self._lock), daemon=True)
@@ -246,6 +266,13 @@ class Graph:
         for node in self.nodes:
             if node.reader is not None:
                 node.reader.join(timeout=2.0)
+        self.close()
+
+    def close(self) -> None:
+        """No more nodes to start: the fork server ends (once its children have)."""
+        if self._forks is not None:
+            self._forks.close()
+            self._forks = None
 
     def report(self) -> bool:
         """Print each node's exit status; True if all ended well (0, or stopped by us)."""
@@ -417,6 +444,7 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                     graph.stop(graph.find(RECORDER.name))  # while every writer is still up
                 graph.stop_all([d.name for d in spec.stop_order() if d in here])
         finally:
+            graph.close()
             lease.release()
         ok = graph.report()
         if interrupted["flag"]:

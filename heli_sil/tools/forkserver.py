@@ -1,0 +1,403 @@
+"""A fork server for a graph's nodes: their modules are imported once, not once per node.
+
+Most of a graph start's CPU was imports: every node is a Python process that imports NumPy,
+SciPy, Numba, rclpy and our core before it does anything (plant 1.6 s, reference 1.5 s, PID
+2.4 s, NNPD 2.1 s, recorder 1.0 s of CPU each; all of them in one process 1.9 s). The test
+suite and Monte Carlo start graphs by the hundred.
+
+So a graph (``orchestrator.Graph``) first starts one server process, ``python -m
+heli_sil.tools.forkserver EXE...``, which imports the console scripts ``EXE`` of its nodes,
+then forks one child per node it is asked for. The child becomes what a started console
+script would be:
+
+- its own session (as ``start_new_session``), SIGTERM when the server dies (which itself gets
+  SIGTERM when the thread that started it is gone), its session's autogroup niceness
+  (``orchestrator._node_setup``);
+- stdout and stderr on the pipe it is given, stdin on /dev/null, the given environment and
+  working directory, ``sys.argv`` the node's argv, and the domain's lease held;
+- ``/proc/PID/cmdline`` set to its argv (setproctitle), so ``ps`` and ``pgrep -f`` show the
+  node, not the server (``/proc/PID/environ`` shows the server's, which is the graph's);
+- then the console script runs and the interpreter exits as it would (heli_sil.process).
+
+Forking is safe because the server runs no second Python thread: it imports, it forks, it
+reaps, and nothing else (``rclpy.init``, which starts DDS threads, happens only in the
+children). It refuses to fork once it has a second Python thread (native ones: ``_threads``).
+The server reports each child's exit status to the graph, which sees a ``ForkedProcess`` in
+place of a ``subprocess.Popen``.
+
+Set ``HELI_SIL_FORK_SERVER=0`` to start every node with fork and exec instead (as a user's own
+controller node, which is not one of our console scripts, always is).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import select
+import signal
+import socket
+import subprocess
+import sys
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO, Any
+
+FORK_SERVER_ENV = "HELI_SIL_FORK_SERVER"  # "0": nodes are exec'd, as before the server
+DISTRIBUTION = "heli-sil"  # whose console scripts the server runs
+READY_TIMEOUT_S = 120.0  # the server's imports, on a starved machine
+_MAX_MESSAGE = 1 << 20  # one request: argv, environment and working directory as JSON
+
+
+def enabled(env: dict[str, str]) -> bool:
+    """Whether nodes started with ``env`` go through a fork server."""
+    return env.get(FORK_SERVER_ENV, "1") != "0"
+
+
+def console_scripts() -> dict[str, str]:
+    """{name: "module:attribute"} of our distribution's console scripts."""
+    from importlib.metadata import entry_points
+    return {ep.name: ep.value for ep in entry_points(group="console_scripts")
+            if ep.dist is not None and ep.dist.name == DISTRIBUTION}
+
+
+def script_name(argv: list[str], bindir: Path) -> str | None:
+    """The console script ``argv`` runs, if it is one of ours in ``bindir``; else None."""
+    if not argv or Path(argv[0]).parent != bindir:
+        return None
+    name = Path(argv[0]).name
+    return name if name in console_scripts() else None
+
+
+class ForkServerError(RuntimeError):
+    """The fork server did not start, or refused a node."""
+
+
+class ForkedProcess:
+    """A node forked by the server: the part of ``subprocess.Popen`` the graph uses."""
+
+    def __init__(self, pid: int, stdout: IO[str]) -> None:
+        self.pid = pid
+        self.stdout = stdout
+        self.returncode: int | None = None
+        self._ended = threading.Event()
+
+    def _set_exit(self, code: int) -> None:
+        self.returncode = code
+        self._ended.set()
+
+    def poll(self) -> int | None:
+        """The exit code (negative: killed by that signal), None while it runs."""
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        """Wait for the exit; subprocess.TimeoutExpired after ``timeout`` s."""
+        if not self._ended.wait(timeout):
+            raise subprocess.TimeoutExpired(f"pid {self.pid}", timeout or 0.0)
+        assert self.returncode is not None
+        return self.returncode
+
+    def send_signal(self, sig: int) -> None:
+        """Signal it, unless it has already ended (its pid may then be another's)."""
+        if self.returncode is None:
+            os.kill(self.pid, sig)
+
+    def kill(self) -> None:
+        """SIGKILL."""
+        self.send_signal(signal.SIGKILL)
+
+    def terminate(self) -> None:
+        """SIGTERM."""
+        self.send_signal(signal.SIGTERM)
+
+
+class ForkServer:
+    """The graph's side of one server process."""
+
+    def __init__(self, scripts: list[str], env: dict[str, str],
+                 preexec: Callable[[], None], title_room: int = 1024) -> None:
+        """Start the server for ``scripts``; its children's argv may be ``title_room`` long.
+
+        A child's title (its argv) is written over the server's own argv, which the kernel
+        does not let grow: the last argument is that many spaces, which ps shows as nothing.
+        """
+        ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        try:
+            self.process = subprocess.Popen(
+                [sys.executable, "-m", "heli_sil.tools.forkserver", str(theirs.fileno()),
+                 *scripts, " " * title_room], env=env, stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL, start_new_session=True, preexec_fn=preexec,
+                pass_fds=(theirs.fileno(),))
+        finally:
+            theirs.close()
+        self._sock = ours
+        self._children: dict[int, ForkedProcess] = {}
+        self._replies: list[dict[str, Any]] = []
+        self._cond = threading.Condition()
+        self._closed = False
+        ours.settimeout(READY_TIMEOUT_S)
+        try:
+            ready = self._receive()
+        except (OSError, ValueError) as exc:
+            ready = {"error": str(exc)}
+        if ready is None or "ready" not in ready:
+            self.process.kill()
+            self.process.wait()
+            ours.close()
+            raise ForkServerError(f"the fork server did not start: {ready}")
+        ours.settimeout(None)
+        self._reader = threading.Thread(target=self._read, daemon=True,
+                                        name="fork server reader")
+        self._reader.start()
+
+    def _receive(self) -> dict[str, Any] | None:
+        data = self._sock.recv(_MAX_MESSAGE)
+        return json.loads(data) if data else None
+
+    def _read(self) -> None:
+        while True:
+            try:
+                msg = self._receive()
+            except OSError:
+                msg = None
+            if msg is None:
+                break
+            if "exit" in msg:
+                with self._cond:
+                    child = self._children.pop(int(msg["exit"]), None)
+                if child is not None:
+                    child._set_exit(int(msg["code"]))
+            else:
+                with self._cond:
+                    self._replies.append(msg)
+                    self._cond.notify_all()
+        # the server is gone (its children got SIGTERM with it, and are not ours to reap)
+        self.process.wait()
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+            orphans = list(self._children.values())
+            self._children.clear()
+        for child in orphans:
+            _wait_gone(child.pid)
+            child._set_exit(-signal.SIGTERM)
+
+    def spawn(self, argv: list[str], env: dict[str, str], keep_fds: tuple[int, ...]
+              ) -> ForkedProcess:
+        """Fork the node ``argv`` (one of the server's scripts); its output comes on a pipe."""
+        read_end, write_end = os.pipe()
+        request = json.dumps({"argv": argv, "env": env, "cwd": os.getcwd()}).encode()
+        try:
+            with self._cond:
+                if self._closed:
+                    raise ForkServerError("the fork server has ended")
+                socket.send_fds(self._sock, [request], [write_end, *keep_fds])
+                while not self._replies and not self._closed:
+                    self._cond.wait()
+                if not self._replies:
+                    raise ForkServerError("the fork server ended")
+                reply = self._replies.pop(0)
+                if "pid" not in reply:
+                    raise ForkServerError(f"the fork server refused {argv[0]}: "
+                                          f"{reply.get('error')}")
+                child = ForkedProcess(int(reply["pid"]), os.fdopen(read_end, "r"))
+                self._children[child.pid] = child
+                return child
+        except BaseException:
+            os.close(read_end)
+            raise
+        finally:
+            os.close(write_end)
+
+    def close(self) -> None:
+        """No more nodes: the server ends once its children have."""
+        try:
+            self._sock.shutdown(socket.SHUT_WR)
+        except OSError:
+            pass
+
+
+def _wait_gone(pid: int) -> None:
+    """Until ``pid`` no longer exists (another's child: it cannot be waited for)."""
+    import time
+    while True:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return
+        except PermissionError:  # reused by another user's process: gone
+            return
+        time.sleep(0.05)
+
+
+# --- the server process ---------------------------------------------------------------------
+
+def _preload(scripts: list[str]) -> dict[str, Callable[[], Any]]:
+    """Import each console script's module; {name: its entry function}."""
+    import gc
+    from importlib import import_module
+
+    # setproctitle set up now: once the child has replaced its environment (os.environ.clear),
+    # setting the title for the first time silently does nothing. SPT_NOENV: in the argv's
+    # room only, so that /proc/PID/environ still shows the environment the node started with.
+    os.environ["SPT_NOENV"] = "1"
+    import setproctitle
+    setproctitle.setproctitle(setproctitle.getproctitle().rstrip())
+    del os.environ["SPT_NOENV"]
+    table = console_scripts()
+    entries = {}
+    for name in scripts:
+        module, _, attr = table[name].partition(":")
+        entries[name] = getattr(import_module(module), attr)
+    # Numba loads a cached kernel at its first call, 0.9 s of CPU for the core's: once, here.
+    kernels = sys.modules.get("heli_core.kernels")
+    if kernels is not None:
+        kernels.warm()
+    # The message types' C type support is loaded at first use: load it here, once.
+    for mod in ("sensor_msgs.msg", "std_msgs.msg", "trajectory_msgs.msg", "rosgraph_msgs.msg",
+                "diagnostic_msgs.msg", "rcl_interfaces.msg", "rcl_interfaces.srv",
+                "lifecycle_msgs.msg", "lifecycle_msgs.srv"):
+        loaded = sys.modules.get(mod)
+        for cls in vars(loaded).values() if loaded is not None else ():
+            support = getattr(cls, "__import_type_support__", None)
+            if callable(support):
+                support()
+    # what is loaded now stays: the children's collections skip it and so do not write to
+    # (and copy) the pages they share with the server
+    gc.freeze()
+    return entries
+
+
+def _reap(sock: socket.socket, live: set[int]) -> None:
+    while live:
+        try:
+            pid, status = os.waitpid(-1, os.WNOHANG)
+        except ChildProcessError:
+            live.clear()
+            return
+        if pid == 0:
+            return
+        live.discard(pid)
+        try:
+            sock.send(json.dumps({"exit": pid,
+                                  "code": os.waitstatus_to_exitcode(status)}).encode())
+        except OSError:  # the graph has gone: nobody to tell
+            pass
+
+
+def _child(request: dict[str, Any], fds: list[int], entries: dict[str, Callable[[], Any]],
+           closing: list[int]) -> Callable[[], Any]:
+    """In the forked child: become the node; its console script's entry, to call."""
+    from heli_sil.tools.orchestrator import _node_setup  # imported by serve already
+
+    signal.set_wakeup_fd(-1)
+    for fd in closing:
+        os.close(fd)
+    for sig in (signal.SIGCHLD, signal.SIGTERM, signal.SIGPIPE):
+        signal.signal(sig, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    os.setsid()
+    niceness = os.getpriority(os.PRIO_PROCESS, 0)
+    _node_setup(str(niceness).encode() if niceness > 0 else b"")()
+    out = fds[0]
+    devnull = os.open(os.devnull, os.O_RDONLY)
+    os.dup2(devnull, 0)
+    os.dup2(out, 1)
+    os.dup2(out, 2)
+    os.close(devnull)
+    os.close(out)  # the rest (the lease) stay open as long as the node runs
+    argv = [str(a) for a in request["argv"]]
+    os.environ.clear()
+    os.environ.update(request["env"])
+    os.chdir(request["cwd"])
+    sys.argv = argv
+    import setproctitle
+    setproctitle.setproctitle(" ".join(argv))
+    return entries[Path(argv[0]).name]
+
+
+def serve(fd: int, scripts: list[str]) -> Callable[[], Any] | None:
+    """The server's loop; in a forked child, returns the node's entry (None: the server ends).
+
+    The child returns out of here rather than running its node inside the loop, so that it
+    unwinds the server's frames and then exits the interpreter as a started script does.
+    """
+    import heli_sil.tools.orchestrator  # noqa: F401  (the children's _node_setup)
+
+    sock = socket.socket(fileno=fd)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the orchestrator's to pass on
+    entries = _preload(scripts)
+    wake_r, wake_w = os.pipe()
+    os.set_blocking(wake_w, False)
+    signal.set_wakeup_fd(wake_w)
+    signal.signal(signal.SIGCHLD, lambda *_: None)
+    sock.send(json.dumps({"ready": sorted(entries)}).encode())
+    accepting = True
+    live: set[int] = set()
+    while accepting or live:
+        ready, _, _ = select.select([sock, wake_r] if accepting else [wake_r], [], [], 1.0)
+        if wake_r in ready:
+            os.read(wake_r, 4096)
+        _reap(sock, live)
+        if sock not in ready:
+            continue
+        msg, fds, _, _ = socket.recv_fds(sock, _MAX_MESSAGE, 16)
+        if not msg:  # the graph has no more nodes to start
+            accepting = False
+            for stray in fds:
+                os.close(stray)
+            continue
+        request = json.loads(msg)
+        name = Path(request["argv"][0]).name
+        threads = _threads()
+        if name not in entries or threads > 1 or not fds:
+            why = (f"not one of {sorted(entries)}" if name not in entries
+                   else f"{threads} threads: forking is not safe" if threads > 1
+                   else "no output pipe")
+            sock.send(json.dumps({"error": why}).encode())
+            for stray in fds:
+                os.close(stray)
+            continue
+        sys.stdout.flush()
+        sys.stderr.flush()
+        set_up_r, set_up_w = os.pipe()
+        pid = os.fork()
+        if pid == 0:
+            os.close(set_up_r)
+            entry = _child(request, fds, entries, [sock.fileno(), wake_r, wake_w])
+            os.close(set_up_w)
+            return entry
+        live.add(pid)
+        # the pid goes out once the child is what it will be (session, title, niceness): a
+        # `pgrep -f` on its argv right after "started" finds it (EOF: set up, or dead)
+        os.close(set_up_w)
+        os.read(set_up_r, 1)
+        os.close(set_up_r)
+        for passed in fds:
+            os.close(passed)
+        sock.send(json.dumps({"pid": pid}).encode())
+    return None
+
+
+def _threads() -> int:
+    """The Python threads of this process.
+
+    Native ones are not counted: the imports leave an OpenBLAS pool thread each for NumPy and
+    SciPy, which OpenBLAS shuts down around a fork itself (pthread_atfork), and two LTTng-UST
+    listener threads (loaded with rmw_fastrtps), which only wait for a tracing session daemon;
+    a forked child is then not traced, which is all LTTng says of a fork without its
+    liblttng-ust-fork preload.
+    """
+    return threading.active_count()
+
+
+def main() -> int:
+    """``python -m heli_sil.tools.forkserver FD SCRIPT...`` (started by a graph)."""
+    entry = serve(int(sys.argv[1]), [a for a in sys.argv[2:] if a.strip()])
+    if entry is None:
+        return 0
+    return int(entry() or 0)  # a console script ends in sys.exit: this returns only if not
+
+
+if __name__ == "__main__":
+    sys.exit(main())
