@@ -132,6 +132,9 @@ class ForkServer:
             theirs.close()
         self._sock = ours
         self._children: dict[int, ForkedProcess] = {}
+        # an exit read before spawn() has taken the reply that names its pid (a node that
+        # ends at once): kept for spawn()
+        self._early_exits: dict[int, int] = {}
         self._replies: list[dict[str, Any]] = []
         self._cond = threading.Condition()
         self._closed = False
@@ -165,6 +168,8 @@ class ForkServer:
             if "exit" in msg:
                 with self._cond:
                     child = self._children.pop(int(msg["exit"]), None)
+                    if child is None:
+                        self._early_exits[int(msg["exit"])] = int(msg["code"])
                 if child is not None:
                     child._set_exit(int(msg["code"]))
             else:
@@ -201,7 +206,10 @@ class ForkServer:
                     raise ForkServerError(f"the fork server refused {argv[0]}: "
                                           f"{reply.get('error')}")
                 child = ForkedProcess(int(reply["pid"]), os.fdopen(read_end, "r"))
-                self._children[child.pid] = child
+                if child.pid in self._early_exits:
+                    child._set_exit(self._early_exits.pop(child.pid))
+                else:
+                    self._children[child.pid] = child
                 return child
         except BaseException:
             os.close(read_end)
