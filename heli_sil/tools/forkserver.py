@@ -31,6 +31,7 @@ controller node, which is not one of our console scripts, always is).
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import select
@@ -54,11 +55,19 @@ def enabled(env: dict[str, str]) -> bool:
     return env.get(FORK_SERVER_ENV, "1") != "0"
 
 
+@functools.cache
 def console_scripts() -> dict[str, str]:
-    """{name: "module:attribute"} of our distribution's console scripts."""
-    from importlib.metadata import entry_points
-    return {ep.name: ep.value for ep in entry_points(group="console_scripts")
-            if ep.dist is not None and ep.dist.name == DISTRIBUTION}
+    """{name: "module:attribute"} of our distribution's console scripts.
+
+    Read from our distribution alone: ``entry_points()`` parses every installed one's
+    metadata, a quarter of a second each time.
+    """
+    from importlib.metadata import PackageNotFoundError, distribution
+    try:
+        found = distribution(DISTRIBUTION).entry_points
+    except PackageNotFoundError:  # not installed (a source tree on sys.path): exec them all
+        return {}
+    return {ep.name: ep.value for ep in found if ep.group == "console_scripts"}
 
 
 def script_name(argv: list[str], bindir: Path) -> str | None:
