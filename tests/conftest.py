@@ -1,3 +1,5 @@
+import resource
+
 import numpy as np
 import pytest
 
@@ -37,9 +39,45 @@ def rng():
     return np.random.default_rng(12345)
 
 
+# CPU per test: where the suite's time goes (it is CPU-bound on 2 cores). Own CPU plus that of
+# every process it started and waited for (a graph's nodes, through their orchestrator).
+# A module's shared graph is counted in its first test.
+_CPU_START: dict[str, float] = {}
+_CPU_BY_TEST: list[tuple[float, str]] = []
+
+
+def _cpu_s() -> float:
+    own, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def pytest_runtest_setup(item):
+    _CPU_START[item.nodeid] = _cpu_s()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    if call.when == "teardown" and item.nodeid in _CPU_START:
+        outcome.get_result().user_properties.append(
+            ("cpu_s", _cpu_s() - _CPU_START.pop(item.nodeid)))
+
+
 def pytest_runtest_logreport(report):
     """A rerun test passed in the end, but why it failed first must not be lost: print it."""
     if report.outcome == "rerun" and report.longrepr is not None:
         lines = report.longreprtext.splitlines()
         print(f"\n--- {report.nodeid} failed before its rerun (last 40 lines) ---\n"
               + "\n".join(lines[-40:]), flush=True)
+    if report.when == "teardown":
+        _CPU_BY_TEST.extend((v, report.nodeid) for k, v in report.user_properties
+                            if k == "cpu_s")
+
+
+def pytest_terminal_summary(terminalreporter):
+    if not _CPU_BY_TEST:
+        return
+    total = sum(c for c, _ in _CPU_BY_TEST)
+    terminalreporter.section(f"CPU per test: {total:.0f} s in all; the 15 largest")
+    for cpu, nodeid in sorted(_CPU_BY_TEST, reverse=True)[:15]:
+        terminalreporter.write_line(f"{cpu:7.1f} s  {nodeid}")
