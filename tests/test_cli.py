@@ -75,3 +75,14 @@ def test_a_whole_number_for_a_plant_setting_in_seconds_is_taken():
     assert got == {"lockstep_wait_s": 60.0, "min_clock_subscribers": 2}
     assert isinstance(got["lockstep_wait_s"], float) and isinstance(got["min_clock_subscribers"],
                                                                      int)
+
+
+def test_the_ros_commands_start_without_the_model():
+    """`heli-sil topic`, `node`, `param`, `diagnostics` and `swap` need rclpy, not Numba or
+    SciPy: the model is imported by the commands that use it (1.3 s of the CLI's start)."""
+    code = ("import sys; from heli_sil.tools.cli import build_parser; build_parser(); "
+            "print(sorted(m for m in ('numba', 'scipy', 'heli_core.scenario', 'heli_core.model')"
+            " if m in sys.modules))")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0 and res.stdout.strip() == "[]", res.stdout + res.stderr

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import math
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
 import yaml
 
-from heli_core.scenario import LoadedScenario, load_scenario
+if TYPE_CHECKING:  # the model (Numba, SciPy) is imported by the commands that use it only:
+    # `heli-sil topic`, `node`, `param`, `diagnostics` and `swap` start in half the time
+    from heli_core.scenario import LoadedScenario
 
 
 def mae_line(theta_deg: float, psi_deg: float) -> str:
@@ -28,7 +31,7 @@ def nonnegative_int(text: str) -> int:
 def positive_float(text: str) -> float:
     """A finite number > 0 (argparse type)."""
     value = float(text)
-    if not np.isfinite(value) or value <= 0:
+    if not math.isfinite(value) or value <= 0:
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
     return value
 
@@ -61,4 +64,5 @@ def add_scenario_arg(p: argparse.ArgumentParser) -> None:
 
 def load(args: argparse.Namespace) -> LoadedScenario:
     """The scenario the arguments name (the paper's by default), checked."""
+    from heli_core.scenario import load_scenario
     return load_scenario(args.scenario)

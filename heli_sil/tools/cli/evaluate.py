@@ -7,13 +7,10 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from heli_core.config import ConfigError
-from heli_core.design import design
 from heli_core.law import law_names
-from heli_core.scenario import LoadedScenario, load_scenario
-from heli_core.simulate import simulate
 from heli_sil.tools.cli.common import (
     add_scenario_arg,
     load,
@@ -21,6 +18,9 @@ from heli_sil.tools.cli.common import (
     nonnegative_int,
     positive_float,
 )
+
+if TYPE_CHECKING:  # the model is imported where it is used (cli.common)
+    from heli_core.scenario import LoadedScenario
 
 
 def _report(loaded: LoadedScenario, out: Path, runs: int, seed: int, jobs: int,
@@ -31,7 +31,7 @@ def _report(loaded: LoadedScenario, out: Path, runs: int, seed: int, jobs: int,
     Table 1 is also computed for the shipped ``paper_calibrated`` scenario, when there is one,
     and both are set beside the paper's means (``table1_vs_paper.md``).
     """
-    from heli_core.scenario import builtin_scenarios
+    from heli_core.scenario import builtin_scenarios, load_scenario
     from heli_sil.evaluation.montecarlo import format_table, run_montecarlo, settings_for
     from heli_sil.evaluation.report import sensitivity, write_report
     settings = settings_for(loaded.path, runs, ("pid", "nnpd"), seed, False, duration_s)
@@ -55,6 +55,7 @@ def _report(loaded: LoadedScenario, out: Path, runs: int, seed: int, jobs: int,
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Table 1 from an in-process Monte Carlo, figures of one run per controller, assumptions."""
+    from heli_core.simulate import simulate
     from heli_sil.evaluation.analysis import read_trajectory
     if args.montecarlo is not None:  # the report of a Monte Carlo done already (any controller)
         from heli_sil.evaluation.report import write_comparison_report
@@ -86,6 +87,8 @@ def cmd_paper(args: argparse.Namespace) -> int:
     loaded = load(args)
     seed = loaded.scenario.seed if args.seed is None else args.seed
     if args.in_process:
+        from heli_core.design import design
+        from heli_core.simulate import simulate
         gains = design(loaded)
         for kind in law_names():
             start = time.perf_counter()

@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 from heli_core.config import ConfigError, flatten
-from heli_core.scenario import with_overrides
 from heli_sil.contract.graph import CONTROLLERS
 from heli_sil.tools.cli.common import (
     add_scenario_arg,
@@ -45,6 +44,7 @@ def checked_overrides(args: argparse.Namespace, loaded: Any) -> dict[str, object
         if unknown:
             raise ConfigError(f"unknown scenario setting(s) in --param: {', '.join(unknown)} "
                               "(`heli-sil scenario show` lists them)")
+        from heli_core.scenario import with_overrides
         with_overrides(loaded, {k: v for k, v in overrides.items() if k in scenario_keys})
     return overrides
 

@@ -5,17 +5,13 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
 
 from heli_core.config import flatten
-from heli_core.design import design
 from heli_core.law import law_names
-from heli_core.lqr import STATE_NAMES
-from heli_core.scenario import LoadedScenario, load_scenario
-from heli_core.simulate import simulate
 from heli_sil.tools.cli.common import (
     add_scenario_arg,
     load,
@@ -24,9 +20,15 @@ from heli_sil.tools.cli.common import (
     positive_float,
 )
 
+if TYPE_CHECKING:  # the model is imported where it is used (cli.common)
+    from heli_core.scenario import LoadedScenario
+
 
 def cmd_scenario_show(args: argparse.Namespace) -> int:
     """Print a scenario's settings, the reasons for its open choices and derived numbers."""
+    from heli_core.design import design
+    from heli_core.lqr import STATE_NAMES
+    from heli_core.scenario import load_scenario
     loaded = load_scenario(args.scenario, check=False)
     s, p = loaded.scenario, loaded.parameters.params
     print(f"scenario: {s.name}  ({loaded.path})")
@@ -78,6 +80,7 @@ def cmd_scenario_show(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run one closed loop in-process and print its MAE."""
+    from heli_core.simulate import simulate
     loaded = load(args)
     kind = args.controller
     start = time.perf_counter()
@@ -111,7 +114,7 @@ class _NoAliasDumper(yaml.SafeDumper):
 
 def cmd_params(args: argparse.Namespace) -> int:
     """Print (or write) the nodes' parameter file for a scenario."""
-    text = params_yaml(load_scenario(args.scenario))
+    text = params_yaml(load(args))
     if args.out is None:
         print(text, end="")
     else:
