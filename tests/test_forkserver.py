@@ -44,10 +44,9 @@ def wait_gone(pid, within_s=60.0):
 def server():
     srv = ForkServer(["heli-sil"], dict(os.environ), niced_setup())
     yield srv
-    srv.close()
-    if srv.process.poll() is None:
-        srv.process.kill()  # its nodes left running get SIGTERM
+    srv.process.kill()  # its nodes left running get SIGTERM
     srv.process.wait(timeout=60)
+    srv.close()
 
 
 def test_a_forked_node_has_its_own_session_title_niceness_and_fds(server, tmp_path):
@@ -108,14 +107,17 @@ def test_its_nodes_go_when_the_server_is_killed(server):
 
 
 def test_it_ends_once_closed_and_its_last_node_has_ended(server):
+    import threading
     child = server.spawn([str(BIN / "heli-sil"), "diagnostics", "--duration", "120"],
                          dict(os.environ), ())
-    server.close()
-    time.sleep(1.0)  # what it must not do: end (and so SIGTERM its node) meanwhile
-    assert server.process.poll() is None and child.poll() is None
+    closing = threading.Thread(target=server.close, kwargs={"timeout_s": 120.0})
+    closing.start()  # close() waits for the server, which waits for its node
+    closing.join(1.0)  # what it must not do: end (and so SIGTERM its node) meanwhile
+    assert closing.is_alive() and server.process.poll() is None and child.poll() is None
     child.send_signal(signal.SIGINT)
     assert child.wait(timeout=60) in (0, 130, -signal.SIGINT)
-    assert server.process.wait(timeout=60) == 0
+    closing.join(60)
+    assert not closing.is_alive() and server.process.returncode == 0
 
 
 def test_a_graph_run_is_the_same_with_it_and_without_it(tmp_path):

@@ -226,12 +226,23 @@ class ForkServer:
         finally:
             os.close(write_end)
 
-    def close(self) -> None:
-        """No more nodes: the server ends once its children have."""
+    def close(self, timeout_s: float = 30.0) -> None:
+        """No more nodes: the server ends once its children have; wait for that.
+
+        Waited for, not left to init: the CPU time of the server and of every node it reaped
+        then counts as this process's children's (``time heli-sil run``, the suite's CPU per
+        test), and nothing of the graph outlives its orchestrator. After ``timeout_s`` (a
+        node that does not end) the server is killed, and its nodes get SIGTERM.
+        """
         try:
             self._sock.shutdown(socket.SHUT_WR)
         except OSError:
             pass
+        try:
+            self.process.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
 
 
 def _wait_gone(pid: int) -> None:
