@@ -174,3 +174,9 @@ def clean_stale_shm() -> None:
     participants then fail to open those ports); live ones are kept (``fastdds shm clean``)."""
     subprocess.run([str(BIN / "fastdds"), "shm", "clean"], capture_output=True, timeout=60,
                    check=False)
+
+
+def cli(domain: str, *args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
+    """``heli-sil ARGS --domain-id DOMAIN`` with a 3 s discovery wait (the ROS commands)."""
+    return subprocess.run([str(BIN / "heli-sil"), *args, "--domain-id", domain, "--spin-time",
+                           "3"], capture_output=True, text=True, timeout=timeout)

@@ -36,10 +36,14 @@ def _random_sample(what: str) -> int:
 
 
 def _start(bag: Path, strike_at: int) -> GraphRun:
-    """A 600 s lockstep run, returned once its controller has answered ``strike_at`` states."""
+    """A 600 s lockstep run, returned once its controller has answered ``strike_at`` states.
+
+    Paced at 4x real time (lockstep_speed_limit; the bag is the same): the run only waits for
+    the strike, and then for the body to land, and at full speed it took both cores meanwhile.
+    """
     domain = str(free_domain())
     run = GraphRun("--controller", "nnpd", "--duration", "600", "--domain-id", domain,
-                   "--bag", str(bag))
+                   "--bag", str(bag), "--param", "lockstep_speed_limit=4")
     try:
         wait_until_answering(domain, "nnpd_controller", strike_at)
     except BaseException:
@@ -124,7 +128,8 @@ def test_a_full_disk_stops_recording_with_one_error_and_the_run_with_it(tmp_path
         pytest.skip("needs root and mount(8) for a small tmpfs")
     disk = tmp_path / "small_disk"
     disk.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(disk)],
+    # 1 MB: about 4000 samples of bag (lockstep at full speed until it is full)
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(disk)],
                              capture_output=True, text=True)
     if mounted.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.strip()}")

@@ -1,0 +1,104 @@
+"""The ROS commands (node, topic, param, diagnostics) on one live real-time graph.
+
+The graph is shared by this module's tests and ends with them: in test_operate.py it stayed
+up, at a third of a core, while that module's other tests ran (about 100 s of CPU a suite).
+"""
+
+import re
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from graph_run import GraphRun, cli, free_domain
+
+BIN = Path(sys.executable).parent
+
+
+@pytest.fixture(scope="module")
+def live_graph(tmp_path_factory):
+    domain = free_domain()
+    bag = tmp_path_factory.mktemp("live") / "bag"
+    # real time: what an operator watches, and light on the machine while the tests inspect it
+    run = GraphRun("--controller", "nnpd", "--mode", "realtime", "--duration", "600",
+                   "--domain-id", str(domain), "--bag", str(bag))
+    yield str(domain)
+    run.interrupt()
+    run.wait(60)
+
+
+def test_node_list(live_graph):
+    """Every node of the graph is listed. A new participant learns the others' node names as
+    each of them answers its discovery, which on a loaded machine took longer than one
+    listing's wait (a CI run listed all but /reference): ask again until all are there."""
+    expected = {"/heli_plant", "/nnpd_controller", "/reference", "/recorder"}
+    deadline = time.monotonic() + 90
+    while True:
+        res = cli(live_graph, "node", "list")
+        assert res.returncode == 0, res.stderr
+        if set(res.stdout.split()) >= expected or time.monotonic() > deadline:
+            break
+    assert set(res.stdout.split()) >= expected, res.stdout
+
+
+def test_topic_list_and_info(live_graph):
+    res = cli(live_graph, "topic", "list", "-t")
+    assert "/joint_states [sensor_msgs/msg/JointState]" in res.stdout
+    assert "/voltages [sensor_msgs/msg/JointState]" in res.stdout
+    info = cli(live_graph, "topic", "info", "/voltages", "-v")
+    assert info.returncode == 0, info.stderr
+    assert "Type: sensor_msgs/msg/JointState" in info.stdout
+    # plant, recorder and the controller's own watch of /voltages (it tracks answered states)
+    assert "Publisher count: 1" in info.stdout and "Subscription count: 3" in info.stdout
+    assert "Node name: nnpd_controller" in info.stdout and "Reliability: RELIABLE" in info.stdout
+    missing = cli(live_graph, "topic", "info", "/nope")
+    assert missing.returncode == 1 and "Unknown topic '/nope'" in missing.stderr
+
+
+def test_topic_echo(live_graph):
+    res = cli(live_graph, "topic", "echo", "/joint_states", "--times", "2", "--timeout", "30")
+    assert res.returncode == 0, res.stderr
+    docs = [d for d in res.stdout.split("---\n") if d.strip()]
+    assert len(docs) == 2
+    assert "name:\n- pitch\n- roll\n- yaw\nposition:\n- " in docs[0]
+    field = cli(live_graph, "topic", "echo", "/voltages", "--once", "--field", "name")
+    assert field.stdout.startswith("- front_motor\n- rear_motor\n---")
+
+
+def test_topic_hz(live_graph):
+    res = cli(live_graph, "topic", "hz", "/clock", "--duration", "3")
+    assert res.returncode == 0, res.stderr
+    m = re.search(r"average rate: ([\d.]+)\n\tmin: [\d.]+s max: [\d.]+s std dev: [\d.]+s "
+                  r"window: \d+", res.stdout)
+    assert m and 90 < float(m.group(1)) < 110  # the plant's 100 Hz
+
+
+def test_param_list_get_set(live_graph):
+    listed = cli(live_graph, "param", "list", "/nnpd_controller")
+    assert listed.returncode == 0, listed.stderr
+    assert "  nnpd.f_gain" in listed.stdout and "  lqr.gain" in listed.stdout
+    got = cli(live_graph, "param", "get", "/nnpd_controller", "nnpd.f_gain")
+    assert got.stdout.strip() == "Double value is: 20.0"
+    bad = cli(live_graph, "param", "set", "/nnpd_controller", "lqr.r_weights", "[5.0, -1.0]")
+    assert bad.returncode == 1
+    assert "Setting parameter failed: R needs 2 weights > 0" in bad.stderr
+    ro = cli(live_graph, "param", "set", "/heli_plant", "mass_step.value", "0.5")
+    assert ro.returncode == 1 and "read-only" in ro.stderr
+    good = cli(live_graph, "param", "set", "/nnpd_controller", "nnpd.f_gain", "10.0")
+    assert good.returncode == 0 and "Set parameter successful" in good.stdout
+    assert cli(live_graph, "param", "get", "/nnpd_controller",
+               "nnpd.f_gain").stdout.strip() == "Double value is: 10.0"
+
+
+def test_diagnostics_are_published_and_printed_live(live_graph):
+    res = cli(live_graph, "diagnostics", "--duration", "3")
+    assert res.returncode == 0, res.stderr
+    plant = [ln for ln in res.stdout.splitlines() if "heli_plant: plant" in ln]
+    law = [ln for ln in res.stdout.splitlines() if "nnpd_controller: law" in ln]
+    assert plant and law, res.stdout
+    for key in ("mode=realtime", "missing=", "late=", "timeout_samples=", "rejected=",
+                "saturation_time_s=", "period_jitter_p99_ms="):
+        assert key in plant[-1], plant[-1]
+    for key in ("answered=", "compute_mean_us=", "state_gap_max_ms=", "answer_wait_max_ms=",
+                "superseded_states=", "nn_w_norm=", "nn_v_norm="):
+        assert key in law[-1], law[-1]
