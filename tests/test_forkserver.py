@@ -60,6 +60,13 @@ def test_a_forked_node_has_its_own_session_title_niceness_and_fds(server, tmp_pa
         status = dict(ln.split(":\t", 1) for ln in proc.joinpath("status").read_text()
                       .splitlines() if ":\t" in ln)
         assert int(status["PPid"]) == server.process.pid
+        assert proc.joinpath("comm").read_text().strip() == "heli-sil"  # pgrep, top
+        ignored, caught = (int(status[k], 16) for k in ("SigIgn", "SigCgt"))
+        bit = {s: 1 << (s - 1) for s in (signal.SIGINT, signal.SIGPIPE)}
+        # as a started Python process: SIGPIPE ignored (a write to a closed pipe raises
+        # rather than kills), SIGINT handled (the server's own ignores it)
+        assert ignored & bit[signal.SIGPIPE] and not ignored & bit[signal.SIGINT]
+        assert caught & bit[signal.SIGINT]
         assert os.getpriority(os.PRIO_PROCESS, child.pid) == 7
         if HAS_AUTOGROUP:
             assert proc.joinpath("autogroup").read_text().split()[-1] == "7"

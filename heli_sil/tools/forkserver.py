@@ -31,6 +31,7 @@ controller node, which is not one of our console scripts, always is).
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import json
 import os
@@ -85,11 +86,13 @@ class ForkServerError(RuntimeError):
 class ForkedProcess:
     """A node forked by the server: the part of ``subprocess.Popen`` the graph uses."""
 
-    def __init__(self, pid: int, stdout: IO[str]) -> None:
+    def __init__(self, pid: int, stdout: IO[str], signaller: Callable[[int, int], None]
+                 ) -> None:
         self.pid = pid
         self.stdout = stdout
         self.returncode: int | None = None
         self._ended = threading.Event()
+        self._signaller = signaller
 
     def _set_exit(self, code: int) -> None:
         self.returncode = code
@@ -107,9 +110,14 @@ class ForkedProcess:
         return self.returncode
 
     def send_signal(self, sig: int) -> None:
-        """Signal it, unless it has already ended (its pid may then be another's)."""
+        """Signal it, unless it has ended.
+
+        The server signals it: as its parent, the server knows whether the pid is still its
+        child (running, or a zombie it has not reaped), where here it may already be gone, or
+        another process's (as Popen, which reaps its own, knows).
+        """
         if self.returncode is None:
-            os.kill(self.pid, sig)
+            self._signaller(self.pid, sig)
 
     def kill(self) -> None:
         """SIGKILL."""
@@ -133,7 +141,8 @@ class ForkServer:
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         try:
             self.process = subprocess.Popen(
-                [sys.executable, "-m", "heli_sil.tools.forkserver", str(theirs.fileno()),
+                # -P: no working directory on sys.path (a started console script has none)
+                [sys.executable, "-P", "-m", "heli_sil.tools.forkserver", str(theirs.fileno()),
                  *scripts, " " * title_room], env=env, stdin=subprocess.DEVNULL,
                 stdout=subprocess.DEVNULL, start_new_session=True, preexec_fn=preexec,
                 pass_fds=(theirs.fileno(),))
@@ -214,7 +223,8 @@ class ForkServer:
                 if "pid" not in reply:
                     raise ForkServerError(f"the fork server refused {argv[0]}: "
                                           f"{reply.get('error')}")
-                child = ForkedProcess(int(reply["pid"]), os.fdopen(read_end, "r"))
+                child = ForkedProcess(int(reply["pid"]), os.fdopen(read_end, "r"),
+                                      self._signal)
                 if child.pid in self._early_exits:
                     child._set_exit(self._early_exits.pop(child.pid))
                 else:
@@ -243,22 +253,42 @@ class ForkServer:
         except subprocess.TimeoutExpired:
             self.process.kill()
             self.process.wait()
+        self._reader.join(timeout_s)  # every exit it reported is applied
+        self._sock.close()
+
+    def _signal(self, pid: int, sig: int) -> None:
+        try:
+            with self._cond:
+                if not self._closed:
+                    self._sock.send(json.dumps({"signal": pid, "number": sig}).encode())
+                    return
+        except OSError:  # closed meanwhile
+            pass
+        try:  # the server has gone: its node is an orphan now, which only the kernel reaps
+            os.kill(pid, sig)
+        except ProcessLookupError:
+            pass
 
 
-def _wait_gone(pid: int) -> None:
-    """Until ``pid`` no longer exists (another's child: it cannot be waited for)."""
+def _wait_gone(pid: int, within_s: float = 60.0) -> None:
+    """Until ``pid`` no longer exists, at most ``within_s``.
+
+    Another's child: it cannot be waited for. A zombie whose new parent does not reap it
+    stays, hence the bound.
+    """
     import time
-    while True:
+    deadline = time.monotonic() + within_s
+    while time.monotonic() < deadline:
         try:
             os.kill(pid, 0)
-        except ProcessLookupError:
-            return
-        except PermissionError:  # reused by another user's process: gone
+        except (ProcessLookupError, PermissionError):  # gone (or reused by another user)
             return
         time.sleep(0.05)
 
 
 # --- the server process ---------------------------------------------------------------------
+
+_LIBC = ctypes.CDLL(None) if sys.platform == "linux" else None
 
 def _preload(scripts: list[str]) -> dict[str, Callable[[], Any]]:
     """Import each console script's module; {name: its entry function}."""
@@ -314,19 +344,24 @@ def _reap(sock: socket.socket, live: set[int]) -> None:
 
 
 def _child(request: dict[str, Any], fds: list[int], entries: dict[str, Callable[[], Any]],
-           closing: list[int]) -> Callable[[], Any]:
+           sock: socket.socket, closing: list[int], server_pid: int) -> Callable[[], Any]:
     """In the forked child: become the node; its console script's entry, to call."""
     from heli_sil.tools.orchestrator import _node_setup  # imported by serve already
 
     signal.set_wakeup_fd(-1)
+    sock.close()
     for fd in closing:
         os.close(fd)
-    for sig in (signal.SIGCHLD, signal.SIGTERM, signal.SIGPIPE):
+    # what a started Python process has: SIGINT as KeyboardInterrupt, SIGCHLD and SIGTERM by
+    # default (SIGPIPE and SIGXFSZ stay ignored, as Python sets them at start-up)
+    for sig in (signal.SIGCHLD, signal.SIGTERM):
         signal.signal(sig, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.default_int_handler)
     os.setsid()
     niceness = os.getpriority(os.PRIO_PROCESS, 0)
     _node_setup(str(niceness).encode() if niceness > 0 else b"")()
+    if os.getppid() != server_pid:  # the server died before PDEATHSIG was set: go as told
+        os._exit(128 + signal.SIGTERM)
     out = fds[0]
     devnull = os.open(os.devnull, os.O_RDONLY)
     os.dup2(devnull, 0)
@@ -341,6 +376,8 @@ def _child(request: dict[str, Any], fds: list[int], entries: dict[str, Callable[
     sys.argv = argv
     import setproctitle
     setproctitle.setproctitle(" ".join(argv))
+    # /proc/PID/comm too, which pgrep, pkill and top show: the script's name, as when exec'd
+    setproctitle.setthreadtitle(Path(argv[0]).name[:15])
     return entries[Path(argv[0]).name]
 
 
@@ -376,6 +413,15 @@ def serve(fd: int, scripts: list[str]) -> Callable[[], Any] | None:
                 os.close(stray)
             continue
         request = json.loads(msg)
+        if "signal" in request:  # for a child not reaped yet: still ours, not a reused pid
+            if int(request["signal"]) in live:
+                try:
+                    os.kill(int(request["signal"]), int(request["number"]))
+                except ProcessLookupError:
+                    pass
+            for stray in fds:
+                os.close(stray)
+            continue
         name = Path(request["argv"][0]).name
         threads = _threads()
         if name not in entries or threads > 1 or not fds:
@@ -388,11 +434,14 @@ def serve(fd: int, scripts: list[str]) -> Callable[[], Any] | None:
             continue
         sys.stdout.flush()
         sys.stderr.flush()
+        if _LIBC is not None:
+            _LIBC.fflush(None)  # C stdio too: what it holds would be written by every child
         set_up_r, set_up_w = os.pipe()
+        server_pid = os.getpid()
         pid = os.fork()
         if pid == 0:
             os.close(set_up_r)
-            entry = _child(request, fds, entries, [sock.fileno(), wake_r, wake_w])
+            entry = _child(request, fds, entries, sock, [wake_r, wake_w], server_pid)
             os.close(set_up_w)
             return entry
         live.add(pid)

@@ -192,6 +192,7 @@ class Graph:
         niceness = os.getpriority(os.PRIO_PROCESS, 0)
         self._autogroup_nice = str(niceness).encode() if niceness > 0 else b""
         self._forks: ForkServer | None = None  # our console scripts' nodes are forked by it
+        self._forking = True  # False once it has failed to fork one
         self._bindir = Path(sys.executable).parent
 
     def say(self, text: str) -> None:
@@ -218,10 +219,16 @@ class Graph:
 
     def start_one(self, node: NodeProcess, env: dict[str, str] | None = None) -> None:
         """Start ``node`` (a graph's own, or one that joins it for a while: ``env``)."""
-        if (self._forks is not None and env in (None, self.env)
+        node.process = None
+        if (self._forks is not None and self._forking and env in (None, self.env)
                 and forkserver.script_name(node.argv, self._bindir) is not None):
-            node.process = self._forks.spawn(node.argv, self.env, self._inherit)
-        else:
+            try:
+                node.process = self._forks.spawn(node.argv, self.env, self._inherit)
+            except (ForkServerError, OSError) as exc:  # this node and the later ones: exec'd
+                # (the server stays until close(): the nodes it forked are its children)
+                self.say(f"{exc}; starting {node.name} and the nodes after it on their own")
+                self._forking = False
+        if node.process is None:
             node.process = subprocess.Popen(
                 node.argv, env=self.env if env is None else env, stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True, bufsize=1,
