@@ -123,10 +123,6 @@ class ForkedProcess:
         """SIGKILL."""
         self.send_signal(signal.SIGKILL)
 
-    def terminate(self) -> None:
-        """SIGTERM."""
-        self.send_signal(signal.SIGTERM)
-
 
 class ForkServer:
     """The graph's side of one server process."""
@@ -346,7 +342,7 @@ def _reap(sock: socket.socket, live: set[int]) -> None:
 def _child(request: dict[str, Any], fds: list[int], entries: dict[str, Callable[[], Any]],
            sock: socket.socket, closing: list[int], server_pid: int) -> Callable[[], Any]:
     """In the forked child: become the node; its console script's entry, to call."""
-    from heli_sil.tools.orchestrator import _node_setup  # imported by serve already
+    from heli_sil.tools.orchestrator import _node_setup, own_autogroup_nice  # (serve's)
 
     signal.set_wakeup_fd(-1)
     sock.close()
@@ -358,8 +354,7 @@ def _child(request: dict[str, Any], fds: list[int], entries: dict[str, Callable[
         signal.signal(sig, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.default_int_handler)
     os.setsid()
-    niceness = os.getpriority(os.PRIO_PROCESS, 0)
-    _node_setup(str(niceness).encode() if niceness > 0 else b"")()
+    _node_setup(own_autogroup_nice())()
     if os.getppid() != server_pid:  # the server died before PDEATHSIG was set: go as told
         os._exit(128 + signal.SIGTERM)
     out = fds[0]

@@ -138,6 +138,12 @@ _LIBC = ctypes.CDLL(None, use_errno=True) if sys.platform == "linux" else None
 _PR_SET_PDEATHSIG = 1
 
 
+def own_autogroup_nice() -> bytes:
+    """The niceness of this process, as ``_node_setup`` writes it (b"" for 0 or less)."""
+    niceness = os.getpriority(os.PRIO_PROCESS, 0)
+    return str(niceness).encode() if niceness > 0 else b""
+
+
 def _node_setup(autogroup_nice: bytes) -> Callable[[], None]:
     """A node's process before exec (after its setsid): dies with its parent, keeps its nice.
 
@@ -189,8 +195,7 @@ class Graph:
         # met them: a dying controller answered its plant (duplicate commands, seen under
         # load).
         self._inherit = () if lease is None else (lease.fileno(),)
-        niceness = os.getpriority(os.PRIO_PROCESS, 0)
-        self._autogroup_nice = str(niceness).encode() if niceness > 0 else b""
+        self._autogroup_nice = own_autogroup_nice()
         self._forks: ForkServer | None = None  # our console scripts' nodes are forked by it
         self._forking = True  # False once it has failed to fork one
         self._bindir = Path(sys.executable).parent
