@@ -13,6 +13,7 @@ from __future__ import annotations
 import io
 import os
 import re
+import resource
 import signal
 import subprocess
 import sys
@@ -363,6 +364,33 @@ def soak_figures(text: str) -> dict[str, float]:
     return found
 
 
+def machine_cpu_s() -> tuple[float, float]:
+    """(busy, steal) CPU seconds of the whole machine since boot, all cores (/proc/stat)."""
+    fields = [float(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    user, nice, system, _idle, _iowait, irq, softirq, steal = (fields + [0.0] * 8)[:8]
+    tick_s = 1.0 / os.sysconf("SC_CLK_TCK")
+    return (user + nice + system + irq + softirq) * tick_s, steal * tick_s
+
+
+def own_cpu_s() -> float:
+    """CPU seconds of this process and of its reaped descendants (a graph's nodes)."""
+    return sum(u.ru_utime + u.ru_stime for u in (resource.getrusage(resource.RUSAGE_SELF),
+                                                 resource.getrusage(resource.RUSAGE_CHILDREN)))
+
+
+def machine_line(busy_s: float, steal_s: float, ours_s: float, wall_s: float) -> str:
+    """What else ran during a real-time run: a missed deadline is the graph's or the machine's.
+
+    A real-time deadline depends on the CPU the graph gets when it needs it: other processes
+    (counted: the machine's busy time less the graph's) and, on a virtual machine, the
+    hypervisor's other guests (steal time) take it away.
+    """
+    others = max(busy_s - ours_s, 0.0)
+    return (f"machine over the run: the graph and this process used {ours_s / wall_s:.2f} of a "
+            f"core, other processes {others / wall_s:.2f}, steal time {steal_s / wall_s:.3f} "
+            f"(of {os.cpu_count()} cores)")
+
+
 def bench_soak(minutes: float, controller: str = "nnpd", warm_up_s: float = 10.0) -> str:
     """A real-time run of ``minutes``: missing and late samples, jitter, each node's RSS.
 
@@ -381,6 +409,7 @@ def bench_soak(minutes: float, controller: str = "nnpd", warm_up_s: float = 10.0
 
     thread = threading.Thread(target=run, daemon=True)
     start = time.monotonic()
+    busy0_s, steal0_s, ours0_s = *machine_cpu_s(), own_cpu_s()
     thread.start()
     first: dict[str, float] = {}
     last: dict[str, float] = {}
@@ -391,13 +420,16 @@ def bench_soak(minutes: float, controller: str = "nnpd", warm_up_s: float = 10.0
             first = child_rss_mb()
         if first:  # each node's newest reading while it runs (they stop one by one)
             last.update(child_rss_mb())
+    busy1_s, steal1_s = machine_cpu_s()
+    machine = machine_line(busy1_s - busy0_s, steal1_s - steal0_s, own_cpu_s() - ours0_s,
+                           time.monotonic() - start)
     if "error" in result:
         raise result["error"]
     f = soak_figures(result["text"])
     lines = [f"soak: {minutes:g} min in real time, {controller.upper()}: {f['missing']:.0f} "
              f"missing, {f['late']:.0f} late, {f['timeout_samples']:.0f} samples at 0 V; loop "
              f"jitter p50 {f['p50_ms']:.3f} ms, p99 {f['p99_ms']:.3f} ms, max {f['max_ms']:.3f} "
-             f"ms; {f['overruns']:.0f} overruns (goal: 0 missing, p99 < 1 ms)",
+             f"ms; {f['overruns']:.0f} overruns (goal: 0 missing, p99 < 1 ms)", machine,
              f"RSS per node (MB) at {warm_up_s:g} s and at the end (goal: growth < 10 MB):"]
     for name in sorted(first):
         end = last.get(name, float("nan"))
