@@ -7,7 +7,7 @@ PYTHON    ?= python3
 # graph). The suite is half waiting on graphs and half CPU, so two overlap on 2 cores.
 TEST_WORKERS ?= 2
 # The soak runs alone, after the rest: beside the CPU-bound tests it misses its deadlines (209
-# of 12,000 beside three workers; its bound is 600). Running the rest at niceness 15 beside it
+# of 12,000 beside three workers, none alone on an idle machine). Running the rest at niceness 15 beside it
 # was tried and dropped: the soak passed, but a niced suite gets 36/1024 of a busy loop's share
 # of the CPU, and a run beside two busy loops had 6 errors and a failure in its first third.
 # Our own modules' bytecode: with PYTHONDONTWRITEBYTECODE set (as on CI machines) every
