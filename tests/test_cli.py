@@ -77,6 +77,21 @@ def test_a_whole_number_for_a_plant_setting_in_seconds_is_taken():
                                                                      int)
 
 
+def test_recording_other_topics_derives_their_writer_counts():
+    """`--param topics=[...]` alone: the recorder's min_publishers follow those topics (one
+    count per topic), as they follow the default ones."""
+    from heli_sil.tools.orchestrator import RunRequest, graph_spec, node_parameters
+    req = RunRequest(controller="nnpd", mode="lockstep", seed=0, scenario_file=Path("x.yaml"),
+                     bag_dir=Path("b"), duration_s=1.0, domain_id=None, run_info="{}",
+                     overrides={"topics": ["/joint_states", "/voltages", "/nnpd/nn_voltages"]})
+    _, per_node = node_parameters(req, graph_spec(req))
+    assert per_node["recorder"]["topics"] == ["/joint_states", "/voltages", "/nnpd/nn_voltages"]
+    assert per_node["recorder"]["min_publishers"] == [1, 1, 1]
+    req.overrides["min_publishers"] = [0, 0, 0]  # said by the user: kept
+    _, per_node = node_parameters(req, graph_spec(req))
+    assert per_node["recorder"]["min_publishers"] == [0, 0, 0]
+
+
 def test_the_ros_commands_start_without_the_model():
     """`heli-sil topic`, `node`, `param`, `diagnostics` and `swap` need rclpy, not Numba or
     SciPy: the model is imported by the commands that use it (1.3 s of the CLI's start)."""

@@ -50,8 +50,20 @@ def echo_main() -> int:
     return run_node(factory)
 
 
-def pingpong_rate(round_trips: int, domain_id: int) -> tuple[float, float]:
-    """(round trips per second, median round trip in ms) between this process and an echo."""
+def proc_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a running process (/proc/PID/stat)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def pingpong(round_trips: int, domain_id: int, paced_hz: float = 0.0
+             ) -> tuple[float, float, float]:
+    """A ping-pong between this process and an echo: (round trips/s, median ms, cores).
+
+    Back to back (``paced_hz`` 0): the transport bound of any lockstep loop. Paced at
+    ``paced_hz``: what one message each way per sample costs the two processes, in cores
+    (their CPU over the round trips' wall time), the floor under a real-time graph's CPU.
+    """
     import rclpy
     from rclpy.experimental import EventsExecutor
     from sensor_msgs.msg import JointState
@@ -81,18 +93,32 @@ def pingpong_rate(round_trips: int, domain_id: int) -> tuple[float, float]:
             pub.publish(msg)
             executor.spin_once(timeout_sec=1.0)
         rtts = []
-        for _ in range(round_trips):
+        cpu0_s, wall0_s = proc_cpu_s(os.getpid()) + proc_cpu_s(echo.pid), time.monotonic()
+        for i in range(round_trips):
+            if paced_hz > 0:  # wait for the period, spinning as a node does
+                while (left := wall0_s + i / paced_hz - time.monotonic()) > 0:
+                    executor.spin_once(timeout_sec=left)
             answered.clear()
             t0 = time.perf_counter()
             pub.publish(msg)
             while not answered:
                 executor.spin_once(timeout_sec=1.0)
             rtts.append(time.perf_counter() - t0)
-        return round_trips / sum(rtts), float(np.median(rtts)) * 1e3
+        cores = ((proc_cpu_s(os.getpid()) + proc_cpu_s(echo.pid) - cpu0_s)
+                 / (time.monotonic() - wall0_s))
+        return round_trips / sum(rtts), float(np.median(rtts)) * 1e3, cores
     finally:
         echo.send_signal(signal.SIGINT)
         echo.wait(timeout=10)
         rclpy.try_shutdown(context=context)
+
+
+def free_domain() -> int:
+    """A ROS domain no other graph of this machine holds (taken and given back at once)."""
+    lease = DomainLease()
+    domain = lease.domain_id
+    lease.release()
+    return domain
 
 
 def graph_run(controller: str, mode: str, duration_s: float) -> str:
@@ -132,10 +158,7 @@ def cpu_table(runs: dict[str, dict[str, float]]) -> str:
 
 def bench_lockstep(duration_s: float, round_trips: int) -> str:
     """Ping-pong rate and the lockstep graph's steady rate (NNPD and PID), in one run."""
-    lease = DomainLease()
-    domain = lease.domain_id
-    lease.release()
-    rate, median_ms = pingpong_rate(round_trips, domain)
+    rate, median_ms, _ = pingpong(round_trips, free_domain())
     lines = [f"ping-pong (2 processes, reliable, EventsExecutor): {rate:.0f} round trips/s, "
              f"median {median_ms:.3f} ms"]
     cpus = {}
@@ -175,7 +198,49 @@ def bench_realtime(duration_s: float, controller: str = "nnpd") -> str:
     if jitter is not None:
         lines.append(f"loop period jitter: p50 {jitter.group(1)} ms, p99 {jitter.group(2)} ms, "
                      f"max {jitter.group(3)} ms")
+    lines += realtime_floor(controller, rate_hz, cores)
     return "\n".join(lines + [cpu_table({f"realtime {controller}": cpu})])
+
+
+def per_sample_messages(controller: str) -> tuple[int, int]:
+    """(publishes, deliveries) per sample of the paper graph with ``controller``.
+
+    Per sample: the plant's state and clock, the controller's command (and the NNPD's NN
+    part). A delivery is one subscription taking one message (a controller takes its own
+    commands: it watches who answered, for a bumpless swap).
+    """
+    from heli_sil.contract.graph import (
+        CLOCK,
+        CONTROLLERS,
+        JOINT_STATES,
+        NN_VOLTAGES,
+        PLANT,
+        RECORDER,
+        REFERENCE_NODE,
+        VOLTAGES,
+        GraphSpec,
+    )
+    spec = GraphSpec((PLANT, REFERENCE_NODE, CONTROLLERS[controller], RECORDER))
+    topics = [t for t in (JOINT_STATES, CLOCK, VOLTAGES, NN_VOLTAGES) if spec.writers(t)]
+    # the reference follows /clock only on runs longer than its horizon (reference_node)
+    deliveries = sum(spec.readers(t) for t in topics) - (REFERENCE_NODE in spec.nodes)
+    return len(topics), deliveries
+
+
+def realtime_floor(controller: str, rate_hz: float, graph_cores: float,
+                   round_trips: int = 1000) -> list[str]:
+    """What rclpy and Fast DDS alone cost at the graph's rate: a paced ping-pong, in cores.
+
+    Two processes, one message each way per sample (2 publishes, 2 deliveries): the least any
+    two-node loop at ``rate_hz`` costs. The graph's own publishes and deliveries per sample
+    say how far above that floor its message pattern alone puts it.
+    """
+    _, _, floor = pingpong(round_trips, free_domain(), paced_hz=rate_hz)
+    publishes, deliveries = per_sample_messages(controller)
+    return [f"floor: a ping-pong of two rclpy processes at {rate_hz:g} Hz (2 publishes, 2 "
+            f"deliveries per sample) uses {floor:.3f} of a core; the graph ({publishes} "
+            f"publishes, {deliveries} deliveries per sample, 4 processes) uses "
+            f"{graph_cores / floor:.1f}x that"]
 
 
 def solve_ivp_sample(c: Array, lo: Array, hi: Array, x: Array, volts: Array, tau_d: Array,
@@ -325,6 +390,10 @@ def child_rss_mb() -> dict[str, float]:
     They are this process's children, and the fork server's (heli_sil.tools.forkserver),
     which is not itself counted.
     """
+    from heli_sil.tools.forkserver import console_scripts
+    # a forked node's title is its argv joined by spaces (forkserver): find our script in it
+    # by name, since the venv's path may hold a space too
+    titled = re.compile(r"/bin/(" + "|".join(map(re.escape, console_scripts())) + r")(?: |$)")
     procs: dict[str, tuple[str, list[str], float]] = {}  # pid: (parent, argv, MB)
     for status in Path("/proc").glob("[0-9]*/status"):
         try:
@@ -333,8 +402,10 @@ def child_rss_mb() -> dict[str, float]:
             argv = (status.parent / "cmdline").read_bytes().rstrip(b"\0").decode().split("\0")
         except OSError:  # gone meanwhile
             continue
-        if len(argv) == 1:  # a title set with setproctitle: one string
-            argv = argv[0].split(" ")
+        if len(argv) == 1 and " -m heli_sil.tools.forkserver " in argv[0]:  # its title
+            argv = ["heli_sil.tools.forkserver"]
+        elif len(argv) == 1 and (m := titled.search(argv[0])):  # a forked node's title
+            argv = [m.group(1)]
         procs[status.parent.name] = (fields.get("PPid", "").strip(), argv,
                                      float(fields.get("VmRSS", "0 kB").split()[0]) / 1024.0)
     me = str(os.getpid())

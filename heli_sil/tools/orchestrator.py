@@ -487,6 +487,11 @@ def node_parameters(req: RunRequest, spec: GraphSpec
     per_node = derived_settings(spec)
     for node_values in per_node.values():  # what the user sets wins over what derives
         node_values.update({k: v for k, v in overrides.items() if k in node_values})
+    topics = overrides.get("topics")
+    if isinstance(topics, list) and "min_publishers" not in overrides:
+        # the recorder's writer counts follow the topics it was told to record (derived for
+        # the default ones, they no longer matched and the recorder refused to start)
+        per_node[RECORDER.name]["min_publishers"] = [spec.writers(str(t)) for t in topics]
     if req.foxglove_port is not None:
         per_node[FOXGLOVE.name]["port"] = req.foxglove_port
     # the plant keeps its publishers up after the run until stopped: the recorder is
