@@ -160,6 +160,39 @@ def test_a_killed_orchestrator_s_nodes_hold_its_domain_until_the_last_is_gone(tm
     clean_stale_shm()
 
 
+def test_a_lease_passed_down_is_taken_over_and_held_until_its_last_holder_ends():
+    """run --netns: the plant host's run, a process of its own, takes over the lease its
+    parent holds (it released it first, and another run took the domain in between, once on
+    CI). Nobody else gets the domain until both have let go; a descriptor that is not the
+    domain's lock file is not taken for one."""
+    from heli_sil.tools.orchestrator import DomainInUse, DomainLease
+    lease = DomainLease(free_domain())
+    child = ("import sys; from heli_sil.tools.orchestrator import DomainLease; "
+             "l = DomainLease(int(sys.argv[1])); print(l.domain_id, flush=True); "
+             "sys.stdin.read()")
+    proc = subprocess.Popen([sys.executable, "-c", child, str(lease.domain_id)],
+                            env={**os.environ, **lease.passed_down()},
+                            pass_fds=(lease.fileno(),), stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == str(lease.domain_id), proc.stderr.read()
+        lease.release()
+        with pytest.raises(DomainInUse):
+            DomainLease(lease.domain_id)  # the child still holds it
+    finally:
+        proc.communicate("", timeout=30)
+    DomainLease(lease.domain_id).release()  # free once the last holder has ended
+    other = DomainLease(free_domain())
+    with open(os.devnull) as not_a_lock:  # an open descriptor, but not the lock file
+        refused = subprocess.run(
+            [sys.executable, "-c", child, str(other.domain_id)], input="", text=True,
+            capture_output=True, pass_fds=(not_a_lock.fileno(),),
+            env={**os.environ, "HELI_SIL_DOMAIN_LEASE_FD":
+                 f"{other.domain_id}:{not_a_lock.fileno()}"}, timeout=30)
+    other.release()
+    assert refused.returncode != 0 and "is in use by another heli-sil run" in refused.stderr
+
+
 def _status(pid):
     try:
         return open(f"/proc/{pid}/status").read().lower()

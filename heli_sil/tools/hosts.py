@@ -272,23 +272,27 @@ def run_in_namespaces(req: RunRequest, out: IO[str] = sys.stdout) -> int:
     The commands are the README's for two machines (``plant_command``, ``controller_command``).
     """
     check_netns_possible()
-    if req.domain_id is None:
-        free = DomainLease()  # a free domain here; the plant host's run then takes it
-        free.release()
-        req = dataclasses.replace(req, domain_id=free.domain_id)
+    # held until both hosts have ended, and passed down: the plant host's run takes it over
+    # (released before it started, another run took the domain in between)
+    lease = DomainLease(req.domain_id)
+    req = dataclasses.replace(req, domain_id=lease.domain_id)
     assert req.domain_id is not None
-    names = DomainLease(req.domain_id, kind="netns-")  # this run's namespaces, veth, addresses
+    try:
+        names = DomainLease(req.domain_id, kind="netns-")  # the namespaces, veth, addresses
+    except BaseException:
+        lease.release()
+        raise
     ns = Namespaces(req.domain_id)
     heli_sil = str(Path(sys.executable).parent / "heli-sil")
     try:
         ns.create()
-        base = dict(os.environ, PYTHONUNBUFFERED="1", **UDP_ONLY)
+        base = dict(os.environ, PYTHONUNBUFFERED="1", **UDP_ONLY, **lease.passed_down())
         plant = NodeProcess("plant host", ns.exec_argv(ns.plant, [heli_sil,
                                                                   *plant_command(req)[1:]]))
         controller = NodeProcess("controller host", ns.exec_argv(
             ns.controller, [heli_sil, *controller_command(req)[1:]]))
         graph = _TwoHosts([controller, plant], base, out, {
-            plant.name: ns.controller_ip, controller.name: ns.plant_ip})
+            plant.name: ns.controller_ip, controller.name: ns.plant_ip}, lease)
         graph.say(f"namespaces {ns.plant} ({ns.plant_ip}, {ns.plant_link}) and "
                   f"{ns.controller} ({ns.controller_ip}, {ns.controller_link}); domain "
                   f"{ns.domain_id}; DDS over UDP only")
@@ -297,14 +301,15 @@ def run_in_namespaces(req: RunRequest, out: IO[str] = sys.stdout) -> int:
     finally:
         ns.delete()
         names.release()
+        lease.release()
 
 
 class _TwoHosts(Graph):
     """A Graph whose processes each see the other host as their static peer."""
 
     def __init__(self, nodes: list[NodeProcess], env: dict[str, str], out: IO[str],
-                 peers: dict[str, str]) -> None:
-        super().__init__(nodes, env, out)
+                 peers: dict[str, str], lease: DomainLease) -> None:
+        super().__init__(nodes, env, out, lease)
         self.peers = peers
 
     def start_one(self, node: NodeProcess, env: dict[str, str] | None = None) -> None:

@@ -56,6 +56,10 @@ from heli_sil.tools.forkserver import ForkedProcess, ForkServer, ForkServerError
 # TMPDIRs (a test that moves one, a user's shell) would lease the same domain twice.
 DOMAIN_LOCK_DIR = Path("/tmp") / "heli-sil-domains"
 DOMAIN_RANGE = range(1, 101)
+# "<domain>:<fd>": a lease a parent holds and passed down (run --netns: the plant host's run,
+# a process of its own, runs on the domain its parent leased; had the parent released it
+# first, another run could take the domain in between, and did)
+INHERITED_LEASE_ENV = "HELI_SIL_DOMAIN_LEASE_FD"
 
 
 REMOTE_STARTUP_TIMEOUT_S = 600.0  # --remote-controller: the plant waits this long for it
@@ -80,6 +84,9 @@ class DomainLease:
     def __init__(self, domain_id: int | None = None, kind: str = "") -> None:
         """``kind``: a lease of its own on the domain (``netns-``: a --netns run's names)."""
         DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+        if not kind and (inherited := _inherited_lease(domain_id)) is not None:
+            self.domain_id, self._fh = inherited
+            return
         candidates = [domain_id] if domain_id is not None else list(DOMAIN_RANGE)
         for d in candidates:
             fh = (DOMAIN_LOCK_DIR / f"{kind}{d}.lock").open("w")
@@ -98,6 +105,13 @@ class DomainLease:
         """Give the domain back (nodes that inherited the lease keep it until they exit)."""
         self._fh.close()
 
+    def passed_down(self) -> dict[str, str]:
+        """The environment that lets a child process's DomainLease take this one over.
+
+        The child must inherit ``fileno()`` (Graph passes it to every process it starts).
+        """
+        return {INHERITED_LEASE_ENV: f"{self.domain_id}:{self.fileno()}"}
+
     def fileno(self) -> int:
         """The locked file's descriptor, for a graph's nodes to inherit (Graph).
 
@@ -105,6 +119,29 @@ class DomainLease:
         process that leased it runs.
         """
         return self._fh.fileno()
+
+
+def _inherited_lease(domain_id: int | None) -> tuple[int, IO[str]] | None:
+    """The lease a parent passed down (INHERITED_LEASE_ENV) for ``domain_id``, if there is one.
+
+    Taken only when the descriptor is open and is the domain's lock file; the lock then stays
+    held as long as any process holds the descriptor. Anything else: None (lease as usual).
+    """
+    value = os.environ.get(INHERITED_LEASE_ENV, "")
+    domain_text, _, fd_text = value.partition(":")
+    if not (domain_text.isdigit() and fd_text.isdigit()):
+        return None
+    domain, fd = int(domain_text), int(fd_text)
+    if domain_id is not None and domain != domain_id:
+        return None
+    try:
+        held, lock_file = os.fstat(fd), os.stat(DOMAIN_LOCK_DIR / f"{domain}.lock")
+    except OSError:
+        return None
+    if (held.st_dev, held.st_ino) != (lock_file.st_dev, lock_file.st_ino):
+        return None
+    os.environ.pop(INHERITED_LEASE_ENV)  # taken once: this process's own children get theirs
+    return domain, open(fd, "w")  # noqa: SIM115 (held for the run, as a lease's file is)
 
 
 @dataclass
