@@ -1,4 +1,3 @@
-import resource
 
 import numpy as np
 import pytest
@@ -6,6 +5,7 @@ import pytest
 from heli_core.model import Rig
 from heli_core.params import load_parameter_set
 from heli_core.scenario import load_scenario
+from heli_sil.tools.bench import own_cpu_s
 
 
 @pytest.fixture(scope="session")
@@ -46,13 +46,8 @@ _CPU_START: dict[str, float] = {}
 _CPU_BY_TEST: list[tuple[float, str]] = []
 
 
-def _cpu_s() -> float:
-    own, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
-    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
-
-
 def pytest_runtest_setup(item):
-    _CPU_START[item.nodeid] = _cpu_s()
+    _CPU_START[item.nodeid] = own_cpu_s()
 
 
 @pytest.hookimpl(hookwrapper=True)
@@ -60,7 +55,7 @@ def pytest_runtest_makereport(item, call):
     outcome = yield
     if call.when == "teardown" and item.nodeid in _CPU_START:
         outcome.get_result().user_properties.append(
-            ("cpu_s", _cpu_s() - _CPU_START.pop(item.nodeid)))
+            ("cpu_s", own_cpu_s() - _CPU_START.pop(item.nodeid)))
 
 
 def pytest_runtest_logreport(report):

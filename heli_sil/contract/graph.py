@@ -159,6 +159,14 @@ class GraphSpec:
             topic in d.subscribes or (ALL_PUBLISHED in d.subscribes and topic in (
                 self.recorded() if d.role is Role.RECORDER else self.published()))))
 
+    def sample_readers(self, topic: str, besides: NodeDecl | None = None) -> int:
+        """The readers that take ``topic`` at every sample.
+
+        Those of ``readers``, but the reference on /clock: it follows /clock only on runs
+        longer than its horizon (its first horizon goes out at start: reference_node).
+        """
+        return self.readers(topic, besides) - (topic == CLOCK and REFERENCE_NODE in self.nodes)
+
     def writers(self, topic: str) -> int:
         """How many nodes of this run publish ``topic``."""
         return sum(1 for d in self.nodes if topic in d.publishes)

@@ -202,8 +202,8 @@ def bench_realtime(duration_s: float, controller: str = "nnpd") -> str:
     return "\n".join(lines + [cpu_table({f"realtime {controller}": cpu})])
 
 
-def per_sample_messages(controller: str) -> tuple[int, int]:
-    """(publishes, deliveries) per sample of the paper graph with ``controller``.
+def per_sample_messages(controller: str) -> tuple[int, int, int]:
+    """(publishes, deliveries, processes) per sample of the paper graph with ``controller``.
 
     Per sample: the plant's state and clock, the controller's command (and the NNPD's NN
     part). A delivery is one subscription taking one message (a controller takes its own
@@ -222,9 +222,7 @@ def per_sample_messages(controller: str) -> tuple[int, int]:
     )
     spec = GraphSpec((PLANT, REFERENCE_NODE, CONTROLLERS[controller], RECORDER))
     topics = [t for t in (JOINT_STATES, CLOCK, VOLTAGES, NN_VOLTAGES) if spec.writers(t)]
-    # the reference follows /clock only on runs longer than its horizon (reference_node)
-    deliveries = sum(spec.readers(t) for t in topics) - (REFERENCE_NODE in spec.nodes)
-    return len(topics), deliveries
+    return len(topics), sum(spec.sample_readers(t) for t in topics), len(spec.nodes)
 
 
 def realtime_floor(controller: str, rate_hz: float, graph_cores: float,
@@ -236,10 +234,10 @@ def realtime_floor(controller: str, rate_hz: float, graph_cores: float,
     say how far above that floor its message pattern alone puts it.
     """
     _, _, floor = pingpong(round_trips, free_domain(), paced_hz=rate_hz)
-    publishes, deliveries = per_sample_messages(controller)
+    publishes, deliveries, processes = per_sample_messages(controller)
     return [f"floor: a ping-pong of two rclpy processes at {rate_hz:g} Hz (2 publishes, 2 "
             f"deliveries per sample) uses {floor:.3f} of a core; the graph ({publishes} "
-            f"publishes, {deliveries} deliveries per sample, 4 processes) uses "
+            f"publishes, {deliveries} deliveries per sample, {processes} processes) uses "
             f"{graph_cores / floor:.1f}x that"]
 
 

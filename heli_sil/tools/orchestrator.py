@@ -573,8 +573,7 @@ def derived_settings(spec: GraphSpec) -> dict[str, dict[str, object]]:
     of them would let state 0 or reference 0 miss a controller, and the plant would wait.
     """
     counts: dict[str, dict[str, object]] = {d.name: {} for d in spec.nodes}
-    # the reference follows /clock only on long runs (its first horizon goes out at start)
-    clock_readers = spec.readers(CLOCK, PLANT) - (REFERENCE_NODE in spec.nodes)
+    clock_readers = spec.sample_readers(CLOCK, PLANT)
     counts[PLANT.name] = {"min_subscribers": spec.readers(JOINT_STATES, PLANT),
                           "min_clock_subscribers": clock_readers,
                           "min_command_publishers": spec.writers(VOLTAGES)}
