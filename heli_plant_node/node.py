@@ -1,9 +1,10 @@
 """PlantNode: owns simulated time, publishes /clock and /joint_states, applies /voltages.
 
 Scheduling and I/O only (docs/graph.md): physics in heli_core.plant; command rules, steps,
-pacing, reports in heli_sil.contract; a session's orders in PlantSession. ``lockstep``: state
-k steps once answered (or after ``lockstep_wait_s``, 1/20 of it after an unanswered one, or a
-stop); ``realtime``: 100 Hz from the first answer on. A PlantFault stops it: exit code 3.
+pacing, reports in heli_sil.contract; a persistent graph's orders in heli_plant_node.runs.
+``lockstep``: state k steps once answered (or after ``lockstep_wait_s``, 1/20 of it after
+an unanswered one, or a stop); ``realtime``: 100 Hz from the first answer on. A PlantFault
+stops it: exit code 3.
 """
 
 from __future__ import annotations
@@ -20,15 +21,16 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from heli_core.scenario import LoadedScenario
-from heli_plant_node.session import PlantSession
+from heli_plant_node.runs import PlantRuns
 from heli_sil.contract import cdr
 from heli_sil.contract import graph as g
-from heli_sil.contract import plant as report
+from heli_sil.contract import plant_loop as report
 from heli_sil.contract.ownership import NODE_NAME
+from heli_sil.contract.run_protocol import RunOrder
 from heli_sil.process import console_script
 from heli_sil.ros import common as ros
-from heli_sil.ros.params import ScenarioParameters
-from heli_sil.ros.session import Tally, declare_session
+from heli_sil.ros.run_link import Tally, declare_run_link
+from heli_sil.ros.scenario_parameters import ScenarioParameters
 
 EXIT_FAULT = 3  # the plant stopped on a PlantFault
 
@@ -40,7 +42,9 @@ class PlantNode(Node):
         super().__init__(g.PLANT.name)
         self.params = ScenarioParameters(self, g.PLANT.parameters, read_only=g.PLANT.read_only)
         p = ros.declare_settings(self, report.SETTINGS)
-        self.session, self.tally = declare_session(self), Tally(subscribed=(g.VOLTAGES,))
+        self.session, self.tally = declare_run_link(self), Tally(subscribed=(g.VOLTAGES,))
+        self._startup = dict(p)  # each persistent run's settings go over these, not the last's
+        self._matched = False  # every endpoint matched once (the first run waits for it)
         self.start_run(self.params.loaded, p)
         self.cpu, qos = ros.SampleCpu(), ros.graph_qos()
         self._diag_pub = self.create_publisher(DiagnosticArray, g.DIAGNOSTICS, qos)
@@ -59,12 +63,31 @@ class PlantNode(Node):
         self._watched: set[str] = set()  # command writers whose lifecycle events we follow
 
     def start_run(self, loaded: LoadedScenario, p: dict[str, Any]) -> None:
-        """The state of one run (contract.plant.new_run): plant, command rules, counters."""
+        """The state of one run (contract.plant_loop.new_run): plant, command rules, counters."""
         self.mode, self.p, self._run_start = str(p["mode"]), p, time.monotonic()
         self.samples, self.n_samples, self.arbiter, self.loop = report.new_run(loaded, p)
         limit = float(p["lockstep_speed_limit"])  # once per run, not per sample
         self._pace_s = (self.samples.sample_time_s / limit
                         if limit > 0 and self.mode == "lockstep" else 0.0)
+
+    def reset_run(self, order: RunOrder) -> None:
+        """A persistent run's scenario and settings over the start-up ones (ConfigError)."""
+        settings = order.settings(self.get_name())
+        self.start_run(self.params.for_run(order.scenario_file, settings),
+                       {**self._startup, **{k: v for k, v in settings.items()
+                                            if k in report.SETTINGS}})
+
+    def run_one(self, executor: Executor, stopped: Callable[[], bool]) -> tuple[str, str]:
+        """One persistent run (heli_plant_node.runs.RunHost): its outcome and summary."""
+        if not self._matched:  # the first run: every endpoint of the graph matched
+            ros.wait_for_matches(self, executor, self.matches, self.p["startup_timeout_s"])
+            self._matched = True
+        self.publishing = True
+        outcome = self.run_samples(executor, stopped)
+        if outcome != "fault":
+            self.publish_diagnostics()  # the run's last status (a fault sent its own)
+        self.publishing = False
+        return outcome, self.summary
 
     def publish_diagnostics(self) -> None:
         """The plant's /diagnostics status (in a session, only while a run is on)."""
@@ -130,8 +153,8 @@ class PlantNode(Node):
         """The run, its summary line, the exit code (EXIT_FAULT after a fault); a session's."""
         (executor := ros.make_executor()).add_node(self)
         try:
-            if self.session:  # runs on the conductor's orders (heli_sil.contract.session)
-                return PlantSession(self).serve(executor)
+            if self.session:  # runs on the conductor's orders (heli_sil.contract.run_protocol)
+                return PlantRuns(self, self.tally, self).serve(executor)
             ros.wait_for_matches(self, executor, self.matches, self.p["startup_timeout_s"])
             self.run_samples(executor, lambda: not self.context.ok())
             ros.linger(self, executor, float(self.p["linger_s"]))  # readers take the rest

@@ -38,8 +38,8 @@ from heli_sil.ros.common import (
     graph_qos,
     run_node,
 )
-from heli_sil.ros.params import ScenarioParameters
-from heli_sil.ros.session import SessionLink, Tally, declare_session
+from heli_sil.ros.run_link import RunLink, Tally, declare_run_link
+from heli_sil.ros.scenario_parameters import ScenarioParameters
 
 CHUNK_SAMPLES = 500  # points per message (5 s): a 40 s run is 9 messages
 HORIZON_CHUNKS = 20  # published ahead of the plant's clock (100 s; a lockstep run: seconds)
@@ -66,8 +66,8 @@ class ReferenceNode(Node):
                                           on_change=self._publish_run,
                                           read_only=NODE_READ_ONLY["reference"])
         self.tally = Tally()  # /clock left out: followed only on long runs, results without it
-        if declare_session(self):  # a session: each run's circle goes out on its go order
-            SessionLink(self, self.tally, lambda order: self._params.for_run(
+        if declare_run_link(self):  # a session: each run's circle goes out on its go order
+            RunLink(self, self.tally, lambda order: self._params.for_run(
                 order.scenario_file, order.settings(self.get_name())),
                 go=lambda order: self._publish_run(self._params.loaded, restart=True))
         else:

@@ -30,7 +30,7 @@ from heli_core.seeding import rng_streams
 from heli_sil.contract import cdr
 from heli_sil.contract import graph as g
 from heli_sil.ros.common import graph_qos, make_executor
-from heli_sil.ros.params import ScenarioParameters
+from heli_sil.ros.scenario_parameters import ScenarioParameters
 
 COUNTS_PER_REV = np.array([4096.0, 4096.0, 8192.0])  # elevation, pitch (roll), travel
 SUBSTEPS = 10  # 1 kHz inside a 100 Hz sample

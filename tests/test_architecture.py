@@ -122,3 +122,29 @@ def test_the_pure_layers_load_no_rclpy(layer):
             "print(bad); sys.exit(1 if bad else 0)\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+PRODUCT = ("heli_core", "heli_sil", "heli_plant_node", "reference_node", "pid_controller_node",
+           "nnpd_controller_node")
+# the same role in sibling packages: every package has these, every node package its node
+SAME_ROLE = {"__init__", "__main__", "setup", "node"}
+
+
+def test_no_two_product_modules_share_a_name():
+    """A module's name tells its room: a newcomer never finds two ``session.py`` files.
+
+    The CLI's modules are named for their subcommand groups (``heli-sil bench``, ``graph``,
+    ...), so they are left out; a package's name counts as a module's.
+    """
+    seen: dict[str, list[str]] = {}
+    for package in PRODUCT:
+        for path in (ROOT / package).rglob("*.py"):
+            rel = path.relative_to(ROOT)
+            if "cli" in rel.parts or path.stem in SAME_ROLE:
+                continue
+            seen.setdefault(path.stem, []).append(str(rel))
+        for path in (ROOT / package).rglob("__init__.py"):
+            if path.parent != ROOT / package:
+                seen.setdefault(path.parent.name, []).append(str(path.parent.relative_to(ROOT)))
+    shared = {name: places for name, places in seen.items() if len(places) > 1}
+    assert shared == {}

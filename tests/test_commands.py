@@ -124,7 +124,7 @@ def test_the_timeout_counts_the_plants_samples_not_the_answers():
 
 def plant_loop(paper, fault_at_s=-1.0, start_deg=(10.0, 0.0, 0.0)):
     from heli_core.plant import Plant
-    from heli_sil.contract.plant import SampleLoop, ScheduleCounters
+    from heli_sil.contract.plant_loop import SampleLoop, ScheduleCounters
     cfg = paper.plant_config()
     plant = Plant(cfg, np.deg2rad(start_deg), np.random.default_rng(0))
     arbiter = CommandArbiter(command_timeout_samples=5, realtime=False)
@@ -218,7 +218,7 @@ def test_a_silent_owner_hands_over_only_once_its_answers_are_older_than_the_time
 
 def test_undecodable_bytes_on_the_command_path_are_counted_malformed():
     from heli_sil.contract.graph import SampleClock
-    from heli_sil.contract.plant import receive_command
+    from heli_sil.contract.plant_loop import receive_command
     a, clock = lockstep(), SampleClock(0.01)
     a.published(0)
     for data in (b"", b"\x00\x01", bytes(range(64)), b"\x00\x01\x00\x00" + b"\xff" * 40):

@@ -92,7 +92,7 @@ def test_a_truncated_bag_is_analysed_up_to_its_last_complete_record(tmp_path, re
     from rclpy.serialization import serialize_message
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-    from heli_sil.evaluation.bag import BagWriter, qos_profile_dict
+    from heli_sil.contract.rosbag import BagWriter, qos_profile_dict
     from heli_sil.ros.common import joint_state, to_time
     bag = tmp_path / "cut"
     with BagWriter(bag, chunk_size=4096) as w:

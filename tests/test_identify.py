@@ -130,7 +130,7 @@ def test_a_set_that_breaks_a_rule_is_refused_with_the_rules_name(tmp_path):
     (1.30, "rests on its table at 0 V"), (1.55, "hover inside the saturation margin")])
 def test_identify_names_the_estimate_behind_a_broken_rule(body_mass_kg, rule):
     from heli_core.identify.regressor import PHYSICAL_NAMES
-    from heli_sil.evaluation.identify import Identification, check_rules
+    from heli_sil.evaluation.identification import Identification, check_rules
     nominal = load_scenario("excite")
     pmap = PhysicalMap(nominal.parameters.params)
     theta = pmap.theta_of(nominal.parameters.params, nominal.scenario.friction)

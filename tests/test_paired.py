@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from heli_sil.contract.plant import summary_problems
+from heli_sil.contract.plant_loop import summary_problems
 from heli_sil.evaluation.montecarlo import failed, table
 from heli_sil.evaluation.paired import (
     bootstrap_mean_ci,

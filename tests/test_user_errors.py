@@ -125,14 +125,14 @@ def test_every_user_error_class_derives_from_the_one_base():
     from heli_core.config import ConfigError
     from heli_core.plant import PlantFault
     from heli_sil.contract.cdr import CdrError
-    from heli_sil.contract.session import SessionError
-    from heli_sil.evaluation.bag import BagError
+    from heli_sil.contract.rosbag import BagError
+    from heli_sil.contract.run_protocol import RunProtocolError
     from heli_sil.evaluation.montecarlo import MonteCarloError
     from heli_sil.ros.common import GraphNotReady
     from heli_sil.ros.swap import SwapError
     from heli_sil.tools.hosts import NetnsError
     from heli_sil.tools.orchestrator import DomainInUse
-    for cls in (ConfigError, PlantFault, CdrError, SessionError, BagError, MonteCarloError,
+    for cls in (ConfigError, PlantFault, CdrError, RunProtocolError, BagError, MonteCarloError,
                 SwapError, DomainInUse, NetnsError, GraphNotReady):
         assert issubclass(cls, HeliSilError), cls
 

@@ -42,7 +42,7 @@ from heli_sil.contract.graph import (
     parse_command,
     stamp_ns,
 )
-from heli_sil.evaluation.bag import BagError, open_bag
+from heli_sil.contract.rosbag import BagError, open_bag
 
 Array = NDArray[np.float64]
 NEEDED = (JOINT_STATES, REFERENCE)

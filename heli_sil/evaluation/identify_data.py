@@ -24,8 +24,8 @@ from heli_core.law import Controller, Reference, make_law
 from heli_core.plant import Plant, saturate
 from heli_core.scenario import LoadedScenario
 from heli_core.seeding import rng_streams
+from heli_sil.contract.rosbag import BagError
 from heli_sil.evaluation.analysis import analyze_bag, read_trajectory
-from heli_sil.evaluation.bag import BagError
 
 Array = NDArray[np.float64]
 

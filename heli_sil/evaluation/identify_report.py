@@ -21,7 +21,7 @@ from scipy.signal import welch
 from heli_core.identify.output_error import PREDICT_WINDOW_S, simulate_windows
 from heli_core.identify.regressor import PHYSICAL_NAMES
 from heli_core.scenario import LoadedScenario
-from heli_sil.evaluation.identify import SCALE_NOTE, Identification
+from heli_sil.evaluation.identification import SCALE_NOTE, Identification
 from heli_sil.evaluation.identify_data import read_bag, windows
 
 AXES = ("theta", "phi", "psi")

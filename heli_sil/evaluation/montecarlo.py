@@ -34,7 +34,7 @@ from heli_core.law import law_names
 from heli_core.scenario import LoadedScenario, load_scenario
 from heli_core.seeding import run_seeds
 from heli_sil.contract.run_params import run_info
-from heli_sil.contract.session import SessionRun
+from heli_sil.contract.run_protocol import PersistentRun
 from heli_sil.evaluation.inprocess import InProcessPool
 from heli_sil.evaluation.study import Engine, Study, default_max_failures
 
@@ -186,8 +186,8 @@ def failed_row(controller: str, run: int, seed: int, reason: str) -> dict[str, A
 
 
 def run_failure(result: Any) -> str | None:
-    """Why a session run (tools.session.SessionResult) is not a valid result, or None."""
-    from heli_sil.contract.plant import summary_problems  # defers Numba
+    """Why a persistent run (a PersistentRunResult) is not a valid result, or None."""
+    from heli_sil.contract.plant_loop import summary_problems  # defers Numba
     if result.controller_exit is not None:
         return f"the controller {result.controller_exit}"
     problems = summary_problems(result.summary)
@@ -201,14 +201,14 @@ def run_failure(result: Any) -> str | None:
 def run_in_graph(graph: Any, settings: MonteCarloSettings, controller: str, run: int,
                  seed: int, bag: Path, stop: Any = None, loaded: LoadedScenario | None = None
                  ) -> dict[str, Any] | None:
-    """One run in a graph that stays up (a tools.session.PersistentGraph, passed in): its row.
+    """One run in a graph that stays up (a PersistentGraph, passed in): its row.
 
     None when ``stop`` stopped it (not a result); a failed row when it did not end well.
     """
     loaded = loaded or load_scenario(settings.scenario_file)
     command = settings.command_of(controller)
     extra = {} if command is None else {"controller_cmd": command}
-    result = graph.run(SessionRun(
+    result = graph.run(PersistentRun(
         controller, seed, bag, run_info(loaded, seed, controller=controller, mode="lockstep",
                                         montecarlo_run=run, **extra),
         settings.duration_s, dict(settings.overrides), stop=stop, controller_cmd=command,

@@ -47,7 +47,7 @@ from heli_sil.contract.graph import (
 )
 from heli_sil.contract.intake import StateIntake
 from heli_sil.contract.ownership import Claims
-from heli_sil.contract.session import RunOrder
+from heli_sil.contract.run_protocol import RunOrder
 from heli_sil.ros.common import (
     DIAGNOSTICS_PERIOD_S,
     MatchedPublisher,
@@ -59,8 +59,8 @@ from heli_sil.ros.common import (
     run_node,
     spin_until_shutdown,
 )
-from heli_sil.ros.params import ScenarioParameters
-from heli_sil.ros.session import SessionLink, Tally, declare_session
+from heli_sil.ros.run_link import RunLink, Tally, declare_run_link
+from heli_sil.ros.scenario_parameters import ScenarioParameters
 
 GAIN_PARAMETER = "lqr.gain"
 RELEASE_WAIT_S = 0.25  # activation: how long a holder's release (already sent) may take
@@ -91,7 +91,7 @@ class ControllerNode(LifecycleNode):
                              int(round(CLAIM_WINDOW_SAMPLES * self.loaded.scenario.sample_time_s
                                        * 1e9)))
         self._clear_run()
-        self.session = declare_session(self)
+        self.session = declare_run_link(self)
         self.tally = Tally(subscribed=(JOINT_STATES, REFERENCE, VOLTAGES))
         self._publishing = not self.session  # diagnostics (in a session: while a run is on)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, graph_qos())
@@ -142,8 +142,8 @@ class ControllerNode(LifecycleNode):
         if autostart == "active":
             self.trigger_activate()
         self._starting = False
-        if self.session:  # runs on a conductor's orders (heli_sil.contract.session)
-            SessionLink(self, self.tally, self._reset_run, go=self._go, end=self._end)
+        if self.session:  # runs on a conductor's orders (heli_sil.contract.run_protocol)
+            RunLink(self, self.tally, self._reset_run, go=self._go, end=self._end)
 
     def _clear_run(self) -> None:
         """The state of one run, as at start-up (a session's reset clears it again)."""

@@ -1,4 +1,4 @@
-"""Waiting for DDS discovery: the rule (pure, time passed in) and the session that applies it.
+"""Waiting for DDS discovery: the rule (pure, time passed in) and the node that applies it.
 
 A new participant learns the graph over a while: on a loaded 2-core machine a fixed 2 s wait
 listed 5, 4, 0 and 0 of a running graph's nodes. So the inspection verbs (heli_sil.ros.
@@ -51,7 +51,7 @@ class SettleRule:
         return Verdict.WAIT
 
 
-class Session:
+class InspectionNode:
     """An rclpy context and node on one domain, and waits on its discovery."""
 
     def __init__(self, domain_id: int | None, spin_time_s: float) -> None:

@@ -36,7 +36,7 @@ from heli_sil.contract.graph import (
     TOPIC_TYPES,
 )
 from heli_sil.contract.reference_at_states import ReferenceAtStates, Sample
-from heli_sil.evaluation.bag import message_definition
+from heli_sil.contract.rosbag import message_definition
 from heli_sil.process import console_script
 from heli_sil.ros.common import graph_qos, run_node
 from heli_sil.ros.recorder import message_class

@@ -20,7 +20,7 @@ from typing import Any
 import yaml
 
 from heli_sil.contract.graph import CONTROLLERS
-from heli_sil.ros.discovery import Session, Verdict
+from heli_sil.ros.discovery import InspectionNode, Verdict
 from heli_sil.ros.recorder import message_class
 
 PARAMETER_SERVICE_TIMEOUT_S = 10.0  # a node's parameter services must answer within this
@@ -39,7 +39,7 @@ def message_to_plain(msg: Any) -> Any:
     return msg.item() if hasattr(msg, "item") else msg
 
 
-def _types(s: Session, topic: str | None = None, bound_s: float | None = None
+def _types(s: InspectionNode, topic: str | None = None, bound_s: float | None = None
            ) -> dict[str, list[str]] | None:
     """{topic: types} once discovery settled: at once when ``topic`` is found; None if absent.
 
@@ -55,7 +55,7 @@ def _types(s: Session, topic: str | None = None, bound_s: float | None = None
     return types if verdict is Verdict.FOUND else None
 
 
-def cmd_topic_list(s: Session, args: argparse.Namespace) -> int:
+def cmd_topic_list(s: InspectionNode, args: argparse.Namespace) -> int:
     """ros2 topic list [-t]."""
     types = _types(s)
     if types is None:
@@ -73,7 +73,7 @@ def _qos_text(q: Any) -> list[str]:
             f"  Liveliness: {q.liveliness.name}"]
 
 
-def cmd_topic_info(s: Session, args: argparse.Namespace) -> int:
+def cmd_topic_info(s: InspectionNode, args: argparse.Namespace) -> int:
     """ros2 topic info TOPIC [-v]."""
     found = _types(s, args.topic)
     if found is None:
@@ -97,7 +97,7 @@ def cmd_topic_info(s: Session, args: argparse.Namespace) -> int:
     return 0
 
 
-def _subscribe(s: Session, topic: str, callback: Any, wait_s: float | None) -> bool:
+def _subscribe(s: InspectionNode, topic: str, callback: Any, wait_s: float | None) -> bool:
     """Subscribe once the topic has a publisher.
 
     Like ros2 topic echo, wait for one to appear (``wait_s`` at most, or for ever), saying
@@ -119,7 +119,7 @@ def _subscribe(s: Session, topic: str, callback: Any, wait_s: float | None) -> b
     return True
 
 
-def cmd_topic_echo(s: Session, args: argparse.Namespace) -> int:
+def cmd_topic_echo(s: InspectionNode, args: argparse.Namespace) -> int:
     """ros2 topic echo TOPIC [--once] [--field F] [--times N]: YAML documents split by ---."""
     received: deque[Any] = deque()
     if not _subscribe(s, args.topic, lambda m: received.append(m), args.timeout):
@@ -151,7 +151,7 @@ def hz_summary(arrivals_s: list[float]) -> str:
             f"{periods.max():.3f}s std dev: {periods.std():.5f}s window: {len(periods) + 1}")
 
 
-def cmd_topic_hz(s: Session, args: argparse.Namespace) -> int:
+def cmd_topic_hz(s: InspectionNode, args: argparse.Namespace) -> int:
     """ros2 topic hz TOPIC [--window N]: rate, min/max/std of the period, once a second."""
     arrivals: deque[float] = deque(maxlen=args.window)
     if not _subscribe(s, args.topic, lambda _m: arrivals.append(time.monotonic()),
@@ -181,7 +181,7 @@ def format_status(stamp_s: float, status: Any) -> str:
            f"{pairs}"
 
 
-def cmd_diagnostics(s: Session, args: argparse.Namespace) -> int:
+def cmd_diagnostics(s: InspectionNode, args: argparse.Namespace) -> int:
     """Print /diagnostics live, one line per status."""
     received: deque[Any] = deque()
     if not _subscribe(s, "/diagnostics", lambda m: received.append(m), args.duration):
@@ -199,7 +199,7 @@ def cmd_diagnostics(s: Session, args: argparse.Namespace) -> int:
     return 0 if shown else 1
 
 
-def cmd_swap(s: Session, args: argparse.Namespace) -> int:
+def cmd_swap(s: InspectionNode, args: argparse.Namespace) -> int:
     """Deactivate the active controller, activate --to."""
     from heli_sil.ros.swap import SwapError, controller_nodes, swap  # defers rclpy
     target, every = CONTROLLERS[args.to].name, {f"/{c}" for c in controller_nodes()}
@@ -217,7 +217,7 @@ def cmd_swap(s: Session, args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_node_list(s: Session, args: argparse.Namespace) -> int:
+def cmd_node_list(s: InspectionNode, args: argparse.Namespace) -> int:
     """ros2 node list."""
     verdict, nodes = s.settle(s.node_names)
     if verdict is Verdict.ABSENT:
@@ -228,7 +228,7 @@ def cmd_node_list(s: Session, args: argparse.Namespace) -> int:
     return 0
 
 
-def _param_client(s: Session, node: str) -> Any:
+def _param_client(s: InspectionNode, node: str) -> Any:
     from rclpy.parameter_client import AsyncParameterClient
     name = "/" + node.lstrip("/")
     verdict, _ = s.settle(s.node_names, found=lambda n: name in n, at_once=True)
@@ -243,7 +243,7 @@ def _param_client(s: Session, node: str) -> Any:
     return client
 
 
-def cmd_param_list(s: Session, args: argparse.Namespace) -> int:
+def cmd_param_list(s: InspectionNode, args: argparse.Namespace) -> int:
     """ros2 param list NODE."""
     client = _param_client(s, args.node)
     if client is None:
@@ -264,7 +264,7 @@ def parameter_value_plain(value: Any) -> Any:
     return list(v) if isinstance(v, list | tuple) or type(v).__name__ == "array" else v
 
 
-def cmd_param_get(s: Session, args: argparse.Namespace) -> int:
+def cmd_param_get(s: InspectionNode, args: argparse.Namespace) -> int:
     """ros2 param get NODE NAME."""
     client = _param_client(s, args.node)
     if client is None:
@@ -281,7 +281,7 @@ def cmd_param_get(s: Session, args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_param_set(s: Session, args: argparse.Namespace) -> int:
+def cmd_param_set(s: InspectionNode, args: argparse.Namespace) -> int:
     """ros2 param set NODE NAME VALUE (YAML value); exit 1 when the node rejects it."""
     from rclpy.parameter import Parameter
     try:  # the value first: a typo should not wait for the node
@@ -383,8 +383,8 @@ def add_parsers(sub: Any, domain_arg: Any) -> None:
 
 
 def run_inspect(args: argparse.Namespace) -> int:
-    """Open a session on the domain and run the chosen inspection command."""
-    s = Session(args.domain_id, args.spin_time)
+    """Start an inspection node on the domain and run the chosen inspection command."""
+    s = InspectionNode(args.domain_id, args.spin_time)
     try:
         return int(args.inspect(s, args))
     finally:

@@ -1,4 +1,4 @@
-"""The recorder node: the graph's topics into a rosbag2-layout MCAP bag (heli_sil.evaluation.bag).
+"""The recorder node: the graph's topics into a rosbag2-layout MCAP bag (heli_sil.contract.rosbag).
 
 Raw subscriptions hand over the exact CDR bytes, which are written unchanged. ``log_time`` is
 the message's own stamp (header stamp, or the clock value on /clock): simulated time, and the
@@ -29,11 +29,11 @@ from rclpy.signals import SignalHandlerOptions
 from heli_core.config import ConfigError
 from heli_sil.contract.cdr import leading_stamp_ns
 from heli_sil.contract.graph import JOINT_STATES, RECORDER_QOS_DEPTH, REFERENCE, TOPIC_TYPES
-from heli_sil.contract.session import RunOrder
-from heli_sil.evaluation.bag import BagWriter, qos_profile_dict
+from heli_sil.contract.rosbag import BagWriter, qos_profile_dict
+from heli_sil.contract.run_protocol import RunOrder
 from heli_sil.process import console_script
 from heli_sil.ros.common import SampleCpu, graph_qos, make_executor
-from heli_sil.ros.session import SessionLink, Tally, declare_session
+from heli_sil.ros.run_link import RunLink, Tally, declare_run_link
 
 EXIT_WRITE_ERROR = 4  # the bag could not be written (disk full): the run stops
 
@@ -77,7 +77,7 @@ class RecorderNode(Node):
                 description="bound on that wait; then it records what it has, with a "
                             "warning [unit: s]", read_only=True)).value)
         self._flushed_at = time.monotonic()
-        session = declare_session(self)
+        session = declare_run_link(self)
         if not bag_dir and not session:
             raise ValueError("parameter bag_dir is required")
         unknown = [t for t in topics if t not in TOPIC_TYPES]
@@ -116,8 +116,8 @@ class RecorderNode(Node):
         self._waiting_since: float | None = None
         for topic in [REFERENCE] if self._later else topics:
             self._subscribe(topic)
-        if session:  # a bag per run, on a conductor's orders (heli_sil.contract.session)
-            SessionLink(self, self.tally, lambda order: self._open(order.bag_dir, order.run_info),
+        if session:  # a bag per run, on a conductor's orders (heli_sil.contract.run_protocol)
+            RunLink(self, self.tally, lambda order: self._open(order.bag_dir, order.run_info),
                         close=self._close)
         self.get_logger().info(f"recording {len(topics)} topics to "
                                f"{'a bag per run' if session else bag_dir}")

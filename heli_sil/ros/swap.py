@@ -30,58 +30,58 @@ class SwapError(HeliSilError, RuntimeError):
     """A swap could not be done; the message says why."""
 
 
-def _ready_client(session: Any, srv_type: Any, name: str,
+def _ready_client(inspector: Any, srv_type: Any, name: str,
                   timeout_s: float = SERVICE_TIMEOUT_S) -> Any:
     """A client of ``name`` whose service is discovered (SwapError if it does not appear).
 
-    ``session`` has ``node`` and ``wait(future, timeout_s)`` (spinning its executor).
+    ``inspector`` has ``node`` and ``wait(future, timeout_s)`` (spinning its executor).
     """
-    client = session.node.create_client(srv_type, name)
+    client = inspector.node.create_client(srv_type, name)
     deadline = time.monotonic() + timeout_s
     while not client.service_is_ready():
         if time.monotonic() > deadline:
-            session.node.destroy_client(client)
+            inspector.node.destroy_client(client)
             raise SwapError(f"service {name} not available (is the node running on this "
                             "domain?)")
-        session.wait(None, 0.02)
+        inspector.wait(None, 0.02)
     return client
 
 
-def _request(session: Any, client: Any, request: Any) -> Any:
-    result = session.wait(client.call_async(request), SERVICE_TIMEOUT_S)
+def _request(inspector: Any, client: Any, request: Any) -> Any:
+    result = inspector.wait(client.call_async(request), SERVICE_TIMEOUT_S)
     if result is None:
         raise SwapError(f"no answer from {client.service_name}")
     return result
 
 
-def _call(session: Any, srv_type: Any, name: str, request: Any,
+def _call(inspector: Any, srv_type: Any, name: str, request: Any,
           timeout_s: float = SERVICE_TIMEOUT_S) -> Any:
     """One service call through a client made for it."""
-    client = _ready_client(session, srv_type, name, timeout_s)
+    client = _ready_client(inspector, srv_type, name, timeout_s)
     try:
-        return _request(session, client, request)
+        return _request(inspector, client, request)
     finally:
-        session.node.destroy_client(client)
+        inspector.node.destroy_client(client)
 
 
-def lifecycle_state(session: Any, node: str) -> str:
+def lifecycle_state(inspector: Any, node: str) -> str:
     """The lifecycle state label of ``node`` (e.g. 'active')."""
-    return str(_call(session, GetState, f"/{node}/get_state", GetState.Request())
+    return str(_call(inspector, GetState, f"/{node}/get_state", GetState.Request())
                .current_state.label)
 
 
-def change_state(session: Any, node: str, transition_id: int, client: Any = None) -> None:
+def change_state(inspector: Any, node: str, transition_id: int, client: Any = None) -> None:
     """Trigger one lifecycle transition or raise SwapError."""
     request = ChangeState.Request()
     request.transition.id = transition_id
     name = f"/{node}/change_state"
-    result = (_call(session, ChangeState, name, request) if client is None
-              else _request(session, client, request))
+    result = (_call(inspector, ChangeState, name, request) if client is None
+              else _request(inspector, client, request))
     if not result.success:
         raise SwapError(f"{node} refused the transition {transition_id}")
 
 
-def swap(session: Any, to: str, current: str | None = None,
+def swap(inspector: Any, to: str, current: str | None = None,
          present: list[str] | None = None) -> str:
     """Deactivate the active controller and activate ``to``; returns what was done.
 
@@ -92,42 +92,42 @@ def swap(session: Any, to: str, current: str | None = None,
         raise SwapError(f"unknown controller {to!r}; choose from {', '.join(controller_nodes())}")
     if current is None:
         active = [c for c in (controller_nodes() if present is None else present)
-                  if c != to and _state_or_none(session, c) == "active"]
+                  if c != to and _state_or_none(inspector, c) == "active"]
         current = active[0] if active else None
-    target_state = lifecycle_state(session, to)
+    target_state = lifecycle_state(inspector, to)
     if target_state == "active":
         return f"{to} is already active"
     if target_state == "unconfigured":
-        change_state(session, to, Transition.TRANSITION_CONFIGURE)
+        change_state(inspector, to, Transition.TRANSITION_CONFIGURE)
     # Discover both services first: between the deactivation and the activation no
     # controller acts, and in real time that gap must be two round trips, not a discovery.
-    clients = {node: _ready_client(session, ChangeState, f"/{node}/change_state")
+    clients = {node: _ready_client(inspector, ChangeState, f"/{node}/change_state")
                for node in (current, to) if node is not None}
     try:
         if current is not None:
-            change_state(session, current, Transition.TRANSITION_DEACTIVATE, clients[current])
+            change_state(inspector, current, Transition.TRANSITION_DEACTIVATE, clients[current])
         try:
-            change_state(session, to, Transition.TRANSITION_ACTIVATE, clients[to])
+            change_state(inspector, to, Transition.TRANSITION_ACTIVATE, clients[to])
         except SwapError as err:
             if current is None:
                 raise
             # never leave the plant without a controller: the one we stopped takes over again
-            change_state(session, current, Transition.TRANSITION_ACTIVATE, clients[current])
+            change_state(inspector, current, Transition.TRANSITION_ACTIVATE, clients[current])
             raise SwapError(f"{err}; {current} is active again") from err
     finally:
         for client in clients.values():
-            session.node.destroy_client(client)
+            inspector.node.destroy_client(client)
     return f"{current or 'no controller'} -> {to}"
 
 
-def _state_or_none(session: Any, node: str) -> str | None:
+def _state_or_none(inspector: Any, node: str) -> str | None:
     """The node's state from its get_state service, or None if that never appears.
 
     Asked directly rather than read from the node list: discovery may not list a running
     controller yet, and activating the target next to an active one would be wrong.
     """
     try:
-        return str(_call(session, GetState, f"/{node}/get_state", GetState.Request(),
+        return str(_call(inspector, GetState, f"/{node}/get_state", GetState.Request(),
                          timeout_s=PRESENCE_TIMEOUT_S).current_state.label)
     except SwapError:
         return None

@@ -57,7 +57,7 @@ from heli_sil.tools.accounting import (
 )
 from heli_sil.tools.engines import GraphPool
 from heli_sil.tools.orchestrator import DomainLease, RunRequest, run_graph, run_info
-from heli_sil.tools.session import PersistentGraph, SessionRun
+from heli_sil.tools.persistent_graph import PersistentGraph, PersistentRun
 
 PING, PONG = "/bench/ping", "/bench/pong"
 
@@ -259,8 +259,8 @@ def session_overhead(loaded: LoadedScenario, tmp: Path) -> dict[str, float]:
     of the whole scenario, and reset, end, close and the bag's analysis are the overhead.
     """
     with (tmp / "session.log").open("w") as log, PersistentGraph(loaded.path, out=log) as g:
-        g.run(SessionRun("nnpd", 1, tmp / "warm_up", duration_s=1.0))
-        result = g.run(SessionRun("nnpd", 2, tmp / "full"))
+        g.run(PersistentRun("nnpd", 1, tmp / "warm_up", duration_s=1.0))
+        result = g.run(PersistentRun("nnpd", 2, tmp / "full"))
     if result.outcome != "complete":
         raise RuntimeError(f"the session run ended with a {result.outcome}: {result.summary}")
     start = time.perf_counter()

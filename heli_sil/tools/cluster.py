@@ -1,6 +1,6 @@
 """The through-graph Monte Carlo on Dask distributed: each run a task, each worker one graph.
 
-A worker keeps one graph that stays up (tools.session.PersistentGraph) for all the runs it is
+A worker keeps one graph that stays up (tools.persistent_graph) for all the runs it is
 given, on a ROS domain of its own (the domain lease is per machine, so workers on one machine
 never share one). The graph lives in a thread of its own (``GraphKeeper``): its nodes die with
 that thread (orchestrator: parent-death signal), and a task thread that Dask retires must not

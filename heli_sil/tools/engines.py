@@ -1,7 +1,7 @@
 """The engines that run a Monte Carlo (evaluation.study.Engine), chosen by ``EngineKind``.
 
 - ``POOL``: the in-process runs in this machine's processes (evaluation.inprocess);
-- ``GRAPHS``: graphs that stay up (tools.session), one per worker process of this machine;
+- ``GRAPHS``: graphs that stay up (tools.persistent_graph), one per worker process of this machine;
 - ``DASK``: either of those as tasks of a Dask cluster (tools.cluster).
 
 A run through a graph that stays up is done by a tools.graph_runner.GraphRunner, which redoes

@@ -1,6 +1,6 @@
 """A study's runs on a graph that stays up, each retried once on a fresh graph.
 
-``GraphRunner`` keeps one tools.session.PersistentGraph. When a process of it dies during a
+``GraphRunner`` keeps one PersistentGraph (tools.persistent_graph). If a process of it dies in a
 run (NodeDied: a node, or the fork server), or the run cannot be finished (an order not
 answered, a bag short), it takes the graph down, starts a fresh one and redoes the run once
 with the same seed (lockstep is deterministic: the same row); a second failure makes the run a
@@ -19,7 +19,7 @@ from heli_core.errors import HeliSilError
 from heli_sil.evaluation.montecarlo import failed_row, run_in_graph
 from heli_sil.evaluation.study import Fault, retried
 from heli_sil.tools.forkserver import ForkServerError
-from heli_sil.tools.session import NodeDied, PersistentGraph
+from heli_sil.tools.persistent_graph import NodeDied, PersistentGraph
 
 # what a graph's failure during a run can raise: a process died, an order was not answered, a
 # bag came out short, the graph could not start (no domain, no fork server, DDS)

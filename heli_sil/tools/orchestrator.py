@@ -36,8 +36,8 @@ from heli_sil.tools.leases import DomainInUse, DomainLease  # noqa: F401  (re-ex
 from heli_sil.tools.supervise import Graph, NodeProcess, supervising
 
 REMOTE_STARTUP_TIMEOUT_S = 600.0  # --remote-controller: the plant waits this long for it
-RUN_DONE_MARK = "]: done: "  # the plant's summary line: its run is over (contract.plant)
-TIMEOUT_MARK = "command timeout: "  # the plant applies 0 V: no valid command (contract.plant)
+RUN_DONE_MARK = "]: done: "  # the plant's summary line: its run is over (contract.plant_loop)
+TIMEOUT_MARK = "command timeout: "  # the plant applies 0 V: no valid command (contract.plant_loop)
 RESUMED_MARK = "commands resumed at t = "  # ... and valid commands again
 # a remote controller: this long (wall s) with no command after the plant's timeout, and the
 # link counts as lost (one late command on a real network resumes well before)

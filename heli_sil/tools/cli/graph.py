@@ -39,7 +39,9 @@ def checked_overrides(args: argparse.Namespace, loaded: Any) -> dict[str, object
         scenario_keys = set(flatten(loaded.scenario))
         # dotted names are scenario settings (or a controller's swap.*); a typo in one would
         # otherwise be declared by no node and silently change nothing
-        from heli_sil.contract.plant import SETTINGS as PLANT_SETTINGS  # defers Numba and SciPy
+        from heli_sil.contract.plant_loop import (
+            SETTINGS as PLANT_SETTINGS,  # defers Numba and SciPy
+        )
         unknown = sorted(k for k in overrides if "." in k and k not in scenario_keys
                          and k not in PLANT_SETTINGS and not k.startswith("swap."))
         if unknown:
@@ -112,8 +114,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 def report_bag(bag: Path, code: int) -> int:
     """After a run: the bag's sample count and the MAE line (last); the run's exit code."""
     # defers mcap
+    from heli_sil.contract.rosbag import BagError
     from heli_sil.evaluation.analysis import read_trajectory
-    from heli_sil.evaluation.bag import BagError
 
     if not (bag / "metadata.yaml").exists():
         print(f"heli-sil: the bag at {bag} was not finished"

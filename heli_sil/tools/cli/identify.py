@@ -2,7 +2,7 @@
 
 ``excite``: the PID tracks the excitation reference (heli_core/excitation.py) through the
 graph, recorded like any run (``run`` with the ``excite`` scenario). ``identify``: the bags
-to a parameter set (heli_sil.evaluation.identify), with a held-out bag's prediction check.
+to a parameter set (heli_sil.evaluation.identification), with a held-out bag's prediction check.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
     # defers Numba, SciPy and mcap
     from heli_core.identify.output_error import PREDICT_WINDOW_S, WINDOW_S, Windows, rms_error_deg
-    from heli_sil.evaluation.identify import (
+    from heli_sil.evaluation.identification import (
         SCALE_NOTE,
         check_rules,
         identify,

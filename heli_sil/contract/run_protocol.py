@@ -1,7 +1,7 @@
 """Runs through a graph that stays up: the orders, the reports and the rule that ends a run.
 
 A persistent graph (``heli-sil montecarlo --through-graph``, ``bench montecarlo``) starts its
-processes once; each run only resets them. The conductor (heli_sil.tools.session) sends
+processes once; each run only resets them. The conductor (heli_sil.tools.persistent_graph) sends
 orders on ``/heli_sil/run`` and the nodes answer on ``/heli_sil/run_status``, both
 std_msgs/String holding JSON, so any ROS tool can watch a session (``ros2 topic echo``).
 
@@ -32,13 +32,13 @@ from heli_core.errors import HeliSilError
 
 RUN_TOPIC = "/heli_sil/run"  # the conductor's orders (transient local: a late node sees them)
 STATUS_TOPIC = "/heli_sil/run_status"  # the nodes' reports
-SESSION_TYPE = "std_msgs/msg/String"
+RUN_MESSAGE_TYPE = "std_msgs/msg/String"
 
 ACTIONS = ("reset", "go", "stop", "end", "close")
 STATES = ("ready", "done", "closed", "error")
 
 
-class SessionError(HeliSilError, ValueError):
+class RunProtocolError(HeliSilError, ValueError):
     """An order or a report that does not follow the protocol."""
 
 
@@ -69,14 +69,14 @@ class RunOrder:
 
     @classmethod
     def from_json(cls, text: str) -> RunOrder:
-        """Parse an order, naming what is wrong with it (SessionError)."""
+        """Parse an order, naming what is wrong with it (RunProtocolError)."""
         order = _build(cls, text, "order")
         if not isinstance(order.run_id, int) or order.run_id < 0:
-            raise SessionError(f"order run_id must be an int >= 0, got {order.run_id!r}")
+            raise RunProtocolError(f"order run_id must be an int >= 0, got {order.run_id!r}")
         if order.action not in ACTIONS:
-            raise SessionError(f"order action must be one of {ACTIONS}, got {order.action!r}")
+            raise RunProtocolError(f"order action must be one of {ACTIONS}, got {order.action!r}")
         if order.action == "reset" and not isinstance(order.values, dict):
-            raise SessionError("a reset order's values must be an object")
+            raise RunProtocolError("a reset order's values must be an object")
         return order
 
 
@@ -112,28 +112,28 @@ class RunStatus:
 
     @classmethod
     def from_json(cls, text: str) -> RunStatus:
-        """Parse a report (SessionError when it is not one)."""
+        """Parse a report (RunProtocolError when it is not one)."""
         status = _build(cls, text, "report")
         if status.state not in STATES:
-            raise SessionError(f"report state must be one of {STATES}, got {status.state!r}")
+            raise RunProtocolError(f"report state must be one of {STATES}, got {status.state!r}")
         return status
 
 
 def _build(cls: Any, text: str, what: str) -> Any:
-    """An order or report from its JSON text, naming what is wrong (SessionError)."""
+    """An order or report from its JSON text, naming what is wrong (RunProtocolError)."""
     try:
         return cls(**_object(text, what))
     except TypeError as err:
-        raise SessionError(f"{what} fields: {err}") from None
+        raise RunProtocolError(f"{what} fields: {err}") from None
 
 
 def _object(text: str, what: str) -> dict[str, Any]:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as err:
-        raise SessionError(f"{what} is not JSON: {err}") from None
+        raise RunProtocolError(f"{what} is not JSON: {err}") from None
     if not isinstance(data, dict):
-        raise SessionError(f"{what} must be a JSON object, got {type(data).__name__}")
+        raise RunProtocolError(f"{what} must be a JSON object, got {type(data).__name__}")
     return data
 
 
@@ -226,7 +226,7 @@ def surplus(reports: dict[str, RunStatus]) -> dict[str, dict[str, int]]:
 
 
 @dataclass(frozen=True)
-class SessionRun:
+class PersistentRun:
     """One run of a session: what ``heli-sil run`` would be asked (lockstep)."""
 
     controller: str
@@ -245,7 +245,7 @@ class SessionRun:
 
 
 @dataclass
-class SessionResult:
+class PersistentRunResult:
     """How a run went: the plant's outcome and summary, every node's last report, timings."""
 
     run_id: int

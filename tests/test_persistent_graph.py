@@ -10,10 +10,10 @@ from helpers import heli_sil
 
 from heli_core.scenario import load_scenario
 from heli_core.simulate import simulate
-from heli_sil.contract.session import (
+from heli_sil.contract.run_protocol import (
     RunOrder,
+    RunProtocolError,
     RunStatus,
-    SessionError,
     Tally,
     missing,
     surplus,
@@ -39,9 +39,9 @@ def test_orders_and_reports_round_trip_and_bad_ones_are_named():
                          (json.dumps({"run_id": 1, "action": "jump"}), "action"),
                          (json.dumps({"run_id": -1, "action": "go"}), "run_id"),
                          (json.dumps({"run_id": 1, "action": "go", "x": 1}), "fields")):
-        with pytest.raises(SessionError, match=reason):
+        with pytest.raises(RunProtocolError, match=reason):
             RunOrder.from_json(text)
-    with pytest.raises(SessionError, match="state"):
+    with pytest.raises(RunProtocolError, match="state"):
         RunStatus.from_json(json.dumps({"node": "a", "run_id": 1, "state": "asleep"}))
 
 
@@ -88,7 +88,7 @@ def test_a_run_is_drained_when_every_reader_has_every_message():
 
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
-    from heli_sil.tools.session import PersistentGraph
+    from heli_sil.tools.persistent_graph import PersistentGraph
     log = (tmp_path_factory.mktemp("session") / "graph.log").open("w")
     with PersistentGraph(load_scenario().path, out=log) as graph:
         yield graph
@@ -101,8 +101,8 @@ def bags(tmp_path_factory):
 
 
 def session_run(graph, bags, name, controller="nnpd", seed=SEED, **kw):
-    from heli_sil.tools.session import SessionRun
-    return graph.run(SessionRun(controller, seed, bags / name, duration_s=kw.pop("duration_s",
+    from heli_sil.tools.persistent_graph import PersistentRun
+    return graph.run(PersistentRun(controller, seed, bags / name, duration_s=kw.pop("duration_s",
                                                                                  DURATION_S),
                                 **kw))
 
@@ -157,7 +157,7 @@ def test_a_reset_after_a_swap_a_fault_or_an_interrupt_is_a_fresh_run(session, ba
 
 
 def test_a_run_the_nodes_refuse_names_the_reason_and_the_graph_goes_on(session, bags):
-    with pytest.raises(SessionError, match="reference: rejected run settings: radii must be"):
+    with pytest.raises(RunProtocolError, match="reference: rejected run settings: radii must be"):
         session_run(session, bags, "refused", overrides={"reference.radius_pitch_deg": -5.0})
     after = session_run(session, bags, "after_refusal")
     assert after.outcome == "complete"

@@ -1,4 +1,4 @@
-"""A graph that stays up across runs: started once, reset for each run (contract.session).
+"""A graph that stays up across runs: started once, reset for each run (contract.run_protocol).
 
 ``PersistentGraph`` starts the recorder, the reference, both controllers and the plant as
 processes (the orchestrator's Graph) with ``session: true``, and conducts their runs from an
@@ -35,12 +35,12 @@ from heli_sil.contract.run_params import (
     external_controller_env,
     write_params_file,
 )
-from heli_sil.contract.session import (  # noqa: F401  (SessionRun, SessionResult: re-exported)
+from heli_sil.contract.run_protocol import (  # noqa: F401  (PersistentRun, PersistentRunResult: re-exported)
+    PersistentRun,
+    PersistentRunResult,
     RunOrder,
+    RunProtocolError,
     RunStatus,
-    SessionError,
-    SessionResult,
-    SessionRun,
     missing,
     surplus,
     unmatched,
@@ -51,11 +51,11 @@ from heli_sil.tools.leases import DomainLease
 from heli_sil.tools.supervise import Graph, NodeProcess
 
 
-class SessionTimeout(SessionError):
+class RunTimeout(RunProtocolError):
     """An order not answered in time."""
 
 
-class NodeDied(SessionError):
+class NodeDied(RunProtocolError):
     """A process of the graph died (a node, or the fork server that forked them)."""
 
     def __init__(self, node: str, how: str, message: str) -> None:
@@ -63,7 +63,7 @@ class NodeDied(SessionError):
         self.node, self.how = node, how  # "heli_plant", "killed by SIGKILL"
 
 
-SESSION_GRAPH = GraphSpec((RECORDER, REFERENCE_NODE, CONTROLLERS["pid"], CONTROLLERS["nnpd"],
+PERSISTENT_GRAPH = GraphSpec((RECORDER, REFERENCE_NODE, CONTROLLERS["pid"], CONTROLLERS["nnpd"],
                            PLANT))
 RESEND_S = 0.1  # a reset not answered by every node (matched) is sent again
 END_POLL_S = 0.005  # the end order is repeated this often until nothing is in flight
@@ -92,21 +92,21 @@ class PersistentGraph:
         self._next_id = 0
         # the newest report of each run, node and state
         self._reports: dict[int, dict[str, dict[str, RunStatus]]] = {}
-        self._names = [d.name for d in SESSION_GRAPH.nodes]
+        self._names = [d.name for d in PERSISTENT_GRAPH.nodes]
         # how many others read what each node publishes; /clock has none to wait for (the
         # reference follows it only on long runs, and a missed tick is sent again next sample)
-        self._readers = _readers_of(SESSION_GRAPH, SESSION_GRAPH.nodes)
+        self._readers = _readers_of(PERSISTENT_GRAPH, PERSISTENT_GRAPH.nodes)
         env = graph_env(dict(os.environ), self._lease.domain_id)
         params = Path(self._tmp.name) / "params.yaml"
-        per_node = derived_settings(SESSION_GRAPH)
-        for c in SESSION_GRAPH.controllers():
+        per_node = derived_settings(PERSISTENT_GRAPH)
+        for c in PERSISTENT_GRAPH.controllers():
             per_node[c.name]["autostart"] = "inactive"  # each reset says who acts
         write_params_file(params, {"scenario_file": str(self.scenario_file), "mode": "lockstep",
                                    "session": True}, per_node)
         bindir = Path(sys.executable).parent
         self.graph = Graph([NodeProcess(d.name, [str(bindir / str(d.executable)), "--ros-args",
                                                  "--params-file", str(params)])
-                            for d in SESSION_GRAPH.start_order()], env, out, self._lease)
+                            for d in PERSISTENT_GRAPH.start_order()], env, out, self._lease)
         self._context: Any = None
         try:
             self.graph.say(f"session graph: domain {self._lease.domain_id}")
@@ -122,13 +122,13 @@ class PersistentGraph:
         from std_msgs.msg import String
 
         # defers rclpy
-        from heli_sil.contract.session import RUN_TOPIC, STATUS_TOPIC
+        from heli_sil.contract.run_protocol import RUN_TOPIC, STATUS_TOPIC
         from heli_sil.ros.common import graph_qos
-        from heli_sil.ros.session import SESSION_QOS_DEPTH
+        from heli_sil.ros.run_link import RUN_QOS_DEPTH
         self._context = rclpy.Context()
         rclpy.init(context=self._context, domain_id=self._lease.domain_id)
         self._node = rclpy.create_node("heli_sil_conductor", context=self._context)
-        qos = graph_qos(SESSION_QOS_DEPTH)
+        qos = graph_qos(RUN_QOS_DEPTH)
         self._pub = self._node.create_publisher(String, RUN_TOPIC, qos)
         self._sub = self._node.create_subscription(String, STATUS_TOPIC, self._on_status, qos)
         self._string = String
@@ -142,7 +142,7 @@ class PersistentGraph:
     def _on_status(self, msg: Any) -> None:
         try:
             status = RunStatus.from_json(msg.data)
-        except SessionError as err:
+        except RunProtocolError as err:
             self.graph.say(f"ignoring a malformed report: {err}")
             return
         self._reports.setdefault(status.run_id, {}).setdefault(status.node, {})[
@@ -153,16 +153,16 @@ class PersistentGraph:
 
     def _wait(self, done: Callable[[], bool], timeout_s: float, what: str,
               every: Callable[[], None] | None = None, every_s: float = RESEND_S) -> None:
-        """Spin until ``done()``, calling ``every()`` each ``every_s`` (else SessionError).
+        """Spin until ``done()``, calling ``every()`` each ``every_s`` (else RunProtocolError).
 
-        A node's death or the timeout ends the wait with a SessionError naming it.
+        A node's death or the timeout ends the wait with a RunProtocolError naming it.
         """
         deadline = time.monotonic() + timeout_s
         next_every = time.monotonic() + every_s
         while not done():
             now = time.monotonic()
             if now > deadline:
-                raise SessionTimeout(f"{what} within {timeout_s} s")
+                raise RunTimeout(f"{what} within {timeout_s} s")
             self._check_alive(what)
             if every is not None and now >= next_every:
                 every()
@@ -187,15 +187,15 @@ class PersistentGraph:
         got = self._reports.get(run_id, {})
         errors = [r["error"] for r in got.values() if "error" in r]
         if errors:
-            raise SessionError("; ".join(f"{r.node}: {r.detail}" for r in errors))
+            raise RunProtocolError("; ".join(f"{r.node}: {r.detail}" for r in errors))
         return all(state in got.get(n, {}) for n in names)
 
     def _done(self, run_id: int) -> dict[str, RunStatus]:
         """The newest done report of each node of run ``run_id``."""
         return {n: r["done"] for n, r in self._reports.get(run_id, {}).items() if "done" in r}
 
-    def run(self, run: SessionRun) -> SessionResult:
-        """One run, from reset to a closed bag (SessionError if the graph cannot do it).
+    def run(self, run: PersistentRun) -> PersistentRunResult:
+        """One run, from reset to a closed bag (RunProtocolError if the graph cannot do it).
 
         With ``run.controller_cmd`` the user's node is started for this run, joins the
         session graph while ours stay inactive, and is stopped once the bag is closed; if it
@@ -204,9 +204,9 @@ class PersistentGraph:
         external = run.controller_cmd is not None
         if not external and (run.controller not in CONTROLLERS or (
                 run.swap_to is not None and run.swap_to not in CONTROLLERS)):
-            raise SessionError(f"unknown controller in {run.controller!r} / {run.swap_to!r}")
+            raise RunProtocolError(f"unknown controller in {run.controller!r} / {run.swap_to!r}")
         if external and run.swap_to is not None:
-            raise SessionError("a swap needs two of our controllers, not an external one")
+            raise RunProtocolError("a swap needs two of our controllers, not an external one")
         run_id, self._next_id = self._next_id, self._next_id + 1
         name = f"run {run_id if run.number is None else run.number}"
         values: dict[str, object] = {"seed": run.seed, **run.overrides}
@@ -214,7 +214,7 @@ class PersistentGraph:
             values["duration_s"] = run.duration_s
         per_node: dict[str, dict[str, object]] = {
             c.name: {"autostart": "active" if c.law == run.controller else "inactive"}
-            for c in SESSION_GRAPH.controllers()}
+            for c in PERSISTENT_GRAPH.controllers()}
         if run.swap_to is not None and run.swap_to != run.controller:
             per_node[CONTROLLERS[run.controller].name]["swap.deactivate_at_s"] = run.swap_at_s
             per_node[CONTROLLERS[run.swap_to].name]["swap.activate_at_s"] = run.swap_at_s
@@ -222,9 +222,10 @@ class PersistentGraph:
                          str(run.bag_dir), run.run_info)
         plant, recorder = PLANT.name, RECORDER.name
         guest = external_controller_decl() if external else None
-        spec = GraphSpec((*SESSION_GRAPH.nodes, guest)) if guest is not None else SESSION_GRAPH
+        spec = (GraphSpec((*PERSISTENT_GRAPH.nodes, guest)) if guest is not None
+                else PERSISTENT_GRAPH)
         writers = {t: spec.writers(t) for t in TOPIC_TYPES}
-        readers = self._readers if guest is None else _readers_of(spec, SESSION_GRAPH.nodes)
+        readers = self._readers if guest is None else _readers_of(spec, PERSISTENT_GRAPH.nodes)
         marks = [time.monotonic()]
         ext = self._start_guest(run, run_id, values, spec, guest) if guest is not None else None
 
@@ -246,14 +247,14 @@ class PersistentGraph:
             try:
                 self._wait(ready, self.order_timeout_s, f"{name}: not every node was "
                            "ready", every=lambda: self._send(reset))
-            except SessionTimeout as err:
+            except RunTimeout as err:
                 got = {n: r["ready"] for n, r in self._reports.get(run_id, {}).items()
                        if "ready" in r}
                 why = (f"readers short of writers (node: topic: (matched, writers)): "
                        f"{unmatched(got, writers)}; writers short of readers: "
                        f"{unserved(got, readers)}")
                 if guest is None or not self._states(run_id, "ready", self._names):
-                    raise SessionError(f"{err}; {why}") from None
+                    raise RunProtocolError(f"{err}; {why}") from None
                 unconnected = (f"did not connect to the graph within {self.order_timeout_s} s"
                                f" ({why})")
             marks.append(time.monotonic())
@@ -320,10 +321,10 @@ class PersistentGraph:
             self.graph.say(f"run {run_id}: messages from outside the session: {extra}")
         wall = {k: marks[i + 1] - marks[i] for i, k in enumerate(("reset", "run", "end",
                                                                   "close"))}
-        return SessionResult(run_id, done[plant].outcome, done[plant].detail, done, wall,
+        return PersistentRunResult(run_id, done[plant].outcome, done[plant].detail, done, wall,
                              run.bag_dir, lost, exited)
 
-    def _start_guest(self, run: SessionRun, run_id: int, values: dict[str, object],
+    def _start_guest(self, run: PersistentRun, run_id: int, values: dict[str, object],
                      spec: GraphSpec, guest: NodeDecl) -> NodeProcess:
         """Start the run's external controller, once the last one has left the graph.
 
@@ -332,7 +333,7 @@ class PersistentGraph:
         the conductor sees no writer of /voltages and no reader of /joint_states beyond ours.
         It gets the run's settings as ``heli-sil run`` gives them (docs/controller_contract.md).
         """
-        ours_w, ours_r = SESSION_GRAPH.writers(VOLTAGES), SESSION_GRAPH.readers(JOINT_STATES)
+        ours_w, ours_r = PERSISTENT_GRAPH.writers(VOLTAGES), PERSISTENT_GRAPH.readers(JOINT_STATES)
         self._wait(lambda: self._node.count_publishers(VOLTAGES) <= ours_w
                    and self._node.count_subscribers(JOINT_STATES) <= ours_r,
                    self.order_timeout_s, f"run {run_id}: the last external controller did "
@@ -357,7 +358,7 @@ class PersistentGraph:
         short = missing(self._with_guest(self._done(run_id), guest))
         if guest is None:
             return short
-        ours = {c.name for c in SESSION_GRAPH.controllers()}
+        ours = {c.name for c in PERSISTENT_GRAPH.controllers()}
         return {n: rest for n, topics in short.items()
                 if (rest := {t: k for t, k in topics.items()
                              if not (n in ours and t == VOLTAGES)})}
@@ -386,7 +387,7 @@ class PersistentGraph:
             self._node.destroy_node()
             rclpy.try_shutdown(context=self._context)
             self._context = None
-        self.graph.stop_all([d.name for d in SESSION_GRAPH.stop_order()])
+        self.graph.stop_all([d.name for d in PERSISTENT_GRAPH.stop_order()])
         for n in self.graph.nodes:
             if n.process is not None and n.process.poll() is None:
                 n.process.kill()

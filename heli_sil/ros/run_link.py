@@ -1,6 +1,6 @@
-"""A node's side of a persistent graph: orders in, reports out (heli_sil.contract.session).
+"""A node's side of a persistent graph: orders in, reports out (heli_sil.contract.run_protocol).
 
-Every node of a session graph (parameter ``session: true``) holds one SessionLink. Orders are
+Every node of a session graph (parameter ``session: true``) holds one RunLink. Orders are
 idempotent: the conductor repeats an order until every node has answered it, so a node
 answers a repeated order again without doing its work twice.
 """
@@ -15,29 +15,29 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from heli_core.config import ConfigError
-from heli_sil.contract.session import (
+from heli_sil.contract.run_protocol import (
     RUN_TOPIC,
     STATUS_TOPIC,
     RunOrder,
+    RunProtocolError,
     RunStatus,
-    SessionError,
     Tally,
 )
 from heli_sil.ros.common import graph_qos
 
-SESSION_QOS_DEPTH = 100
-__all__ = ["SessionLink", "Tally", "declare_session"]
+RUN_QOS_DEPTH = 100
+__all__ = ["RunLink", "Tally", "declare_run_link"]
 
 
-def declare_session(node: Node) -> bool:
+def declare_run_link(node: Node) -> bool:
     """The read-only ``session`` parameter: True makes the node wait for run orders."""
     return bool(node.declare_parameter("session", False, ParameterDescriptor(
         description="true: the node stays up across runs and waits for the conductor's "
-                    f"orders on {RUN_TOPIC} (heli_sil.contract.session); false: one run from "
+                    f"orders on {RUN_TOPIC} (heli_sil.contract.run_protocol); false: one run from "
                     "its parameters", read_only=True)).value)
 
 
-class SessionLink:
+class RunLink:
     """A node's side of the protocol: tracks the current run, answers repeats, reports.
 
     The node gives its hooks: ``reset(order)`` rebuilds its state for a new run (a
@@ -58,14 +58,14 @@ class SessionLink:
         self.run_id: int | None = None
         self._went = False  # the current run's go came (a repeated go does nothing)
         self._detail, self._outcome = "", ""
-        qos = graph_qos(SESSION_QOS_DEPTH)
+        qos = graph_qos(RUN_QOS_DEPTH)
         self._pub = node.create_publisher(String, STATUS_TOPIC, qos)
         node.create_subscription(String, RUN_TOPIC, self._receive, qos)
 
     def _receive(self, msg: String) -> None:
         try:
             order = RunOrder.from_json(msg.data)
-        except SessionError as err:
+        except RunProtocolError as err:
             self._node.get_logger().error(f"ignoring a malformed run order: {err}")
             return
         name = self._node.get_name()

@@ -96,7 +96,7 @@ class ScenarioParameters:
         ``scenario_file`` with the ``values`` of the leaves this node declares.
 
         The node's ROS parameters keep their start-up values: a session's runs are described
-        by their orders and their bags' run_info (heli_sil.contract.session).
+        by their orders and their bags' run_info (heli_sil.contract.run_protocol).
         """
         path = Path(scenario_file) if scenario_file else None
         key = (scenario_file, path.stat().st_mtime_ns if path is not None else 0)
