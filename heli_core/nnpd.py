@@ -23,7 +23,7 @@ The paper leaves four things open here; each is a setting (``NnpdGains``, scenar
   uses ||Z_hat||_F as Lewis's implementations do; ``bound_only`` (0, 1) keeps Z_M alone;
   ``error_bound`` (1, 2) bounds ||Z_tilde|| <= ||Z_hat|| + Z_M.
 With W(0) = 0 the NN is out of the loop and the output equals the PD part (the paper relies
-on this).
+on this). The network and its weight laws (15)-(19), (34)-(35) are heli_core.neural_net.
 """
 
 from __future__ import annotations
@@ -39,12 +39,18 @@ from numpy.typing import NDArray
 
 from heli_core.config import require
 from heli_core.filters import DerivativeFilter, DerivativeState, derivative_step, filter_sample
+from heli_core.neural_net import (
+    N_INPUTS,
+    forward_into,
+    integrate_into,
+    nn_forward,
+    rates_into,
+)
 from heli_core.signals import LawOutput, Reference
 
 Array = NDArray[np.float64]
 
 N_OUTPUTS = 2  # [theta, psi]
-N_INPUTS = 11  # 1 + e(2) + e'(2) + q_r(2) + q_r'(2) + q_r''(2)
 
 
 class NnInput(enum.Enum):
@@ -172,75 +178,6 @@ class NnpdOutput:
 
 
 @njit(cache=True)
-def _forward(w: Array, v: Array, x: Array, z: Array, sig_aug: Array, f_hat: Array) -> None:
-    """Eqs. (15)-(19): f_hat = W^T [1, sigma(V^T x)] into z, sig_aug (with the bias), f_hat."""
-    n_in, n_h = v.shape
-    sig_aug[0] = 1.0
-    for h in range(n_h):
-        acc = 0.0
-        for n in range(n_in):
-            acc += v[n, h] * x[n]
-        z[h] = acc
-        sig_aug[h + 1] = 1.0 / (1.0 + math.exp(-acc))  # eq. (16)
-    for m in range(2):
-        acc = 0.0
-        for h in range(n_h + 1):
-            acc += w[h, m] * sig_aug[h]
-        f_hat[m] = acc
-
-
-@njit(cache=True)
-def _rates(f_gain: float, g_gain: float, k_e: float, w: Array, v: Array, x: Array, r0: float,
-           r1: float, z: Array, sig_aug: Array, dw: Array, dv: Array) -> None:
-    """(W', V') of eqs. (34)-(35) into dw, dv, with F = f_gain I, G = g_gain I, k = k_e.
-
-    W' = F (sigma - sigma' V^T x) r^T - k ||r|| F W;  V' = G x (sigma'^T W r)^T - k ||r|| G V,
-    sigma' = diag(sigma)(I - diag(sigma)) (eq. 23); the bias unit has zero slope.
-    """
-    n_in, n_h = v.shape
-    r_norm = math.sqrt(r0 * r0 + r1 * r1)
-    for h in range(n_h + 1):
-        corrected = sig_aug[h]
-        if h > 0:
-            sg = sig_aug[h]
-            corrected -= sg * (1.0 - sg) * z[h - 1]
-        dw[h, 0] = f_gain * (corrected * r0 - k_e * r_norm * w[h, 0])
-        dw[h, 1] = f_gain * (corrected * r1 - k_e * r_norm * w[h, 1])
-    for h in range(n_h):
-        sg = sig_aug[h + 1]
-        back = sg * (1.0 - sg) * (w[h + 1, 0] * r0 + w[h + 1, 1] * r1)  # (sigma'^T W r)_h
-        for n in range(n_in):
-            dv[n, h] = g_gain * (x[n] * back - k_e * r_norm * v[n, h])
-
-
-@njit(cache=True)
-def _integrate(f_gain: float, g_gain: float, k_e: float, exact: bool, w: Array, v: Array,
-               r_norm: float, dw: Array, dv: Array, dt: float) -> None:
-    """W, V over one sample from their rates (dw, dv), in place.
-
-    Euler: W += T W'. Exact for the linear part: W' = A - c W with c = k ||r|| f and
-    A = W' + c W held over the sample gives W(T) = e^{-cT} W + (1 - e^{-cT}) / c A.
-    """
-    if not exact:
-        for idx in np.ndindex(w.shape):
-            w[idx] += dt * dw[idx]
-        for idx in np.ndindex(v.shape):
-            v[idx] += dt * dv[idx]
-        return
-    _exact(w, dw, k_e * r_norm * f_gain, dt)
-    _exact(v, dv, k_e * r_norm * g_gain, dt)
-
-
-@njit(cache=True)
-def _exact(a: Array, rate: Array, c: float, dt: float) -> None:
-    """a(T) = e^{-cT} a + (1 - e^{-cT}) / c (a' + c a): a' = A - c a with A held."""
-    decay = math.exp(-c * dt)
-    factor = (1.0 - decay) / c if c * dt > 1e-12 else dt
-    for idx in np.ndindex(a.shape):
-        a[idx] = decay * a[idx] + factor * (rate[idx] + c * a[idx])
-
-
-@njit(cache=True)
 def _step(prm: Array, fc: Array, angles: Array, rp: Array, rv: Array, ra: Array,
           memory: Array, w: Array, v: Array, dt: float, volts: Array, nn_volts: Array,
           f_out: Array, r_out: Array) -> None:
@@ -267,7 +204,7 @@ def _step(prm: Array, fc: Array, angles: Array, rp: Array, rv: Array, ra: Array,
         x[5], x[6], x[7], x[8] = c_ref * rp[b, 0], c_ref * rp[b, 1], c_ref * rv[b, 0], \
             c_ref * rv[b, 1]
         x[9], x[10] = c_ref * ra[b, 0], c_ref * ra[b, 1]
-        _forward(w[b], v[b], x, z, sig_aug, f_hat)
+        forward_into(w[b], v[b], x, z, sig_aug, f_hat)
         z_norm = math.sqrt(np.sum(w[b] ** 2) + np.sum(v[b] ** 2))
         robust = prm[10] * (prm[12] * z_norm + prm[13] * prm[11])  # -tau_r / r, eq. (33)
         tau0 = f_hat[0] + prm[2] * r0 + robust * r0  # eq. (9)
@@ -282,22 +219,9 @@ def _step(prm: Array, fc: Array, angles: Array, rp: Array, rv: Array, ra: Array,
         volts[b, 0] = min(max(0.5 * (v_sum + v_diff), -sat), sat)
         volts[b, 1] = min(max(0.5 * (v_sum - v_diff), -sat), sat)
         f_out[b, 0], f_out[b, 1], r_out[b, 0], r_out[b, 1] = f_hat[0], f_hat[1], r0, r1
-        _rates(prm[7], prm[8], prm[9], w[b], v[b], x, r0, r1, z, sig_aug, dw, dv)
-        _integrate(prm[7], prm[8], prm[9], prm[18] > 0.5, w[b], v[b],
+        rates_into(prm[7], prm[8], prm[9], w[b], v[b], x, r0, r1, z, sig_aug, dw, dv)
+        integrate_into(prm[7], prm[8], prm[9], prm[18] > 0.5, w[b], v[b],
                    math.sqrt(r0 * r0 + r1 * r1), dw, dv, dt)  # after the output
-
-
-def sigmoid(z: Array) -> Array:
-    """Eq. (16)."""
-    return np.asarray(1.0 / (1.0 + np.exp(-z)))
-
-
-def nn_forward(w: Array, v: Array, x: Array) -> tuple[Array, Array, Array]:
-    """(f_hat, sigma_aug, z) for one input x (11,): f_hat = W^T [1, sigma(V^T x)]."""
-    z, sig_aug, f_hat = np.empty(v.shape[-1]), np.empty(v.shape[-1] + 1), np.empty(2)
-    _forward(np.asarray(w, float), np.asarray(v, float), np.asarray(x, float), z, sig_aug,
-             f_hat)
-    return f_hat, sig_aug, z
 
 
 def weight_rates(g: NnpdGains, w: Array, v: Array, x: Array, r: Array) -> tuple[Array, Array]:
@@ -305,7 +229,7 @@ def weight_rates(g: NnpdGains, w: Array, v: Array, x: Array, r: Array) -> tuple[
     w, v, x = (np.asarray(a, dtype=float) for a in (w, v, x))
     _, sig_aug, z = nn_forward(w, v, x)
     dw, dv = np.empty_like(w), np.empty_like(v)
-    _rates(g.f_gain, g.g_gain, g.e_modification, w, v, x, float(r[0]), float(r[1]), z,
+    rates_into(g.f_gain, g.g_gain, g.e_modification, w, v, x, float(r[0]), float(r[1]), z,
            sig_aug, dw, dv)
     return dw, dv
 
@@ -315,16 +239,10 @@ def integrate_weights(g: NnpdGains, w: Array, v: Array, x: Array, r: Array, dt_s
     """(W, V) one sample later under (34)-(35), integrated as ``g.integration`` says."""
     w, v = np.array(w, dtype=float), np.array(v, dtype=float)
     dw, dv = weight_rates(g, w, v, x, r)
-    _integrate(g.f_gain, g.g_gain, g.e_modification,
+    integrate_into(g.f_gain, g.g_gain, g.e_modification,
                g.integration is WeightIntegration.EXACT_LINEAR, w, v,
                float(np.hypot(r[0], r[1])), dw, dv, dt_s)
     return w, v
-
-
-def nn_input(e: Array, de: Array, ref_pos: Array, ref_vel: Array, ref_acc: Array) -> Array:
-    """X = [1, e, e', q_r, q_r', q_r''] (..., 11)."""
-    return np.concatenate([np.ones(e.shape[:-1] + (1,)), e, de, ref_pos, ref_vel, ref_acc],
-                          axis=-1)
 
 
 def t_bar(g: NnpdGains, theta: Array, phi: Array) -> Array:

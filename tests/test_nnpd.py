@@ -2,7 +2,8 @@ import numpy as np
 
 from heli_core.design import design
 from heli_core.filters import DerivativeState
-from heli_core.nnpd import N_INPUTS, NnpdState, nn_forward, nn_input, nnpd_step, weight_rates
+from heli_core.neural_net import N_INPUTS, nn_forward, nn_input
+from heli_core.nnpd import NnpdState, nnpd_step, weight_rates
 
 
 def objective(w, v, x, r):

@@ -14,8 +14,8 @@ from heli_core.design import (
     without_trim,
 )
 from heli_core.lqr import LqrDesign
+from heli_core.neural_net import N_INPUTS
 from heli_core.nnpd import (
-    N_INPUTS,
     NnInput,
     NnInputUnits,
     NnpdState,
