@@ -13,6 +13,7 @@ from helpers import assert_no_graph_left, heli_sil, rows
 
 from heli_sil.evaluation.montecarlo import run_montecarlo, settings_for
 from heli_sil.tools.cluster import DaskEngine
+from heli_sil.tools.inprocess import InProcessPool
 
 
 def same(a, b):
@@ -49,16 +50,17 @@ def test_a_killed_worker_s_runs_are_redone_elsewhere_no_row_lost_none_twice(tmp_
     runs = 6
     graph_settings = settings_for(None, runs, ("pid",), 11, True, 3.0)
     local = tmp_path / "local"
-    run_montecarlo(settings_for(None, runs, ("pid",), 11, False, 3.0), local, jobs=1,
-                   progress=False)
+    run_montecarlo(settings_for(None, runs, ("pid",), 11, False, 3.0), local,
+                   InProcessPool(1), progress=False)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
         out, errors = tmp_path / "dask", []
 
         def study():
             try:
-                run_montecarlo(graph_settings, out, progress=False,
-                               engine=DaskEngine(2, address=cluster.scheduler_address))
+                run_montecarlo(graph_settings, out,
+                               DaskEngine(2, address=cluster.scheduler_address),
+                               progress=False)
             except BaseException as err:  # reported below
                 errors.append(err)
 

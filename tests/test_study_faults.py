@@ -26,6 +26,7 @@ from graph_run import clean_stale_shm
 from test_supervision import TAG, _tagged
 
 from heli_sil.evaluation.montecarlo import run_montecarlo, settings_for
+from heli_sil.tools.inprocess import InProcessPool
 
 pytestmark = pytest.mark.faults
 BIN = Path(sys.executable).parent
@@ -81,7 +82,7 @@ def _rows(out: Path) -> list[dict[str, str]]:
 def _in_process(tmp_path: Path) -> dict[int, tuple[float, float]]:
     out = tmp_path / "in_process"
     _, rows = run_montecarlo(settings_for(None, RUNS, ("nnpd",), SEED, False, DURATION_S), out,
-                             progress=False)
+                             InProcessPool(1), progress=False)
     return {int(r["run"]): (float(r["mae_theta_deg"]), float(r["mae_psi_deg"])) for r in rows}
 
 

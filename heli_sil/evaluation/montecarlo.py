@@ -35,7 +35,6 @@ from heli_core.scenario import LoadedScenario, load_scenario
 from heli_core.seeding import run_seeds
 from heli_sil.contract.run_params import run_info
 from heli_sil.contract.run_protocol import PersistentRun
-from heli_sil.evaluation.inprocess import InProcessPool
 from heli_sil.evaluation.study import Engine, Study, default_max_failures
 
 CSV_FIELDS = ["controller", "run", "seed", "mae_theta_deg", "mae_psi_deg", "failure"]
@@ -220,15 +219,15 @@ def run_in_graph(graph: Any, settings: MonteCarloSettings, controller: str, run:
             else bag_row(loaded, settings, controller, run, seed, bag))
 
 
-def run_montecarlo(settings: MonteCarloSettings, out_dir: Path, jobs: int = 1,
-                   chunk: int = 250, progress: bool = True, engine: Engine | None = None,
+def run_montecarlo(settings: MonteCarloSettings, out_dir: Path, engine: Engine,
+                   progress: bool = True,
                    max_failures: int | None = None, study_out: list[Study] | None = None
                    ) -> tuple[dict[str, dict[str, Stat]], list[dict]]:
     """Run (or resume) a Monte Carlo; returns the table and every run's row.
 
-    ``engine`` runs the pending runs (evaluation.study.Engine; the ones that start graphs are
-    the tools layer's, tools.engines); None: the in-process runs in ``jobs`` processes of
-    this machine, in vectorised chunks of ``chunk``. ``max_failures``: the failed runs this
+    ``engine`` runs the pending runs (evaluation.study.Engine): the tools layer makes them
+    (tools.engines.make_engine: in-process, graphs that stay up, Dask), the Monte Carlo never
+    imports one. ``max_failures``: the failed runs this
     invocation allows (default: a small fraction of the runs); one more stops it with
     TooManyFailures, the rows kept. ``study_out`` (if given) gets the Study: its faults,
     failures and summary. The engines' own log records go to ``<out>/engine.log``.
@@ -269,7 +268,7 @@ def run_montecarlo(settings: MonteCarloSettings, out_dir: Path, jobs: int = 1,
         if study_out is not None:
             study_out.append(study)
         if todo:
-            (engine or InProcessPool(jobs, chunk)).run(settings, todo, out_dir, study)
+            engine.run(settings, todo, out_dir, study)
     t = table(rows, settings.controllers)
     meta = {"settings": asdict(settings),
             "table": {c: {a: asdict(s) for a, s in cols.items()} for c, cols in t.items()}}

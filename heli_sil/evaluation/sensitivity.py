@@ -13,6 +13,7 @@ from typing import Any
 from heli_core.config import ConfigError
 from heli_core.scenario import LoadedScenario, with_overrides
 from heli_sil.evaluation.montecarlo import run_montecarlo, settings_for
+from heli_sil.evaluation.study import Engine
 
 
 @dataclass(frozen=True)
@@ -73,7 +74,7 @@ def sensitivity_variations(loaded: LoadedScenario) -> list[Variation]:
     ]
 
 
-def sensitivity(loaded: LoadedScenario, runs: int, seed: int, out: Path, jobs: int,
+def sensitivity(loaded: LoadedScenario, runs: int, seed: int, out: Path, engine: Engine,
                 progress: bool, duration_s: float | None = None) -> list[dict[str, Any]]:
     """A small Monte Carlo per variation; rows with means and PID/NNPD ratios."""
     rows: list[dict[str, Any]] = []
@@ -88,7 +89,7 @@ def sensitivity(loaded: LoadedScenario, runs: int, seed: int, out: Path, jobs: i
             continue
         settings = settings_for(loaded.path, runs, ("pid", "nnpd"), seed, False,
                                 duration_s=duration_s, overrides=v.overrides)
-        t, _ = run_montecarlo(settings, out / f"{i:02d}", jobs=jobs, progress=progress)
+        t, _ = run_montecarlo(settings, out / f"{i:02d}", engine, progress=progress)
         for c in ("pid", "nnpd"):
             for a in ("theta", "psi"):
                 row[f"{c}_{a}"] = t[c][a].mean

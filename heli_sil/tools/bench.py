@@ -56,6 +56,7 @@ from heli_sil.tools.accounting import (
     proc_cpu_s,
 )
 from heli_sil.tools.engines import GraphPool
+from heli_sil.tools.inprocess import InProcessPool
 from heli_sil.tools.orchestrator import DomainLease, RunRequest, run_graph, run_info
 from heli_sil.tools.persistent_graph import PersistentGraph, PersistentRun
 
@@ -280,7 +281,7 @@ def bench_montecarlo(runs: int, baseline_runs: int, graph_runs: int, jobs: int) 
         tmp = Path(tmp_dir)
         start = time.perf_counter()
         run_montecarlo(settings_for(None, runs, ("pid", "nnpd"), 0, False), tmp / "mc",
-                       jobs=jobs, progress=False)
+                       InProcessPool(jobs), progress=False)
         mc_s = time.perf_counter() - start
         seeds = run_seeds(0, baseline_runs)
         start = time.perf_counter()
@@ -292,7 +293,7 @@ def bench_montecarlo(runs: int, baseline_runs: int, graph_runs: int, jobs: int) 
         phases = session_overhead(loaded, tmp)
         pool = GraphPool(jobs)
         run_montecarlo(settings_for(None, graph_runs, ("pid", "nnpd"), 0, True),
-                       tmp / "graph", progress=False, engine=pool)
+                       tmp / "graph", pool, progress=False)
         stats = pool.stats
     overhead_s = phases["reset"] + phases["end"] + phases["close"] + phases["analysis"]
     duration_s = loaded.scenario.duration_s

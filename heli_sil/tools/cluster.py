@@ -41,10 +41,10 @@ import dask
 from distributed import Client, LocalCluster, WorkerPlugin, as_completed, get_worker
 
 from heli_core.config import ConfigError
-from heli_sil.evaluation.inprocess import InProcessPool
 from heli_sil.evaluation.montecarlo import failed_row
 from heli_sil.evaluation.study import Fault, Study
 from heli_sil.tools.graph_runner import GraphRunner
+from heli_sil.tools.inprocess import InProcessPool
 
 PLUGIN_NAME = "heli-sil-graph-keeper"
 ENGINE_LOGGERS = ("distributed", "tornado", "asyncio")  # whose records go to the log file

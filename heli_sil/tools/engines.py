@@ -1,6 +1,6 @@
 """The engines that run a Monte Carlo (evaluation.study.Engine), chosen by ``EngineKind``.
 
-- ``POOL``: the in-process runs in this machine's processes (evaluation.inprocess);
+- ``POOL``: the in-process runs in this machine's processes (tools.inprocess);
 - ``GRAPHS``: graphs that stay up (tools.persistent_graph), one per worker process of this machine;
 - ``DASK``: either of those as tasks of a Dask cluster (tools.cluster).
 
@@ -24,10 +24,10 @@ from typing import Any
 
 from heli_core.config import ConfigError
 from heli_core.scenario import load_scenario
-from heli_sil.evaluation.inprocess import InProcessPool
 from heli_sil.evaluation.montecarlo import failed_row
 from heli_sil.evaluation.study import Engine, Fault, Study, retried
 from heli_sil.tools.graph_runner import GraphRunner
+from heli_sil.tools.inprocess import InProcessPool
 
 
 class EngineKind(Enum):

@@ -37,8 +37,10 @@ def _report(loaded: LoadedScenario, out: Path, runs: int, seed: int, jobs: int,
     from heli_core.scenario import builtin_scenarios, load_scenario
     from heli_sil.evaluation.montecarlo import format_table, run_montecarlo, settings_for
     from heli_sil.evaluation.report import sensitivity, write_report
+    from heli_sil.tools.inprocess import InProcessPool
     settings = settings_for(loaded.path, runs, ("pid", "nnpd"), seed, False, duration_s)
-    table, _ = run_montecarlo(settings, out / "montecarlo", jobs=jobs, progress=progress)
+    engine = InProcessPool(jobs)
+    table, _ = run_montecarlo(settings, out / "montecarlo", engine, progress=progress)
     print(format_table(table))
     tables = {loaded.scenario.name: table}
     descriptions = {loaded.scenario.name: loaded.scenario.description}
@@ -46,11 +48,11 @@ def _report(loaded: LoadedScenario, out: Path, runs: int, seed: int, jobs: int,
         calibrated = load_scenario("paper_calibrated")
         table_c, _ = run_montecarlo(settings_for(calibrated.path, runs, ("pid", "nnpd"), seed,
                                                  False, duration_s),
-                                    out / "montecarlo_paper_calibrated", jobs=jobs,
+                                    out / "montecarlo_paper_calibrated", engine,
                                     progress=progress)
         tables[calibrated.scenario.name] = table_c
         descriptions[calibrated.scenario.name] = calibrated.scenario.description
-    rows = (sensitivity(loaded, sensitivity_runs, seed, out / "sensitivity", jobs, progress,
+    rows = (sensitivity(loaded, sensitivity_runs, seed, out / "sensitivity", engine, progress,
                         duration_s) if with_sensitivity else None)
     return write_report(out / "report", loaded, table, f"in-process, {runs} runs", seed,
                         series, sources, rows, sensitivity_runs, tables, descriptions)
@@ -226,8 +228,8 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         raise ConfigError(f"--max-failures must be >= 0, got {args.max_failures}")
     studies: list[Any] = []
     try:
-        t, rows = run_montecarlo(settings, out, jobs=jobs, progress=not args.no_progress,
-                                 engine=engine, max_failures=args.max_failures,
+        t, rows = run_montecarlo(settings, out, engine, progress=not args.no_progress,
+                                 max_failures=args.max_failures,
                                  study_out=studies)
     except TooManyFailures as err:  # not a user error: the study ran, and stopped (exit 1)
         print(f"heli-sil: {err}", file=sys.stderr)
