@@ -82,3 +82,13 @@ def test_the_calibration_study_reports_its_readings_and_writes_a_scenario(tmp_pa
     assert "calibration study" in loaded.reasons["reference.radius_yaw_deg"]
     assert scenario.with_suffix(".md").read_text() == md
     assert re.search(r"mae_theta_deg=\S+ mae_psi_deg=\S+$", res.stdout.strip())
+
+
+def test_the_cli_defaults_are_the_studys():
+    import dataclasses
+
+    from heli_sil.evaluation.calibrate import CalibrationSettings
+    from heli_sil.tools.cli.studies import CALIBRATION_COUNTS
+    defaults = {f.name: f.default for f in dataclasses.fields(CalibrationSettings)}
+    assert {n: d for n, (d, _) in CALIBRATION_COUNTS.items()} == {
+        n: defaults[n] for n in CALIBRATION_COUNTS}

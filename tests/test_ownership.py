@@ -8,6 +8,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import pytest
 from graph_run import GraphRun, RosClient, cli, free_domain, wait_until_answering
@@ -110,14 +111,19 @@ def _plant_summary(out):
     return done[0]
 
 
+def _nnpd_with_pid_standing_by(domain: int, bag: Path) -> GraphRun:
+    """A real-time graph with the NNPD active and the PID inactive (no swap due)."""
+    return GraphRun("--controller", "nnpd", "--swap-at", "1000", "--swap-to", "pid", "--mode",
+                    "realtime", "--duration", "600", "--domain-id", str(domain), "--bag",
+                    str(bag))
+
+
 def test_activating_a_second_controller_is_refused_and_a_swap_still_works(tmp_path):
     """The two-command mistake: `ros2 lifecycle set /pid_controller activate` while the NNPD
     is active. Refused, naming the holder and the way out; `heli-sil swap` then works."""
     from lifecycle_msgs.msg import Transition
     domain = free_domain()
-    run = GraphRun("--controller", "nnpd", "--swap-at", "1000", "--swap-to", "pid", "--mode",
-                   "realtime", "--duration", "600", "--domain-id", str(domain), "--bag",
-                   str(tmp_path / "mistake"))
+    run = _nnpd_with_pid_standing_by(domain, tmp_path / "mistake")
     with run:
         wait_until_answering(str(domain), "nnpd_controller", 100)
         ros = RosClient(domain)
@@ -150,9 +156,7 @@ def test_two_simultaneous_activations_leave_one_writer_applied(tmp_path):
     two writers, whatever the controllers decided between them."""
     from lifecycle_msgs.msg import Transition
     domain = free_domain()
-    run = GraphRun("--controller", "nnpd", "--swap-at", "1000", "--swap-to", "pid", "--mode",
-                   "realtime", "--duration", "600", "--domain-id", str(domain), "--bag",
-                   str(tmp_path / "both"))
+    run = _nnpd_with_pid_standing_by(domain, tmp_path / "both")
     with run:
         wait_until_answering(str(domain), "nnpd_controller", 100)
         ros = RosClient(domain)

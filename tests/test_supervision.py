@@ -169,6 +169,12 @@ def _spawn(argv: list[str], tag: str) -> tuple[subprocess.Popen, Lines]:
     return proc, Lines(proc.stdout)
 
 
+def _spawn_run(domain: int, bag: Path, tag: str) -> tuple[subprocess.Popen, Lines]:
+    """``heli-sil run`` of a 2 s NNPD run, its processes tagged ``tag``."""
+    return _spawn([str(BIN / "heli-sil"), "run", "--controller", "nnpd", "--duration", "2",
+                   "--domain-id", str(domain), "--bag", str(bag)], tag)
+
+
 def _finish(proc: subprocess.Popen) -> None:
     if proc.poll() is None:
         proc.kill()
@@ -186,9 +192,7 @@ def test_a_killed_orchestrator_leaves_no_node_and_a_free_domain(tmp_path):
     for i in range(MOMENTS):
         after, delay = _moment(rng, RUN_NODES)
         domain, tag = free_domain(), f"orch-{os.getpid()}-{i}"
-        proc, out = _spawn([str(BIN / "heli-sil"), "run", "--controller", "nnpd", "--duration",
-                            "2", "--domain-id", str(domain), "--bag", str(tmp_path / f"b{i}")],
-                           tag)
+        proc, out = _spawn_run(domain, tmp_path / f"b{i}", tag)
         try:
             out.wait_starts(after, proc)
             time.sleep(delay)
@@ -211,9 +215,7 @@ def test_a_killed_fork_server_takes_its_nodes_and_the_run_ends_in_order(tmp_path
     for i in range(MOMENTS):
         after, delay = _moment(rng, RUN_NODES)
         domain, tag = free_domain(), f"fork-{os.getpid()}-{i}"
-        proc, out = _spawn([str(BIN / "heli-sil"), "run", "--controller", "nnpd", "--duration",
-                            "2", "--domain-id", str(domain), "--bag", str(tmp_path / f"b{i}")],
-                           tag)
+        proc, out = _spawn_run(domain, tmp_path / f"b{i}", tag)
         try:
             server = None
             deadline = time.monotonic() + 120

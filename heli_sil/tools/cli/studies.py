@@ -20,6 +20,22 @@ from heli_sil.tools.cli.common import (
     positive_float,
 )
 
+# the calibration study's counts: (default, what), the defaults those of
+# evaluation.calibrate.CalibrationSettings (tests/test_calibrate.py checks; importing it here
+# would load SciPy for every command)
+CALIBRATION_COUNTS = {
+    "oat_runs": (16, "seeds per row of the one-at-a-time table"),
+    "plants": (16, "combinations of the shared discrete choices drawn"),
+    "shapes": (16, "reference shapes per combination"),
+    "pid_variants": (4, "PID variants (rate estimate, feed-forward) per combination"),
+    "nnpd_variants": (8, "NNPD variants (rate estimate, mapping, NN choices) per combination"),
+    "screen_runs": (4, "seeds per reading while screening and refining"),
+    "refine_best": (4, "readings refined"),
+    "refine_shapes": (16, "perturbed shapes around each refined reading"),
+    "confirm_best": (5, "best distinct readings confirmed"),
+    "confirm_runs": (100, "seeds per confirmed reading"),
+}
+
 
 def cmd_montecarlo(args: argparse.Namespace) -> int:
     """N runs per controller; the table of mean +- std MAE, per-run results with seeds."""
@@ -78,8 +94,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from heli_sil.evaluation.calibrate import CalibrationSettings, run_calibration
     from heli_sil.evaluation.calibrate_report import write_calibration
     loaded = load(args)
-    counts = ("oat_runs", "plants", "shapes", "pid_variants", "nnpd_variants", "screen_runs",
-              "refine_best", "refine_shapes", "confirm_best", "confirm_runs")
+    counts = tuple(CALIBRATION_COUNTS)
     for name in counts:
         if getattr(args, name) < 1:
             raise ConfigError(f"--{name.replace('_', '-')} must be >= 1")
@@ -150,27 +165,9 @@ def add_parsers(sub: Any) -> None:
                          "choices closest to the paper's Table 1 means (in-process Monte Carlo)")
     add_scenario_arg(cal)
     cal.add_argument("--seed", type=nonnegative_int, default=0)
-    cal.add_argument("--oat-runs", type=int, default=16, metavar="N",
-                     help="seeds per row of the one-at-a-time table (16)")
-    cal.add_argument("--plants", type=int, default=16, metavar="N",
-                     help="combinations of the shared discrete choices drawn (16)")
-    cal.add_argument("--shapes", type=int, default=16, metavar="N",
-                     help="reference shapes per combination (16)")
-    cal.add_argument("--pid-variants", type=int, default=4, metavar="N",
-                     help="PID variants (rate estimate, feed-forward) per combination (4)")
-    cal.add_argument("--nnpd-variants", type=int, default=8, metavar="N",
-                     help="NNPD variants (rate estimate, mapping, NN choices) per "
-                          "combination (8)")
-    cal.add_argument("--screen-runs", type=int, default=4, metavar="N",
-                     help="seeds per reading while screening and refining (4)")
-    cal.add_argument("--refine-best", type=int, default=4, metavar="N",
-                     help="readings refined (4)")
-    cal.add_argument("--refine-shapes", type=int, default=16, metavar="N",
-                     help="perturbed shapes around each refined reading (16)")
-    cal.add_argument("--confirm-best", type=int, default=5, metavar="N",
-                     help="best distinct readings confirmed (5)")
-    cal.add_argument("--confirm-runs", type=int, default=100, metavar="N",
-                     help="seeds per confirmed reading (100)")
+    for name, (default, what) in CALIBRATION_COUNTS.items():
+        cal.add_argument(f"--{name.replace('_', '-')}", type=int, default=default, metavar="N",
+                         help=f"{what} ({default})")
     cal.add_argument("--duration", type=positive_float, default=None, metavar="S")
     cal.add_argument("--jobs", type=int, default=None, metavar="J")
     cal.add_argument("--out", type=Path, default=None, metavar="DIR",
