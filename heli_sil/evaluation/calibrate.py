@@ -27,7 +27,7 @@ from __future__ import annotations
 import itertools
 import math
 import sys
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -117,12 +117,11 @@ def _evaluate(scenario_file: str, task: Task, seed: int, duration_s: float | Non
     return out
 
 
-def run_tasks(settings: CalibrationSettings, tasks: list[Task], jobs: int, progress: bool,
+def run_tasks(settings: CalibrationSettings, tasks: list[Task], pool: Executor, progress: bool,
               what: str) -> list[list[Half]]:
-    """Every task's results, in order, over ``jobs`` processes."""
-    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool, \
-            tqdm(total=len(tasks), desc=what, unit="batch", disable=not progress,
-                 file=sys.stderr, dynamic_ncols=True) as bar:
+    """Every task's results, in order, on ``pool`` (the caller's processes)."""
+    with tqdm(total=len(tasks), desc=what, unit="batch", disable=not progress,
+              file=sys.stderr, dynamic_ncols=True) as bar:
         futures = [pool.submit(_evaluate, settings.scenario_file, t, settings.seed,
                                settings.duration_s) for t in tasks]
         out = []
@@ -166,7 +165,7 @@ class Reading:
 
 def _halves(settings: CalibrationSettings, plants: list[dict[str, Any]],
             shapes: list[list[dict[str, float]]], variants: dict[str, list[list[dict[str, Any]]]],
-            base: LoadedScenario, runs: int, jobs: int, progress: bool, what: str
+            base: LoadedScenario, runs: int, pool: Executor, progress: bool, what: str
             ) -> dict[tuple[str, int, int, int], Half]:
     """{(controller, plant, shape, variant): half} for every plant, its shapes and variants."""
     keys, tasks = [], []
@@ -177,7 +176,7 @@ def _halves(settings: CalibrationSettings, plants: list[dict[str, Any]],
                 tasks.append(Task(c, {**plant_overrides(base, plant, {}), **variant},
                                   tuple(shapes[m]), runs))
     out: dict[tuple[str, int, int, int], Half] = {}
-    for (c, m, v), result in zip(keys, run_tasks(settings, tasks, jobs, progress, what),
+    for (c, m, v), result in zip(keys, run_tasks(settings, tasks, pool, progress, what),
                                  strict=True):
         for s, half in enumerate(result):
             out[(c, m, s, v)] = half
@@ -279,12 +278,12 @@ def _warm_start(base: LoadedScenario) -> tuple[dict[str, Any], dict[str, float]]
     return plant, {k: float(shipped[k]) for k in CONTINUOUS}
 
 
-def _confirm(settings, base, readings, runs, jobs, progress, what) -> list[Reading]:
+def _confirm(settings, base, readings, runs, pool, progress, what) -> list[Reading]:
     """The readings again with ``runs`` seeds (each its own plant part, shape, variants)."""
     plants = [r.plant for r in readings]
     shapes = [[r.shape] for r in readings]
     variants = {"pid": [[r.pid] for r in readings], "nnpd": [[r.nnpd] for r in readings]}
-    halves = _halves(settings, plants, shapes, variants, base, runs, jobs, progress, what)
+    halves = _halves(settings, plants, shapes, variants, base, runs, pool, progress, what)
     out = []
     for m in range(len(readings)):
         got, _ = _readings([plants[m]], [shapes[m]], {c: [v[m]] for c, v in variants.items()},
@@ -293,7 +292,7 @@ def _confirm(settings, base, readings, runs, jobs, progress, what) -> list[Readi
     return out
 
 
-def one_at_a_time(settings: CalibrationSettings, base: LoadedScenario, jobs: int,
+def one_at_a_time(settings: CalibrationSettings, base: LoadedScenario, pool: Executor,
                   progress: bool) -> list[dict[str, Any]]:
     """Each single choice alone from ``base``: its four means (rows; the first is the base)."""
     alternatives = [("base", {})] + one_at_a_time_alternatives(base)
@@ -303,7 +302,7 @@ def one_at_a_time(settings: CalibrationSettings, base: LoadedScenario, jobs: int
             if i == 0 or not any(k.startswith("nnpd." if c == "pid" else "pid.") for k in ov):
                 tasks.append(Task(c, ov, ({},), settings.oat_runs))
                 keys.append((i, c))
-    results = run_tasks(settings, tasks, jobs, progress, "calibration: one at a time")
+    results = run_tasks(settings, tasks, pool, progress, "calibration: one at a time")
     rows: list[dict[str, Any]] = [{"choice": label, "overrides": ov, "means": {}, "stds": {}}
                                   for label, ov in alternatives]
     for (i, c), result in zip(keys, results, strict=True):
@@ -319,12 +318,12 @@ def one_at_a_time(settings: CalibrationSettings, base: LoadedScenario, jobs: int
     return rows
 
 
-def run_calibration(settings: CalibrationSettings, jobs: int, progress: bool = True
+def run_calibration(settings: CalibrationSettings, pool: Executor, progress: bool = True
                     ) -> dict[str, Any]:
     """The whole study; returns everything the report shows (JSON-ready)."""
     base = load_scenario(settings.scenario_file)
     rng = np.random.default_rng(np.random.SeedSequence(settings.seed))
-    oat = one_at_a_time(settings, base, jobs, progress)
+    oat = one_at_a_time(settings, base, pool, progress)
     combos = [dict(zip(PLANT, v, strict=True)) for v in itertools.product(*PLANT.values())]
     feasible, shape_free = _shape_free_refusals(base, combos)
     plants = [feasible[i] for i in rng.permutation(len(feasible))[:settings.plants]]
@@ -334,7 +333,7 @@ def run_calibration(settings: CalibrationSettings, jobs: int, progress: bool = T
         plants[0], shapes[0][0] = warm
     variants = {c: [[controller_variant(c, rng) for _ in range(n)] for _ in plants]
                 for c, n in (("pid", settings.pid_variants), ("nnpd", settings.nnpd_variants))}
-    halves = _halves(settings, plants, shapes, variants, base, settings.screen_runs, jobs,
+    halves = _halves(settings, plants, shapes, variants, base, settings.screen_runs, pool,
                      progress, "calibration: screen")
     screened, refused = _readings(plants, shapes, variants, halves, settings.screen_runs)
     refused.update(shape_free)
@@ -344,15 +343,15 @@ def run_calibration(settings: CalibrationSettings, jobs: int, progress: bool = T
                                          for _ in range(3)] for r in top]
                   for c in ("pid", "nnpd")}
     r_halves = _halves(settings, [r.plant for r in top], r_shapes, r_variants, base,
-                       settings.screen_runs, jobs, progress, "calibration: refine")
+                       settings.screen_runs, pool, progress, "calibration: refine")
     refined, _ = _readings([r.plant for r in top], r_shapes, r_variants, r_halves,
                            settings.screen_runs)
     every = sorted(screened + refined, key=lambda r: r.score)
     best = sorted(_confirm(settings, base, _distinct(every)[:settings.confirm_best],
-                           settings.confirm_runs, jobs, progress, "calibration: confirm"),
+                           settings.confirm_runs, pool, progress, "calibration: confirm"),
                   key=lambda r: r.score)
     fitting = [r for r in every if r.worst <= settings.tolerance]
-    spread = _spread(settings, base, best[0] if best else None, jobs, progress)
+    spread = _spread(settings, base, best[0] if best else None, pool, progress)
     return {
         "settings": asdict(settings), "paper_means": PAPER_TABLE1_MEANS,
         "one_at_a_time": oat, "evaluated": len(screened) + len(refined),
@@ -371,7 +370,7 @@ def run_calibration(settings: CalibrationSettings, jobs: int, progress: bool = T
 
 
 def _spread(settings: CalibrationSettings, base: LoadedScenario, best: Reading | None,
-            jobs: int, progress: bool) -> dict[str, Any]:
+            pool: Executor, progress: bool) -> dict[str, Any]:
     """Table 1's standard deviations of ``base`` and the best reading, tau_d as variance/std."""
     cases = {base.scenario.name: {}}
     if best is not None:
@@ -384,7 +383,7 @@ def _spread(settings: CalibrationSettings, base: LoadedScenario, best: Reading |
                                   settings.confirm_runs))
                 keys.append((name, meaning, c))
     out: dict[str, Any] = {}
-    for (name, meaning, c), result in zip(keys, run_tasks(settings, tasks, jobs, progress,
+    for (name, meaning, c), result in zip(keys, run_tasks(settings, tasks, pool, progress,
                                                           "calibration: spread"), strict=True):
         half = result[0]
         entry = out.setdefault(name, {}).setdefault(meaning, {})

@@ -6,6 +6,7 @@ import argparse
 import os
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -106,8 +107,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                                    **{n: getattr(args, n) for n in counts})
     out = args.out or Path("results") / f"calibration_seed{args.seed}"
     start = time.perf_counter()
-    result = run_calibration(settings, args.jobs or (os.cpu_count() or 1),
-                             progress=not args.no_progress)
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs or (os.cpu_count() or 1))) as pool:
+        result = run_calibration(settings, pool, progress=not args.no_progress)
     md = write_calibration(result, out)
     if args.write_scenario is not None:
         # defers Numba and SciPy
