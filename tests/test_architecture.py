@@ -148,3 +148,26 @@ def test_no_two_product_modules_share_a_name():
                 seen.setdefault(path.parent.name, []).append(str(path.parent.relative_to(ROOT)))
     shared = {name: places for name, places in seen.items() if len(places) > 1}
     assert shared == {}
+
+
+# the node shells (docs/architecture.md, "Node shells"): the four node packages, and the
+# shared shells in heli_sil.ros behind the controllers' packages and the recorder and bridge
+SHARED_SHELLS = ("heli_sil/ros/controller_node.py", "heli_sil/ros/recorder.py",
+                 "heli_sil/ros/foxglove_bridge.py")
+SHELL_LINES = 150
+LONG_SHELLS = {"heli_plant_node/node.py"}  # known to be longer: other work (issue 23) splits it
+
+
+def test_every_declared_node_is_a_console_script_whose_module_is_a_thin_shell():
+    import importlib
+    import tomllib
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+    shells = set(SHARED_SHELLS)
+    for decl in graph.NODES.values():
+        assert decl.executable in scripts, f"{decl.name}: {decl.executable} is no console script"
+        module, _, attribute = scripts[decl.executable].partition(":")
+        assert attribute == "console" and callable(importlib.import_module(module).console)
+        shells.add(module.replace(".", "/") + ".py")
+    long = {s: n for s in sorted(shells) if s not in LONG_SHELLS
+            and (n := len((ROOT / s).read_text().splitlines())) >= SHELL_LINES}
+    assert long == {}, f"node shells of {SHELL_LINES} lines or more: {long}"

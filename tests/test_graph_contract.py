@@ -22,8 +22,7 @@ def test_every_topic_starts_with_a_stamp_the_recorder_can_read():
     from rclpy.serialization import serialize_message
 
     from heli_sil.contract.cdr import leading_stamp_ns
-    from heli_sil.ros.common import joint_state, to_time
-    from heli_sil.ros.recorder import message_class
+    from heli_sil.ros.common import joint_state, message_class, to_time
     stamp = 12 * 10**9 + 345_678_901
     for topic, type_name in TOPIC_TYPES.items():
         cls = message_class(type_name)

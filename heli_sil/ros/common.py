@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -23,6 +24,7 @@ from heli_core.config import ConfigError
 from heli_core.errors import HeliSilError
 from heli_sil.contract.graph import QOS_DEPTH, split_ns
 from heli_sil.contract.graph import stamp_ns as stamp_ns  # re-exported for the node shells
+from heli_sil.contract.rosbag import qos_profile_dict
 
 Array = NDArray[np.float64]
 
@@ -35,6 +37,24 @@ def graph_qos(depth: int = QOS_DEPTH,
     """
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+
+
+def message_class(type_name: str) -> Any:
+    """The Python class of ``pkg/msg/Type``."""
+    pkg, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def offered_qos(node: Node, topic: str) -> list[dict[str, Any]]:
+    """The QoS of ``topic``'s publishers as a bag stores them (rosbag2's default if none)."""
+    profiles = []
+    for info in node.get_publishers_info_by_topic(topic):
+        q = info.qos_profile
+        profiles.append(qos_profile_dict(
+            reliable=q.reliability == ReliabilityPolicy.RELIABLE,
+            transient_local=q.durability == DurabilityPolicy.TRANSIENT_LOCAL,
+            depth=int(q.depth)))
+    return profiles or [qos_profile_dict()]
 
 
 def to_time(ns: int) -> Time:

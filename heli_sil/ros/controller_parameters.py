@@ -25,12 +25,31 @@ from heli_core.signals import Array
 from heli_sil.contract.answering import SwapTimes
 from heli_sil.contract.graph import NODE_PARAMETERS, NODE_READ_ONLY
 from heli_sil.contract.run_protocol import RunOrder
-from heli_sil.ros.common import declare_min_subscribers
+from heli_sil.ros.common import declare_min_subscribers, declare_settings
 from heli_sil.ros.run_link import declare_run_link
 from heli_sil.ros.scenario_parameters import ScenarioParameters
 
 GAIN_PARAMETER = "lqr.gain"
 AUTOSTART = ("active", "inactive", "unconfigured")  # lifecycle states a controller reaches
+# The node's own settings, read-only parameters: name -> (default, description).
+SETTINGS: dict[str, tuple[object, str]] = {
+    "autostart": ("active", "lifecycle state to reach at start: active, inactive or "
+                  "unconfigured"),
+    "activation_timeout_s": (5.0, "activation through the lifecycle service waits this long "
+                             "for min_subscribers matched /voltages subscriptions, else the "
+                             "transition fails [unit: s]"),
+    "min_nn_subscribers": (0, "hold /nnpd/nn_voltages until this many subscriptions are "
+                           "matched (the orchestrator sets its readers: the recorder)"),
+    # the scheduled swap: each controller changes its own state at the sample boundary, so
+    # it is deterministic in lockstep and the plant knows nothing of controllers
+    **{f"swap.{what}_at_s": (-1.0, f"{what} this controller at the first state at or after "
+                             "this simulated time (negative: never) [unit: s]")
+       for what in ("activate", "deactivate")},
+    # a controller started on its own on another host (heli-sil controller) ends with the
+    # run: once the plant it answered has left the graph
+    "exit_when_plant_leaves": (False, "end (exit 0) once the /joint_states publisher that was "
+                               "matched has gone: the plant's run is over"),
+}
 
 
 class ControllerParameters:
@@ -57,33 +76,18 @@ class ControllerParameters:
         node.add_on_set_parameters_callback(self._guard_gain)
         self.session = declare_run_link(node)
         self.min_subscribers = declare_min_subscribers(node)
-        self.autostart = read_only(node, "autostart", "active",
-                                   "lifecycle state to reach at start: active, inactive or "
-                                   "unconfigured")
+        p = declare_settings(node, SETTINGS)
+        self.autostart = p["autostart"]
         if self.autostart not in AUTOSTART:
             raise ConfigError(f"autostart must be active, inactive or unconfigured, "
                               f"got {self.autostart!r}")
-        self.activation_timeout_s = float(read_only(
-            node, "activation_timeout_s", 5.0, "activation through the lifecycle service waits "
-            "this long for min_subscribers matched /voltages subscriptions, else the "
-            "transition fails [unit: s]"))
+        self.activation_timeout_s = float(p["activation_timeout_s"])
         if not np.isfinite(self.activation_timeout_s) or self.activation_timeout_s <= 0:
             raise ConfigError(f"activation_timeout_s must be a finite number > 0, "
                               f"got {self.activation_timeout_s}")
-        self.min_nn_subscribers = int(read_only(
-            node, "min_nn_subscribers", 0, "hold /nnpd/nn_voltages until this many "
-            "subscriptions are matched (the orchestrator sets its readers: the recorder)"))
-        # the scheduled swap: each controller changes its own state at the sample boundary,
-        # so it is deterministic in lockstep and the plant knows nothing of controllers
-        self.swap = SwapTimes(*(float(read_only(
-            node, f"swap.{what}_at_s", -1.0, f"{what} this controller at the first state at "
-            "or after this simulated time (negative: never) [unit: s]"))
-            for what in ("activate", "deactivate")))
-        # a controller started on its own on another host (heli-sil controller) ends with
-        # the run: once the plant it answered has left the graph
-        self.exit_when_plant_leaves = bool(read_only(
-            node, "exit_when_plant_leaves", False, "end (exit 0) once the /joint_states "
-            "publisher that was matched has gone: the plant's run is over"))
+        self.min_nn_subscribers = int(p["min_nn_subscribers"])
+        self.swap = SwapTimes(float(p["swap.activate_at_s"]), float(p["swap.deactivate_at_s"]))
+        self.exit_when_plant_leaves = bool(p["exit_when_plant_leaves"])
 
     @property
     def loaded(self) -> LoadedScenario:
@@ -141,8 +145,3 @@ class ControllerParameters:
         finally:
             self._setting_gain = False
 
-
-def read_only(node: Node, name: str, default: object, description: str) -> object:
-    """Declare the read-only parameter ``name``; its value."""
-    return node.declare_parameter(name, default, ParameterDescriptor(
-        description=description, read_only=True)).value

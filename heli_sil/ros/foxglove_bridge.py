@@ -38,8 +38,7 @@ from heli_sil.contract.graph import (
 from heli_sil.contract.reference_at_states import ReferenceAtStates, Sample
 from heli_sil.contract.rosbag import message_definition
 from heli_sil.process import console_script
-from heli_sil.ros.common import graph_qos, run_node
-from heli_sil.ros.recorder import message_class
+from heli_sil.ros.common import graph_qos, message_class, run_node
 
 REFERENCE_AT_STATES = "/reference/at_joint_states"  # the derived channel
 

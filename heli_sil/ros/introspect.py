@@ -21,7 +21,6 @@ import yaml
 
 from heli_sil.contract.graph import CONTROLLERS
 from heli_sil.ros.discovery import InspectionNode, Verdict
-from heli_sil.ros.recorder import message_class
 
 PARAMETER_SERVICE_TIMEOUT_S = 10.0  # a node's parameter services must answer within this
 SPIN_TIME_S = 5.0  # --spin-time: the bound on discovery (a loaded 2-core machine took > 2 s)
@@ -103,7 +102,7 @@ def _subscribe(s: InspectionNode, topic: str, callback: Any, wait_s: float | Non
     Like ros2 topic echo, wait for one to appear (``wait_s`` at most, or for ever), saying
     so once.
     """
-    from heli_sil.ros.common import graph_qos  # defers rclpy
+    from heli_sil.ros.common import graph_qos, message_class  # defers rclpy
     end = None if wait_s is None else time.monotonic() + wait_s
     types = (_types(s, topic, wait_s) or {}).get(topic)
     if not types:
