@@ -24,7 +24,6 @@ from heli_core.config import ConfigError
 from heli_core.errors import HeliSilError
 from heli_sil.contract.graph import QOS_DEPTH, split_ns
 from heli_sil.contract.graph import stamp_ns as stamp_ns  # re-exported for the node shells
-from heli_sil.contract.rosbag import qos_profile_dict
 
 Array = NDArray[np.float64]
 
@@ -47,6 +46,7 @@ def message_class(type_name: str) -> Any:
 
 def offered_qos(node: Node, topic: str) -> list[dict[str, Any]]:
     """The QoS of ``topic``'s publishers as a bag stores them (rosbag2's default if none)."""
+    from heli_sil.contract.rosbag import qos_profile_dict  # defers mcap (the recorder's alone)
     profiles = []
     for info in node.get_publishers_info_by_topic(topic):
         q = info.qos_profile
