@@ -1,5 +1,9 @@
 """PlantNode: owns simulated time, publishes /clock and /joint_states, applies /voltages.
 
+At the end of every run it logs its summary's line and publishes the RunSummary
+(heli_sil.contract.run_summary) on /heli_plant/run_summary: the orchestrator learns from it that
+the run is over.
+
 Scheduling and I/O only (docs/graph.md): physics in heli_core.plant; command rules, steps,
 pacing, reports in heli_sil.contract; a persistent graph's orders in heli_plant_node.runs.
 ``lockstep``: state k steps once answered (or after ``lockstep_wait_s``, 1/20 of it after
@@ -17,8 +21,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import State, TransitionEvent
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from heli_core.scenario import LoadedScenario
 from heli_plant_node.runs import PlantRuns
@@ -27,6 +33,7 @@ from heli_sil.contract import graph as g
 from heli_sil.contract import plant_loop as report
 from heli_sil.contract.ownership import NODE_NAME
 from heli_sil.contract.run_protocol import RunOrder
+from heli_sil.contract.run_summary import RunSummary
 from heli_sil.process import console_script
 from heli_sil.ros import common as ros
 from heli_sil.ros.run_link import Tally, declare_run_link
@@ -52,6 +59,8 @@ class PlantNode(Node):
         self._clock_pub = self.create_publisher(Clock, g.CLOCK, qos)
         self._state_pub = self.create_publisher(JointState, g.JOINT_STATES, qos)
         self._state_cdr = cdr.JointStateEncoder(g.JOINT_NAMES, "position")
+        self._summary_pub = self.create_publisher(String, g.RUN_SUMMARY, ros.graph_qos(
+            g.LATCHED[g.RUN_SUMMARY], DurabilityPolicy.TRANSIENT_LOCAL))
         self._command_sub = self.create_subscription(JointState, g.VOLTAGES, self._on_command, qos,
                                                      raw=True)  # CDR in and out: contract.cdr
         self.matches = {"/joint_states": (self._state_pub, ros.declare_min_subscribers(self)),
@@ -66,6 +75,7 @@ class PlantNode(Node):
         """The state of one run (contract.plant_loop.new_run): plant, command rules, counters."""
         self.mode, self.p, self._run_start = str(p["mode"]), p, time.monotonic()
         self.samples, self.n_samples, self.arbiter, self.loop = report.new_run(loaded, p)
+        self.run_cpu = ros.SampleCpu()  # this run's (``cpu``: the process's, said at exit)
         limit = float(p["lockstep_speed_limit"])  # once per run, not per sample
         self._pace_s = (self.samples.sample_time_s / limit
                         if limit > 0 and self.mode == "lockstep" else 0.0)
@@ -77,7 +87,8 @@ class PlantNode(Node):
                        {**self._startup, **{k: v for k, v in settings.items()
                                             if k in report.SETTINGS}})
 
-    def run_one(self, executor: Executor, stopped: Callable[[], bool]) -> tuple[str, str]:
+    def run_one(self, executor: Executor, stopped: Callable[[], bool]
+                ) -> tuple[str, RunSummary]:
         """One persistent run (heli_plant_node.runs.RunHost): its outcome and summary."""
         if not self._matched:  # the first run: every endpoint of the graph matched
             ros.wait_for_matches(self, executor, self.matches, self.p["startup_timeout_s"])
@@ -132,21 +143,25 @@ class PlantNode(Node):
         self.tally.published.update((g.JOINT_STATES, g.CLOCK))
         self.loop.schedule.published(k, time.monotonic())
         self.cpu.tick()
+        self.run_cpu.tick()
         if self._said_once_published:
             ros.log_lines(self, self._said_once_published, [])
             self._said_once_published = []
+        if self.loop.state_published():  # it rests (motors off), or no longer: say so at once
+            self.publish_diagnostics()
 
     def _step(self, k: int) -> bool:
+        timed_out = self.loop.timed_out
         going_on, warnings, errors = self.loop.step(k)
         # "the body rests" names the state this step made, which goes out with the next
-        # sample; the orchestrator stops the graph when it reads it, so it is said once that
-        # state is published (said at once, a stop was seen to land before it, and the bag
-        # ended a step above the table)
+        # sample; the orchestrator stops the graph when /diagnostics says so (``resting``),
+        # so both wait until that state is published (said at once, a stop was seen to land
+        # before it, and the bag ended a step above the table)
         resting = [w for w in warnings if g.RESTING_MARK in w]
         self._said_once_published += resting
         ros.log_lines(self, [w for w in warnings if w not in resting], errors)
-        if not going_on:
-            self.publish_diagnostics()  # the ERROR status now, not at the next tick
+        if not going_on or self.loop.timed_out != timed_out:
+            self.publish_diagnostics()  # an ERROR, a timeout or its end now, not at the tick
         return going_on
 
     def run(self) -> int:
@@ -180,8 +195,11 @@ class PlantNode(Node):
         except (KeyboardInterrupt, ExternalShutdownException):  # or SIGINT/SIGTERM mid-sample
             print(f"interrupted at t = {self.loop.plant.time_s:.2f} s", flush=True)
             outcome = "stopped"
-        self.summary = report.summary_of(self.loop, time.monotonic() - self._run_start)
-        (self.get_logger().info if self.context.ok() else print)(self.summary)  # rosout gone
+        self.summary = report.summary_of(self.loop, time.monotonic() - self._run_start,
+                                         self.run_cpu.per_sample_us())
+        line = self.summary.line()
+        (self.get_logger().info if self.context.ok() else print)(line)  # rosout gone
+        ros.publish_unless_shut_down(self, self._summary_pub, String(data=self.summary.to_json()))
         return "fault" if self.loop.fault is not None else outcome
 
     def _lockstep_sample(self, k: int, executor: Executor, pacer: report.Pacer) -> bool:

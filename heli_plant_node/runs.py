@@ -2,8 +2,9 @@
 
 Reset builds the run's state as a freshly started plant would (contract.plant_loop.new_run);
 go runs it; stop ends it where it is; after the run's last sample (or a fault, or the stop)
-the plant reports done with its summary. What this needs of the node is ``RunHost``, the
-boundary: this module never reads the node's fields.
+the plant reports done with its RunSummary (which it also publishes on the graph's
+/heli_plant/run_summary). What this needs of the node is ``RunHost``, the boundary: this
+module never reads the node's fields.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from rclpy.executors import Executor
 from rclpy.node import Node
 
 from heli_sil.contract.run_protocol import RunOrder
+from heli_sil.contract.run_summary import RunSummary
 from heli_sil.ros.run_link import RunLink, Tally
 
 
@@ -24,7 +26,8 @@ class RunHost(Protocol):
     def reset_run(self, order: RunOrder) -> None:
         """Build the state of ``order``'s run (ConfigError: refused)."""
 
-    def run_one(self, executor: Executor, stopped: Callable[[], bool]) -> tuple[str, str]:
+    def run_one(self, executor: Executor, stopped: Callable[[], bool]
+                ) -> tuple[str, RunSummary]:
         """Run the samples until the end, a fault or ``stopped()``: (outcome, summary)."""
 
 

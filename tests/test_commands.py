@@ -132,16 +132,28 @@ def plant_loop(paper, fault_at_s=-1.0, start_deg=(10.0, 0.0, 0.0)):
 
 
 def test_a_sample_loop_without_commands_lands_the_body_and_says_so_once(paper):
+    from heli_sil.contract.plant_loop import status, summary_of
     loop = plant_loop(paper)
-    said = []
+    said, changes, timed_out_at = [], [], None
     for k in range(400):
         loop.arbiter.published(k)
+        if loop.state_published():  # the state the last step made went out now
+            changes.append((k, loop.resting_out))
         going_on, warnings, errors = loop.step(k)
         assert going_on and not errors
+        if loop.timed_out and timed_out_at is None:
+            timed_out_at = k
         said += warnings
     assert said[0].startswith("command timeout: no valid command")
     assert sum("motors off: the body rests on the lower stop" in s for s in said) == 1
     assert loop.plant.on_lower_stop
+    # the same as data: /diagnostics' command_timeout and resting (the orchestrator's)
+    assert timed_out_at is not None and len(changes) == 1 and changes[0][1] is True, changes
+    values = status("lockstep", 1.0, loop)[2]
+    assert values["command_timeout"] == "true" and values["resting"] == "true", values
+    summary = summary_of(loop, wall_s=2.0)
+    assert (summary.states, summary.commands_applied, summary.missing) == (0, 0, 400)
+    assert summary.timeout_samples == 400 - timed_out_at and summary.fault is None
 
 
 def test_a_sample_loop_stops_on_a_fault_and_keeps_it(paper):

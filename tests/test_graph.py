@@ -47,6 +47,47 @@ def test_graph_run_all_nodes_exit_0_and_bag_is_complete(lockstep_nnpd_run):
     assert "/clock" not in stamps  # derivable from the states' stamps: not recorded
 
 
+def test_the_plant_publishes_its_run_summary_as_data_and_the_run_ends_on_it(tmp_path):
+    """The summary on /heli_plant/run_summary (transient local) has the run's counts; its
+    line is the one the plant logs; the orchestrator ends the run on it (the recorder is
+    stopped first, while the plant still lingers: the bag holds every sample)."""
+    import time
+
+    from graph_run import RosClient
+    from rclpy.qos import DurabilityPolicy
+    from std_msgs.msg import String
+
+    from heli_sil.contract.graph import LATCHED, RUN_SUMMARY, TOPIC_TYPES
+    from heli_sil.contract.run_summary import RunSummary
+    from heli_sil.ros.common import graph_qos
+    assert TOPIC_TYPES[RUN_SUMMARY] == "std_msgs/msg/String"
+    domain = free_domain()
+    client = RosClient(domain)
+    got: list[RunSummary] = []
+    client.node.create_subscription(
+        String, RUN_SUMMARY, lambda m: got.append(RunSummary.from_json(m.data)),
+        graph_qos(LATCHED[RUN_SUMMARY], DurabilityPolicy.TRANSIENT_LOCAL))
+    try:
+        with GraphRun("--controller", "pid", "--duration", "1.5", "--seed", "5", "--domain-id",
+                      str(domain), "--bag", str(tmp_path / "bag")) as run:
+            deadline = time.monotonic() + 120
+            while run.proc.poll() is None and time.monotonic() < deadline:
+                client.executor.spin_once(timeout_sec=0.1)
+            out = run.wait(30)
+    finally:
+        client.close()
+    assert run.proc.returncode == 0, out
+    assert len(got) == 1, (got, out)
+    summary = got[0]
+    assert (summary.states, summary.commands_applied, summary.missing, summary.late,
+            summary.timeout_samples, summary.rejected) == (150, 150, 0, 0, 0, {}), summary
+    assert summary.fault is None and summary.jitter is None and summary.problems() is None
+    assert summary.simulated_s == pytest.approx(1.5) and summary.cpu_us_per_sample > 0
+    assert "[heli_plant] [INFO]" in out and summary.line() in out, out  # the logged line
+    assert "[heli-sil] heli_plant: exit 0" in out, out
+    assert len(read_trajectory(tmp_path / "bag").stamp_ns) == 150  # the last samples too
+
+
 def test_lockstep_graph_equals_in_process_run(lockstep_nnpd_run):
     _, bag = lockstep_nnpd_run
     graph = read_trajectory(bag)

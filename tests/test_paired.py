@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from heli_sil.contract.plant_loop import summary_problems
 from heli_sil.evaluation.montecarlo import failed, table
 from heli_sil.evaluation.paired import (
     bootstrap_mean_ci,
@@ -68,16 +67,3 @@ def test_the_same_rows_give_the_same_interval_and_other_controllers_do_not_move_
     assert one == [d for d in paired_table(rows, ("pid", "a", "b"), seed=5)
                    if d.controller == "a" and d.baseline == "pid"]
     assert one != paired_differences(rows, "a", "pid", seed=6)
-
-
-def test_the_plant_summary_says_what_went_wrong():
-    good = ("done: 4000 states, 4000 commands applied, 0 missing, 0 late, 0 samples at 0 V "
-            "(timeout), rejected 0; 40.00 s simulated in 9.10 s wall (4.4x real time)")
-    assert summary_problems(good) is None
-    bad = ("done: 4000 states, 3000 commands applied, 1000 missing, 0 late, 990 samples at 0 V "
-           "(timeout), rejected {'nonfinite': 3}; 40.00 s simulated in 60.00 s wall (0.7x real "
-           "time); stopped by a fault at t = 12.34 s")
-    assert summary_problems(bad) == ("1000 samples missing; 990 samples at 0 V (timeout); "
-                                     "commands rejected {'nonfinite': 3}; stopped by a fault "
-                                     "at t = 12.34 s")
-    assert summary_problems("something else").startswith("not a plant summary")

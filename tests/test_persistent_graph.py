@@ -140,7 +140,10 @@ def test_a_reset_after_a_swap_a_fault_or_an_interrupt_is_a_fresh_run(session, ba
         prior = session_run(session, bags, f"{before}_prior", seed=3,
                             overrides={"fault_injection.nonfinite_state_at_s": 0.5})
         assert prior.outcome == "fault", prior.summary
-        assert "stopped by a fault at t = 0.5" in prior.summary
+        assert prior.summary.fault_time_s == pytest.approx(0.5, abs=0.011), prior.summary
+        assert prior.summary.fault and "plant fault at t = 0.5" in prior.summary.fault
+        assert "stopped by a fault at t = 0.5" in prior.summary.line()
+        assert prior.summary.problems().endswith("stopped by a fault at t = 0.50 s")
     else:
         stop = threading.Event()
         timer = threading.Timer(0.5, stop.set)  # wall time: the run is 60 s simulated
@@ -151,6 +154,10 @@ def test_a_reset_after_a_swap_a_fault_or_an_interrupt_is_a_fresh_run(session, ba
         assert prior.outcome == "stopped", prior.summary
     after = session_run(session, bags, f"{before}_after")
     assert after.outcome == "complete" and not after.lost
+    # the done report's RunSummary (a JSON object, not a line): this run's counts only
+    assert after.summary.problems() is None, after.summary
+    assert after.summary.states == after.summary.commands_applied == len(
+        read_trajectory(after.bag_dir).stamp_ns), after.summary
     assert_equals_in_process(after.bag_dir)
     pid = session_run(session, bags, f"{before}_pid", controller="pid", seed=SEED + 1)
     assert_equals_in_process(pid.bag_dir, "pid", SEED + 1)

@@ -9,8 +9,10 @@ This is the contract any controller node must meet (docs/graph.md):
 | /reference | trajectory_msgs/JointTrajectory | reference | one point for [pitch, yaw] |
 | /voltages | sensor_msgs/JointState | controller | effort [front, rear] V, stamp of the state |
 | /nnpd/nn_voltages | sensor_msgs/JointState | NNPD | NN's part of each motor's command |
+| /heli_plant/run_summary | std_msgs/String | plant | JSON of the run's RunSummary, at its end |
 
-All topics are reliable, volatile, keep-last 1000: a reliable publisher serves reliable and
+All topics but /reference and /heli_plant/run_summary (transient local) are reliable,
+volatile, keep-last 1000: a reliable publisher serves reliable and
 best-effort subscribers alike. A reliable keep-last writer overwrites samples a slow reader has
 not acknowledged, so the depth is the slack the slowest reader (the recorder) has: 1000 samples,
 10 s in real time, about 1.4 s of a lockstep run (a loaded 2-core machine was seen to put the
@@ -33,6 +35,9 @@ REFERENCE = "/reference"
 VOLTAGES = "/voltages"
 NN_VOLTAGES = "/nnpd/nn_voltages"
 DIAGNOSTICS = "/diagnostics"
+# the plant's account of each run (heli_sil.contract.run_summary.RunSummary as JSON), published
+# once at the run's end; transient local, keep-last 1: a reader that comes late gets it too
+RUN_SUMMARY = "/heli_plant/run_summary"
 
 TOPIC_TYPES = {
     CLOCK: "rosgraph_msgs/msg/Clock",
@@ -41,6 +46,7 @@ TOPIC_TYPES = {
     VOLTAGES: "sensor_msgs/msg/JointState",
     NN_VOLTAGES: "sensor_msgs/msg/JointState",
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    RUN_SUMMARY: "std_msgs/msg/String",
 }
 
 JOINT_NAMES = ("pitch", "roll", "yaw")  # = q order [theta, phi, psi]
@@ -52,6 +58,12 @@ RECORDER_QOS_DEPTH = 1000
 # /reference's transient-local history: what a reader that comes late is sent (the reference
 # node's horizon and its top-up; reference_node says why it is not QOS_DEPTH)
 REFERENCE_HISTORY_DEPTH = 40
+# topics whose publisher keeps its history for readers that come late (transient local), and
+# that history's depth; every other topic is volatile, QOS_DEPTH
+LATCHED: dict[str, int] = {REFERENCE: REFERENCE_HISTORY_DEPTH, RUN_SUMMARY: 1}
+# topics no node of the graph reads, and the tool that does (docs/graph.md's table)
+TOOL_READERS: dict[str, str] = {RUN_SUMMARY: "`heli-sil run` (the run is over)"}
+
 
 class Role(enum.Enum):
     """What a node is to the graph; the order is the start order (the plant last)."""
@@ -91,7 +103,8 @@ _PLANT_SETTINGS = ("parameter_set", "sample_time_s", "substeps", "duration_s",
                    "disturbance.", "friction.")
 
 PLANT = NodeDecl("heli_plant", "heli_plant_node", Role.PLANT,
-                 publishes=(CLOCK, JOINT_STATES, DIAGNOSTICS), subscribes=(VOLTAGES,),
+                 publishes=(CLOCK, JOINT_STATES, DIAGNOSTICS, RUN_SUMMARY),
+                 subscribes=(VOLTAGES,),
                  parameters=_PLANT_SETTINGS, read_only=_PLANT_SETTINGS)
 REFERENCE_NODE = NodeDecl("reference", "reference_node", Role.REFERENCE,
                           # /clock only on runs longer than its horizon (reference_node)
@@ -149,11 +162,17 @@ class GraphSpec:
         return sorted({t for d in self.nodes for t in d.publishes})
 
     def recorded(self) -> list[str]:
-        """What the recorder records: every published topic but /clock.
+        """What the recorder records: every published topic but /clock and the run summary.
 
-        The states' stamps give /clock again (``ros2 bag play --clock`` makes it from a bag).
+        The states' stamps give /clock again (``ros2 bag play --clock`` makes it from a bag);
+        the summary comes after the run's last sample and has no stamp (what the run did is
+        the bag itself; the orchestrator prints the summary's line).
         """
-        return [t for t in self.published() if t != CLOCK]
+        return [t for t in self.published() if t not in (CLOCK, RUN_SUMMARY)]
+
+    def streamed(self) -> list[str]:
+        """What the Foxglove bridge shows: every published topic but the run summary."""
+        return [t for t in self.published() if t != RUN_SUMMARY]
 
     def readers(self, topic: str, besides: NodeDecl | None = None) -> int:
         """How many nodes of this run subscribe to ``topic`` (other than ``besides``)."""
@@ -210,16 +229,17 @@ def topic_table_markdown() -> str:
         pubs = [d.name for d in every.nodes if topic in d.publishes]
         subs = [d.name for d in every.nodes if topic in d.subscribes or (
             d is RECORDER and topic in every.recorded())]
-        durability, depth = (("transient local", REFERENCE_HISTORY_DEPTH) if topic == REFERENCE
+        durability, depth = (("transient local", LATCHED[topic]) if topic in LATCHED
                              else ("volatile", QOS_DEPTH))
-        lines.append(f"| `{topic}` | `{TOPIC_TYPES[topic]}` | {', '.join(pubs)} | "
-                     f"{', '.join(subs) or '(any tool)'} | reliable, {durability}, keep-last "
-                     f"{depth} |")
+        readers = ", ".join(subs) or TOOL_READERS.get(topic, "(any tool)")
+        lines.append(f"| `{topic}` | `{TOPIC_TYPES[topic]}` | {', '.join(pubs)} | {readers} | "
+                     f"reliable, {durability}, keep-last {depth} |")
     return "\n".join(lines)
 
 
 # What the plant logs, once per landing, when the motors are off (command timeout) and the
-# body has come to rest on its table: the safe state the orchestrator waits for after a death.
+# body has come to rest on its table: the safe state the orchestrator waits for after a death
+# (it learns it from the plant's /diagnostics key ``resting``; this text is for people).
 RESTING_MARK = "the body rests on the lower stop"
 
 

@@ -2,12 +2,12 @@
 
 The plant node only schedules and does I/O; the command rules are heli_sil.contract.commands,
 the physics heli_core.plant. This module turns their counters into the ``/diagnostics``
-values and the run's summary line (one computation of the jitter for both).
+values and the run's summary (contract.run_summary.RunSummary; one computation of the jitter for
+both).
 """
 
 from __future__ import annotations
 
-import re
 from array import array
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -28,6 +28,7 @@ from heli_sil.contract.commands import (
     Event,
 )
 from heli_sil.contract.graph import HAND_STARTED, RESTING_MARK, SampleClock
+from heli_sil.contract.run_summary import STEADY_FROM, Jitter, RunSummary
 
 _HAND_STARTED = HAND_STARTED.plant_counts()  # the defaults: a reference and a controller
 
@@ -109,9 +110,6 @@ class ScheduleCounters:
         return (self.states - 1 - STEADY_FROM) / (self.steady[1] - self.steady[0])
 
 
-STEADY_FROM = 100  # the first samples carry the graph's warm-up (matching, first answers)
-
-
 class Pacer:
     """The real-time schedule: state k is published at t0 + k T, stepped at t0 + (k + 1) T.
 
@@ -154,6 +152,8 @@ def status(mode: str, wall_s: float, loop: SampleLoop) -> tuple[int, str, dict[s
     plant, commands = loop.plant, loop.arbiter.counters
     values = status_values(mode, plant.time_s, wall_s, plant.cfg.sample_time_s, commands,
                            loop.schedule, plant.on_lower_stop)
+    values["command_timeout"] = str(loop.timed_out).lower()
+    values["resting"] = str(loop.resting_out).lower()
     if loop.fault is not None:
         values["fault_time_s"] = f"{loop.fault.time_s:.2f}"
         return 2, f"{loop.fault}; no further states", values
@@ -189,66 +189,29 @@ def status_values(mode: str, simulated_s: float, wall_s: float, sample_time_s: f
     return values
 
 
-def summary_line(simulated_s: float, wall_s: float, sample_time_s: float,
-                 commands: CommandCounters, schedule: ScheduleCounters,
-                 fault_time_s: float | None = None) -> str:
-    """The plant's last log line of a run."""
-    c = commands
-    text = (f"done: {schedule.states} states, {c.commands_applied} commands applied, "
-            f"{c.missing} missing, {c.late} late, {c.timeout_samples} samples at 0 V "
-            f"(timeout), rejected {dict(c.rejected) or 0}; {simulated_s:.2f} s simulated in "
-            f"{wall_s:.2f} s wall ({simulated_s / wall_s:.1f}x real time)")
-    rate = schedule.steady_rate()
-    if rate is not None:
-        text += f"; steady {rate:.0f} samples/s (from state {STEADY_FROM} on)"
-    if schedule.periods_s:
-        j = jitter_ms(schedule.periods_s, sample_time_s)
-        text += (f"; loop period jitter p50 {np.percentile(j, 50):.3f} ms, "
-                 f"p99 {np.percentile(j, 99):.3f} ms, max {j.max():.3f} ms"
-                 f"; {schedule.overruns} overruns ({schedule.slipped_s:.3f} s slipped)")
-    if fault_time_s is not None:
-        text += f"; stopped by a fault at t = {fault_time_s:.2f} s"
-    return text
-
-
-_SUMMARY_COUNTS = re.compile(
-    r"done: (?P<states>\d+) states, (?P<applied>\d+) commands applied, (?P<missing>\d+) "
-    r"missing, (?P<late>\d+) late, (?P<timeout>\d+) samples at 0 V \(timeout\), rejected "
-    r"(?P<rejected>0|\{[^}]*\})")
-
-
-def summary_problems(summary: str) -> str | None:
-    """What went wrong in the run that ``summary_line`` described; None if nothing did.
-
-    Nothing: every sample was answered in time by a valid command, no fault stopped it. A Monte
-    Carlo marks such a run failed with this reason (a controller that crashed, timed
-    out or sent rejected commands), rather than averaging it in.
-    """
-    m = _SUMMARY_COUNTS.search(summary)
-    if m is None:
-        return f"not a plant summary: {summary[:120]!r}"
-    problems = [f"{m[k]} {what}" for k, what in (("missing", "samples missing"),
-                                                 ("timeout", "samples at 0 V (timeout)"))
-                if int(m[k])]
-    if m["rejected"] != "0":
-        problems.append(f"commands rejected {m['rejected']}")
-    if (fault := re.search(r"stopped by a fault at t = [\d.]+ s", summary)) is not None:
-        problems.append(fault[0])
-    return "; ".join(problems) or None
-
-
 def overrun_once(loop: SampleLoop, slipped_s: float, time_s: float) -> list[str]:
     """What the plant says, once a run, when its real-time schedule slipped."""
     return loop.once("overrun", f"the plant fell {slipped_s * 1e3:.0f} ms behind at t = "
                                 f"{time_s:.2f} s and slipped its schedule")
 
 
-def summary_of(loop: SampleLoop, wall_s: float) -> str:
-    """The summary line of the run ``loop`` stepped in ``wall_s``."""
-    fault = loop.fault
-    return summary_line(loop.plant.time_s, wall_s, loop.plant.cfg.sample_time_s,
-                        loop.arbiter.counters, loop.schedule,
-                        None if fault is None else fault.time_s)
+def summary_of(loop: SampleLoop, wall_s: float, cpu_us_per_sample: float | None = None
+               ) -> RunSummary:
+    """The summary of the run ``loop`` stepped in ``wall_s`` (its CPU per sample, if known)."""
+    c, schedule, fault = loop.arbiter.counters, loop.schedule, loop.fault
+    jitter = None
+    if schedule.periods_s:
+        j = jitter_ms(schedule.periods_s, loop.plant.cfg.sample_time_s)
+        jitter = Jitter(float(np.percentile(j, 50)), float(np.percentile(j, 99)),
+                        float(j.max()), schedule.overruns, float(schedule.slipped_s))
+    return RunSummary(
+        states=schedule.states, commands_applied=c.commands_applied, missing=c.missing,
+        late=c.late, timeout_samples=c.timeout_samples, rejected=dict(c.rejected),
+        simulated_s=float(loop.plant.time_s), wall_s=float(wall_s),
+        steady_rate=schedule.steady_rate(), jitter=jitter,
+        fault=None if fault is None else str(fault),
+        fault_time_s=None if fault is None else float(fault.time_s),
+        cpu_us_per_sample=cpu_us_per_sample)
 
 
 def new_run(loaded: LoadedScenario, p: dict[str, Any]
@@ -331,6 +294,10 @@ class SampleLoop:
 
     ``fault_at_s`` >= 0 injects a fault: the state is corrupted with NaN at that time, and the
     plant's own check stops it (the fault tests). After a PlantFault, ``fault`` holds it.
+    ``timed_out``: the last step applied 0 V after the command timeout. ``resting_out``: the
+    state that went out last (``state_published``) rests on the lower stop with the motors
+    off, the safe state the orchestrator waits for after a death (``/diagnostics`` key
+    ``resting``).
     """
 
     def __init__(self, plant: Plant, arbiter: CommandArbiter, schedule: ScheduleCounters,
@@ -338,6 +305,15 @@ class SampleLoop:
         self.plant, self.arbiter, self.schedule = plant, arbiter, schedule
         self.fault_at_s, self.fault = fault_at_s, None
         self.once = Once()
+        self.timed_out = False
+        self._resting = False  # the state the last step made rests, motors off
+        self.resting_out = False
+
+    def state_published(self) -> bool:
+        """The state the last step made went out: True when ``resting_out`` changed."""
+        changed = self._resting != self.resting_out
+        self.resting_out = self._resting
+        return changed
 
     def step(self, k: int) -> tuple[bool, list[str], list[str]]:
         """Apply sample k's command: (the plant goes on, warnings, errors) to log."""
@@ -357,6 +333,8 @@ class SampleLoop:
             return False, warnings, self.once("fault", f"{err}; the plant stops: no further "
                                               "states are published")
         self.schedule.saturated_samples += int(np.any(applied != d.volts))
+        self.timed_out = d.timed_out
+        self._resting = self.plant.on_lower_stop and d.timed_out
         if not self.plant.on_lower_stop:
             self.once.reset("resting")  # airborne again: say the next landing
         elif d.timed_out:

@@ -152,7 +152,7 @@ def derived_settings(spec: GraphSpec) -> dict[str, dict[str, object]]:
     counts[RECORDER.name]["topics"] = spec.recorded()
     counts[RECORDER.name]["min_publishers"] = [spec.writers(t) for t in spec.recorded()]
     if FOXGLOVE in spec.nodes:
-        counts[FOXGLOVE.name]["topics"] = spec.published()
+        counts[FOXGLOVE.name]["topics"] = spec.streamed()
     return counts
 
 

@@ -10,7 +10,8 @@ One run, in order (each step waits for the one before):
 1. ``reset``: every node rebuilds its state for the run (scenario, seed, its own settings,
    the recorder a new bag) and reports ``ready``.
 2. ``go``: the reference publishes the run's circle, the plant steps; diagnostics start.
-3. The plant reports ``done`` after its last sample (or a fault, or a ``stop`` order).
+3. The plant reports ``done`` after its last sample (or a fault, or a ``stop`` order), with
+   its RunSummary (``summary``, a JSON object: heli_sil.contract.run_summary).
 4. ``end``: every node stops publishing for the run and reports ``done`` with its tally: the
    messages it published and received, per topic. The conductor asks again until every
    reader has received every message of the run (``missing`` is empty): the next run starts
@@ -24,11 +25,12 @@ from __future__ import annotations
 
 import json
 from collections import Counter
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from heli_core.errors import HeliSilError
+from heli_sil.contract.run_summary import RunSummary, RunSummaryError
 
 RUN_TOPIC = "/heli_sil/run"  # the conductor's orders (transient local: a late node sees them)
 STATUS_TOPIC = "/heli_sil/run_status"  # the nodes' reports
@@ -85,8 +87,9 @@ class RunStatus:
     """A node's report about run ``run_id``.
 
     ``published``/``received`` count the node's messages of the run per topic (received:
-    every topic it subscribes, zeros too); ``detail`` is free text (the plant's summary line,
-    an error), ``outcome`` the plant's end: ``complete``, ``fault`` or ``stopped``. A ready
+    every topic it subscribes, zeros too); ``detail`` is free text (an error, the recorder's
+    bag), ``outcome`` the plant's end: ``complete``, ``fault`` or ``stopped``, and ``summary``
+    the plant's RunSummary of the run (in its ``done`` reports; None in the others'). A ready
     report says in ``matched`` how many publishers each of the node's subscriptions has
     matched: a reliable reader drops what a writer it has not matched yet sends (and gets it
     again only on the writer's next heartbeat, seconds later), so a run starts only once
@@ -105,10 +108,18 @@ class RunStatus:
     outcome: str = ""
     matched: dict[str, int] = field(default_factory=dict)
     serving: dict[str, int] = field(default_factory=dict)
+    summary: RunSummary | None = None
 
     def to_json(self) -> str:
-        """The report as the JSON of a std_msgs/String."""
+        """The report as the JSON of a std_msgs/String (``summary``: a JSON object)."""
         return json.dumps(asdict(self), sort_keys=True)
+
+    def run_summary(self) -> RunSummary:
+        """The plant's RunSummary in this report (RunProtocolError: it carries none)."""
+        if self.summary is None:
+            raise RunProtocolError(f"{self.node}'s {self.state} report of run {self.run_id} "
+                                   "carries no run summary")
+        return self.summary
 
     @classmethod
     def from_json(cls, text: str) -> RunStatus:
@@ -116,6 +127,12 @@ class RunStatus:
         status = _build(cls, text, "report")
         if status.state not in STATES:
             raise RunProtocolError(f"report state must be one of {STATES}, got {status.state!r}")
+        if status.summary is not None:
+            try:
+                summary = RunSummary.from_dict(status.summary)
+            except RunSummaryError as err:
+                raise RunProtocolError(f"{status.node}'s report: {err}") from None
+            status = replace(status, summary=summary)
         return status
 
 
@@ -151,11 +168,12 @@ class Tally:
         self.received.clear()
 
     def report(self, node: str, run_id: int, state: str, detail: str = "",
-               outcome: str = "") -> RunStatus:
+               outcome: str = "", summary: RunSummary | None = None) -> RunStatus:
         """The tally as a report (``received`` lists every subscribed topic)."""
         received = {t: self.received.get(t, 0) for t in self.subscribed}
         received.update(self.received)
-        return RunStatus(node, run_id, state, dict(self.published), received, detail, outcome)
+        return RunStatus(node, run_id, state, dict(self.published), received, detail, outcome,
+                         summary=summary)
 
 
 def missing(reports: dict[str, RunStatus]) -> dict[str, dict[str, int]]:
@@ -250,7 +268,7 @@ class PersistentRunResult:
 
     run_id: int
     outcome: str  # complete, fault or stopped
-    summary: str
+    summary: RunSummary  # the plant's, from its done report
     reports: dict[str, RunStatus]
     wall_s: dict[str, float]  # reset, run, end, close (seconds of wall time)
     bag_dir: Path

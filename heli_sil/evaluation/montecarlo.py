@@ -187,10 +187,9 @@ def failed_row(controller: str, run: int, seed: int, reason: str) -> dict[str, A
 
 def run_failure(result: Any) -> str | None:
     """Why a persistent run (a PersistentRunResult) is not a valid result, or None."""
-    from heli_sil.contract.plant_loop import summary_problems  # defers Numba
     if result.controller_exit is not None:
         return f"the controller {result.controller_exit}"
-    problems = summary_problems(result.summary)
+    problems = result.summary.problems()  # a RunSummary (heli_sil.contract.run_summary)
     if result.outcome != "complete":
         return f"the run ended with a {result.outcome}" + (f": {problems}" if problems else "")
     if result.lost:

@@ -254,12 +254,18 @@ class SampleCpu:
         self._last = now
         self.samples += samples
 
+    def per_sample_us(self) -> float | None:
+        """CPU µs per sample from the first sample to the last; None before two samples."""
+        if self._first is None or self.samples < 2:
+            return None
+        return (self._last - self._first) / (self.samples - 1) * 1e6
+
     def line(self, name: str) -> str:
         """``cpu per sample: <name> <us> us over <n> samples`` (nothing measured: n = 0)."""
-        if self._first is None or self.samples < 2:
+        per = self.per_sample_us()
+        if per is None:
             return f"{self.MARK} {name} nan us over {self.samples} samples"
-        per = (self._last - self._first) / (self.samples - 1)
-        return f"{self.MARK} {name} {per * 1e6:.1f} us over {self.samples} samples"
+        return f"{self.MARK} {name} {per:.1f} us over {self.samples} samples"
 
 
 def run_node(factory: Callable[[], Node], spin: Callable[[Node], int | None] | None = None

@@ -33,6 +33,7 @@ from heli_sil.contract.graph import (
     REFERENCE,
     REFERENCE_HISTORY_DEPTH,
     REFERENCE_JOINTS,
+    RUN_SUMMARY,
     TOPIC_TYPES,
 )
 from heli_sil.contract.reference_at_states import ReferenceAtStates, Sample
@@ -57,7 +58,8 @@ class FoxgloveBridge(Node):
         super().__init__("foxglove_bridge")
         port = int(self.declare_parameter("port", 8765, ParameterDescriptor(
             description="WebSocket port on 127.0.0.1", read_only=True)).value)
-        topics = list(self.declare_parameter("topics", sorted(TOPIC_TYPES), ParameterDescriptor(
+        topics = list(self.declare_parameter("topics", sorted(set(TOPIC_TYPES) - {RUN_SUMMARY}),
+                                              ParameterDescriptor(
             description="topics to stream", read_only=True)).value)
         unknown = [t for t in topics if t not in TOPIC_TYPES]
         if unknown:

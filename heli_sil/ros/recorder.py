@@ -28,7 +28,13 @@ from rclpy.signals import SignalHandlerOptions
 
 from heli_core.config import ConfigError
 from heli_sil.contract.cdr import leading_stamp_ns
-from heli_sil.contract.graph import JOINT_STATES, RECORDER_QOS_DEPTH, REFERENCE, TOPIC_TYPES
+from heli_sil.contract.graph import (
+    JOINT_STATES,
+    RECORDER_QOS_DEPTH,
+    REFERENCE,
+    RUN_SUMMARY,
+    TOPIC_TYPES,
+)
 from heli_sil.contract.rosbag import BagWriter, qos_profile_dict
 from heli_sil.contract.run_protocol import RunOrder
 from heli_sil.process import console_script
@@ -51,8 +57,10 @@ class RecorderNode(Node):
         super().__init__("recorder")
         bag_dir = self.declare_parameter("bag_dir", "", ParameterDescriptor(
             description="bag directory to create (must not exist)", read_only=True)).value
-        topics = self.declare_parameter("topics", sorted(TOPIC_TYPES), ParameterDescriptor(
-            description="topics to record (types from the graph contract)",
+        topics = self.declare_parameter("topics", sorted(set(TOPIC_TYPES) - {RUN_SUMMARY}),
+                                         ParameterDescriptor(
+            description="topics to record (types from the graph contract; the run summary "
+                        "has no stamp: not by default)",
             read_only=True)).value
         run_info = self.declare_parameter("run_info", "{}", ParameterDescriptor(
             description="JSON stored in the bag: seed, scenario, parameters, version",

@@ -23,6 +23,7 @@ from heli_sil.contract.run_protocol import (
     RunStatus,
     Tally,
 )
+from heli_sil.contract.run_summary import RunSummary
 from heli_sil.ros.common import graph_qos
 
 RUN_QOS_DEPTH = 100
@@ -44,7 +45,7 @@ class RunLink:
     ConfigError is reported as an error and the run is not taken), ``go``, ``stop`` and
     ``end`` (stop publishing for the run) act on the current run; ``close(order)`` is the
     recorder's (finish the bag), its text goes into the ``closed`` report. ``finish`` is the
-    plant's: its run ended, with the summary and outcome every later ``done`` repeats.
+    plant's: its run ended, with the RunSummary and outcome every later ``done`` repeats.
     """
 
     def __init__(self, node: Node, tally: Tally, reset: Callable[[RunOrder], None],
@@ -57,7 +58,8 @@ class RunLink:
         self._close = close
         self.run_id: int | None = None
         self._went = False  # the current run's go came (a repeated go does nothing)
-        self._detail, self._outcome = "", ""
+        self._summary: RunSummary | None = None
+        self._outcome = ""
         qos = graph_qos(RUN_QOS_DEPTH)
         self._pub = node.create_publisher(String, STATUS_TOPIC, qos)
         node.create_subscription(String, RUN_TOPIC, self._receive, qos)
@@ -76,7 +78,7 @@ class RunLink:
                 except ConfigError as err:
                     self.error(order.run_id, f"rejected run settings: {err}")
                     return
-                self.run_id, self._detail, self._outcome = order.run_id, "", ""
+                self.run_id, self._summary, self._outcome = order.run_id, None, ""
                 self._went = False
                 self.tally.reset()
             ready = self.tally.report(name, order.run_id, "ready")
@@ -97,8 +99,8 @@ class RunLink:
         if hook is not None:
             hook(order)
         if order.action == "end":
-            self.report(self.tally.report(name, order.run_id, "done", self._detail,
-                                          self._outcome))
+            self.report(self.tally.report(name, order.run_id, "done", outcome=self._outcome,
+                                          summary=self._summary))
 
     def _matched(self) -> dict[str, int]:
         """Matched publishers per subscribed topic (the reader's own view)."""
@@ -110,12 +112,12 @@ class RunLink:
         return _per_topic((p.topic_name, p.get_subscription_count())
                           for p in self._node.publishers)
 
-    def finish(self, detail: str, outcome: str) -> None:
+    def finish(self, summary: RunSummary, outcome: str) -> None:
         """The plant's run ended: report done (and repeat this on every end order)."""
         assert self.run_id is not None
-        self._detail, self._outcome = detail, outcome
-        self.report(self.tally.report(self._node.get_name(), self.run_id, "done", detail,
-                                      outcome))
+        self._summary, self._outcome = summary, outcome
+        self.report(self.tally.report(self._node.get_name(), self.run_id, "done",
+                                      outcome=outcome, summary=summary))
 
     def report(self, status: RunStatus) -> None:
         """Send a report to the conductor."""

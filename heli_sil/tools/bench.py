@@ -45,6 +45,7 @@ from heli_sil.contract.graph import (
     VOLTAGES,
     GraphSpec,
 )
+from heli_sil.contract.run_summary import RunSummary
 from heli_sil.evaluation.analysis import read_trajectory
 from heli_sil.evaluation.montecarlo import run_montecarlo, settings_for
 from heli_sil.ros.dds import graph_env
@@ -56,7 +57,7 @@ from heli_sil.tools.accounting import (
     proc_cpu_s,
 )
 from heli_sil.tools.engines import GraphPool
-from heli_sil.tools.orchestrator import DomainLease, RunRequest, run_graph, run_info
+from heli_sil.tools.orchestrator import DomainLease, RunRequest, run_graph_result, run_info
 from heli_sil.tools.persistent_graph import PersistentGraph, PersistentRun
 
 PING, PONG = "/bench/ping", "/bench/pong"
@@ -143,25 +144,37 @@ def free_domain() -> int:
     return domain
 
 
-def graph_run(controller: str, mode: str, duration_s: float) -> str:
-    """The output of one graph run of the paper scenario (RuntimeError if it failed)."""
+def graph_run(controller: str, mode: str, duration_s: float) -> tuple[str, RunSummary]:
+    """One graph run of the paper scenario: its output, the plant's RunSummary.
+
+    RuntimeError if it failed, or if no summary came.
+    """
     loaded = load_scenario()
     with tempfile.TemporaryDirectory(prefix="heli-sil-bench-") as tmp:
         out = io.StringIO()
         req = RunRequest(controller=controller, mode=mode, seed=0, scenario_file=loaded.path,
                          bag_dir=Path(tmp) / "bag", duration_s=duration_s, domain_id=None,
                          run_info=run_info(loaded, 0, controller=controller, mode=mode))
-        code = run_graph(req, out=out)
+        result = run_graph_result(req, out=out)
         text = out.getvalue()
-    if code != 0:
+    if result.code != 0:
         raise RuntimeError(f"the graph run failed:\n{text}")
-    return text
+    if result.summary is None:
+        raise RuntimeError(f"the plant sent no run summary:\n{text}")
+    return text, result.summary
 
 
-def node_cpu(text: str) -> dict[str, float]:
-    """{node: CPU us per sample} from a run's output (heli_sil.ros.common.SampleCpu)."""
-    return {m.group(1): float(m.group(2)) for m in re.finditer(
+def node_cpu(text: str, summary: RunSummary) -> dict[str, float]:
+    """{node: CPU us per sample}: the plant's from its RunSummary, the others' from text.
+
+    The other nodes say theirs only in a ``cpu per sample:`` line when they exit
+    (heli_sil.ros.common.SampleCpu): they send it as no message yet.
+    """
+    cpu = {m.group(1): float(m.group(2)) for m in re.finditer(
         r"cpu per sample: (\S+) ([\d.]+|nan) us over \d+ samples", text)}
+    plant = summary.cpu_us_per_sample
+    cpu[PLANT.name] = math.nan if plant is None else plant
+    return cpu
 
 
 def cpu_table(runs: dict[str, dict[str, float]]) -> str:
@@ -186,15 +199,14 @@ def bench_lockstep(duration_s: float, round_trips: int) -> str:
              f"median {median_ms:.3f} ms"]
     cpus = {}
     for controller in ("nnpd", "pid"):
-        text = graph_run(controller, "lockstep", duration_s)
-        m = re.search(r"steady (\d+) samples/s", text)
-        if m is None:
-            raise RuntimeError(f"no steady rate in the run's output:\n{text}")
-        steady = float(m.group(1))
+        text, summary = graph_run(controller, "lockstep", duration_s)
+        if summary.steady_rate is None:
+            raise RuntimeError(f"no steady rate in the run's summary:\n{text}")
+        steady = summary.steady_rate
         lines.append(f"lockstep graph, {controller.upper()}, {duration_s:g} s simulated: "
                      f"{steady:.0f} samples/s in steady state = {steady / 100:.1f}x real time; "
                      f"ratio to the ping-pong rate {steady / rate:.2f}")
-        cpus[f"lockstep {controller}"] = node_cpu(text)
+        cpus[f"lockstep {controller}"] = node_cpu(text, summary)
     return "\n".join(lines + [cpu_table(cpus)])
 
 
@@ -205,21 +217,18 @@ def bench_realtime(duration_s: float, controller: str = "nnpd") -> str:
     (SampleCpu: start-up and shutdown left out); their sum per sample, times the sample rate,
     is the share of one core the graph needs to keep up with the rig.
     """
-    text = graph_run(controller, "realtime", duration_s)
-    cpu = node_cpu(text)
-    if not cpu:
-        raise RuntimeError(f"no per-node CPU in the run's output:\n{text}")
+    text, summary = graph_run(controller, "realtime", duration_s)
+    cpu = node_cpu(text, summary)
     rate_hz = 1.0 / load_scenario().scenario.sample_time_s
     per_sample_us = sum(cpu.values())
     cores = per_sample_us * 1e-6 * rate_hz
-    jitter = re.search(r"loop period jitter p50 ([\d.]+) ms, p99 ([\d.]+) ms, max ([\d.]+) ms",
-                       text)
+    jitter = summary.jitter
     lines = [f"real time at {rate_hz:g} Hz, {controller.upper()}, {duration_s:g} s: the whole "
              f"graph uses {cores:.3f} of a core in steady state ({per_sample_us:.0f} us of CPU "
              f"per sample across its processes; goal <= 0.1 core)"]
     if jitter is not None:
-        lines.append(f"loop period jitter: p50 {jitter.group(1)} ms, p99 {jitter.group(2)} ms, "
-                     f"max {jitter.group(3)} ms")
+        lines.append(f"loop period jitter: p50 {jitter.p50_ms:.3f} ms, p99 {jitter.p99_ms:.3f} "
+                     f"ms, max {jitter.max_ms:.3f} ms")
     lines += realtime_floor(controller, rate_hz, cores)
     return "\n".join(lines + [cpu_table({f"realtime {controller}": cpu})])
 
@@ -262,7 +271,8 @@ def session_overhead(loaded: LoadedScenario, tmp: Path) -> dict[str, float]:
         g.run(PersistentRun("nnpd", 1, tmp / "warm_up", duration_s=1.0))
         result = g.run(PersistentRun("nnpd", 2, tmp / "full"))
     if result.outcome != "complete":
-        raise RuntimeError(f"the session run ended with a {result.outcome}: {result.summary}")
+        raise RuntimeError(f"the session run ended with a {result.outcome}: "
+                           f"{result.summary.line()}")
     start = time.perf_counter()
     read_trajectory(result.bag_dir, commands=False).mae_deg()  # as bag_row does
     return {**result.wall_s, "analysis": time.perf_counter() - start}
@@ -317,18 +327,15 @@ def bench_montecarlo(runs: int, baseline_runs: int, graph_runs: int, jobs: int) 
     return "\n".join(lines)
 
 
-def soak_figures(text: str) -> dict[str, float]:
-    """Missing and late samples, jitter and overruns from a real-time run's summary line."""
-    found = {}
-    for key, pattern in (("missing", r"(\d+) missing"), ("late", r"(\d+) late"),
-                         ("timeout_samples", r"(\d+) samples at 0 V"),
-                         ("p50_ms", r"jitter p50 ([\d.]+) ms"), ("p99_ms", r"p99 ([\d.]+) ms"),
-                         ("max_ms", r"max ([\d.]+) ms"), ("overruns", r"(\d+) overruns")):
-        m = re.search(r"done: .*?" + pattern, text)
-        if m is None:
-            raise RuntimeError(f"no {key} in the run's summary:\n{text}")
-        found[key] = float(m.group(1))
-    return found
+def soak_figures(summary: RunSummary) -> dict[str, float]:
+    """Missing and late samples, jitter and overruns from a real-time run's RunSummary."""
+    j = summary.jitter
+    if j is None:
+        raise RuntimeError(f"no loop jitter in the run's summary (not a real-time run?): "
+                           f"{summary.line()}")
+    return {"missing": summary.missing, "late": summary.late,
+            "timeout_samples": summary.timeout_samples, "p50_ms": j.p50_ms,
+            "p99_ms": j.p99_ms, "max_ms": j.max_ms, "overruns": j.overruns}
 
 
 def bench_soak(minutes: float, controller: str = "nnpd", warm_up_s: float = 10.0) -> str:
@@ -343,7 +350,7 @@ def bench_soak(minutes: float, controller: str = "nnpd", warm_up_s: float = 10.0
 
     def run() -> None:
         try:
-            result["text"] = graph_run(controller, "realtime", duration_s)
+            result["text"], result["summary"] = graph_run(controller, "realtime", duration_s)
         except BaseException as err:  # reported by the caller's thread
             result["error"] = err
 
@@ -365,7 +372,7 @@ def bench_soak(minutes: float, controller: str = "nnpd", warm_up_s: float = 10.0
                            time.monotonic() - start)
     if "error" in result:
         raise result["error"]
-    f = soak_figures(result["text"])
+    f = soak_figures(result["summary"])
     lines = [f"soak: {minutes:g} min in real time, {controller.upper()}: {f['missing']:.0f} "
              f"missing, {f['late']:.0f} late, {f['timeout_samples']:.0f} samples at 0 V; loop "
              f"jitter p50 {f['p50_ms']:.3f} ms, p99 {f['p99_ms']:.3f} ms, max {f['max_ms']:.3f} "

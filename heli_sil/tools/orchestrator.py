@@ -3,8 +3,11 @@
 Each run gets a ROS domain of its own (tools.leases: a free one is claimed with a lock file
 unless given) and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; its parameters derive from the
 request (contract.run_params); its processes are supervised by a Graph (tools.supervise). Node
-output is echoed prefixed with the node's name. The nodes are stopped in the graph's order; the
-recorder last, so it drains what the others published.
+output is echoed prefixed with the node's name. What the run does next it learns from messages
+(heli_sil.ros.plant_watch: the plant's RunSummary says the run is over, its /diagnostics that
+commands stopped or that the body rests) and from the processes' exits, never from their
+output. The nodes are stopped in the graph's order; the recorder last, so it drains what the
+others published.
 """
 
 from __future__ import annotations
@@ -16,10 +19,11 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
-from heli_sil.contract.graph import PLANT, RECORDER, REFERENCE_NODE, RESTING_MARK
+from heli_sil.contract.graph import PLANT, RECORDER, REFERENCE_NODE
 from heli_sil.contract.run_params import (  # noqa: F401  (re-exported: callers import them here)
     MIN_SUBSCRIBERS_ENV,
     RunRequest,
@@ -30,18 +34,24 @@ from heli_sil.contract.run_params import (  # noqa: F401  (re-exported: callers 
     run_info,
     write_params_file,
 )
+from heli_sil.contract.run_summary import RunSummary
 from heli_sil.ros.dds import graph_env
 from heli_sil.tools.hosts import controller_host_line, rtps_ports
 from heli_sil.tools.leases import DomainInUse, DomainLease  # noqa: F401  (re-exported)
 from heli_sil.tools.supervise import Graph, NodeProcess, supervising
 
 REMOTE_STARTUP_TIMEOUT_S = 600.0  # --remote-controller: the plant waits this long for it
-RUN_DONE_MARK = "]: done: "  # the plant's summary line: its run is over (contract.plant_loop)
-TIMEOUT_MARK = "command timeout: "  # the plant applies 0 V: no valid command (contract.plant_loop)
-RESUMED_MARK = "commands resumed at t = "  # ... and valid commands again
 # a remote controller: this long (wall s) with no command after the plant's timeout, and the
 # link counts as lost (one late command on a real network resumes well before)
 LINK_LOST_AFTER_S = 2.0
+
+
+@dataclass(frozen=True)
+class GraphOutcome:
+    """How a graph run ended: its exit code and the plant's RunSummary (None: none came)."""
+
+    code: int
+    summary: RunSummary | None
 
 
 def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
@@ -50,6 +60,12 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
 
     Ctrl-C (in the main thread) or ``stop`` (from any thread) stops the graph cleanly: 130.
     """
+    return run_graph_result(req, out, stop).code
+
+
+def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
+                     stop: threading.Event | None = None) -> GraphOutcome:
+    """``run_graph``, with the plant's RunSummary as data (what the benchmarks read)."""
     lease = DomainLease(req.domain_id)
     env = graph_env(dict(os.environ), lease.domain_id, remote=req.remote_controller)
     bindir = Path(sys.executable).parent
@@ -83,20 +99,20 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                       f"start it there with: {controller_host_line(req, env)}")
         failed: NodeProcess | None = None
         link_lost = False  # a remote controller's commands stopped coming
+        watch: Any = None
         try:
             with supervising(nodes) as interrupted:
                 graph.start()
                 plant = graph.find(PLANT.name)
                 assert plant.process is not None
-                resting = plant.watch(RESTING_MARK)
-                finished = plant.watch(RUN_DONE_MARK)
-                silent = plant.watch(TIMEOUT_MARK)
+                from heli_sil.ros.plant_watch import PlantWatch  # defers rclpy
+                watch = PlantWatch(lease.domain_id, env)
                 silent_since: float | None = None
                 while not interrupted["flag"]:
                     if stop is not None and stop.is_set():
                         interrupted["flag"] = True
                         break
-                    if finished.is_set():  # the run is over: the recorder drains first, below
+                    if watch.summary is not None:  # the run is over: the recorder drains first
                         break
                     if plant.process.poll() is not None:
                         if plant.process.returncode != 0:  # a fault, or killed: name it
@@ -107,21 +123,21 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                     if dead:
                         failed = dead[0]
                         break
-                    if req.remote_controller and silent.is_set():
+                    if req.remote_controller and watch.timed_out:
                         # no process of ours died: are the commands still not coming?
-                        if _last_of(plant, (TIMEOUT_MARK, RESUMED_MARK)) == TIMEOUT_MARK:
-                            silent_since = silent_since or time.monotonic()
-                            if time.monotonic() - silent_since > LINK_LOST_AFTER_S:
-                                link_lost = True
-                                break
-                        else:
-                            silent_since = None
-                    time.sleep(0.05)
+                        silent_since = silent_since or time.monotonic()
+                        if time.monotonic() - silent_since > LINK_LOST_AFTER_S:
+                            link_lost = True
+                            break
+                    elif req.remote_controller:
+                        silent_since = None
+                    watch.spin(0.05)
                 if link_lost:
-                    graph.say(f"no commands from {req.controller} on the other host: "
-                              f"{_last_line(plant, TIMEOUT_MARK)}; the link to it is down, or "
-                              "it stopped")
-                    _settle(graph, plant, resting, req.failure_settle_timeout_s,
+                    at = watch.timed_out_at_s
+                    graph.say(f"no commands from {req.controller} on the other host: command "
+                              f"timeout{'' if at is None else f' at t = {at:.2f} s'}, 0 V "
+                              "applied; the link to it is down, or it stopped")
+                    _settle(graph, plant, watch, req.failure_settle_timeout_s,
                             lambda: bool(interrupted["flag"]))
                 if failed is not None:
                     graph.say(f"{failed.name} died ({failed.describe_exit()}); last output:")
@@ -135,52 +151,43 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
                             if c in here:  # a remote one lands the body when its horizon ends
                                 graph.stop(graph.find(c.name))
                     if failed.name not in (RECORDER.name, PLANT.name):
-                        _settle(graph, plant, resting, req.failure_settle_timeout_s,
+                        _settle(graph, plant, watch, req.failure_settle_timeout_s,
                                 lambda: bool(interrupted["flag"]))
                 elif interrupted["flag"]:
                     graph.say(f"interrupted ({signal.Signals(interrupted['signal']).name}): "
                               "stopping the graph")
-                if finished.is_set() and failed is None and not interrupted["flag"]:
+                if (watch.summary is not None and failed is None
+                        and not interrupted["flag"]):
                     graph.stop(graph.find(RECORDER.name))  # while every writer is still up
                 graph.stop_all([d.name for d in spec.stop_order() if d in here])
         finally:
+            if watch is not None:
+                watch.close()
             graph.close()
             lease.release()
         ok = graph.report()
-        if interrupted["flag"]:
-            return 128 + int(interrupted["signal"])  # 130 after SIGINT, 143 after SIGTERM
-        if failed is not None or link_lost or not ok:
-            return 1
-        return 0
+        summary = None if watch is None else watch.summary
+        if interrupted["flag"]:  # 130 after SIGINT, 143 after SIGTERM
+            return GraphOutcome(128 + int(interrupted["signal"]), summary)
+        return GraphOutcome(1 if failed is not None or link_lost or not ok else 0, summary)
 
 
-def _last_of(node: NodeProcess, texts: tuple[str, ...]) -> str | None:
-    """Which of ``texts`` the node's output held last (None: none of them)."""
-    return next((t for line in reversed(node.tail) for t in texts if t in line), None)
-
-
-def _last_line(node: NodeProcess, text: str) -> str:
-    """The text from ``text`` on of the node's last output line that holds it."""
-    line = next((x for x in reversed(node.tail) if text in x), "")
-    return line[line.index(text):] if text in line else text
-
-
-def _settle(graph: Graph, plant: NodeProcess, resting: threading.Event,
-            timeout_s: float, interrupted: Callable[[], bool] = lambda: False) -> None:
+def _settle(graph: Graph, plant: NodeProcess, watch: Any, timeout_s: float,
+            interrupted: Callable[[], bool] = lambda: False) -> None:
     """After a death: keep the plant (and the recorder) running until the body rests.
 
     Without commands the plant applies 0 V and the body-heavy rig falls onto its table; the
-    bag then ends in the safe state, not in mid-air. Bounded by ``timeout_s``.
+    bag then ends in the safe state, not in mid-air. ``watch`` (a PlantWatch) says when the
+    plant has published that state. Bounded by ``timeout_s``.
     """
     assert plant.process is not None
-    resting.clear()
     graph.say("waiting for the plant to bring the body to rest on its table (motors off)")
     deadline = time.monotonic() + timeout_s
-    while not resting.is_set() and plant.process.poll() is None and not interrupted():
+    while not watch.resting and plant.process.poll() is None and not interrupted():
         if time.monotonic() > deadline:
             graph.say(f"the body did not come to rest within {timeout_s} s; stopping anyway")
             return
-        time.sleep(0.05)
-    if resting.is_set():
+        watch.spin(0.05)
+    if watch.resting:
         graph.say("the body rests on its table; stopping the graph")
 

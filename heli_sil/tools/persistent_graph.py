@@ -67,9 +67,8 @@ PERSISTENT_GRAPH = GraphSpec((RECORDER, REFERENCE_NODE, CONTROLLERS["pid"], CONT
                            PLANT))
 RESEND_S = 0.1  # a reset not answered by every node (matched) is sent again
 END_POLL_S = 0.005  # the end order is repeated this often until nothing is in flight
-# a reader's missing count that has not moved for this long is lost: 1 s was seen to be
-# too short with two graphs on 2 cores (a starved recorder took the "lost" messages later,
-# into the next run's bag)
+# a reader's missing count unmoved for this long is lost: 1 s was too short with two graphs
+# on 2 cores (a starved recorder took the "lost" messages later, into the next run's bag)
 LOST_AFTER_S = 10.0
 
 
@@ -321,8 +320,8 @@ class PersistentGraph:
             self.graph.say(f"run {run_id}: messages from outside the session: {extra}")
         wall = {k: marks[i + 1] - marks[i] for i, k in enumerate(("reset", "run", "end",
                                                                   "close"))}
-        return PersistentRunResult(run_id, done[plant].outcome, done[plant].detail, done, wall,
-                             run.bag_dir, lost, exited)
+        return PersistentRunResult(run_id, done[plant].outcome, done[plant].run_summary(),
+                                   done, wall, run.bag_dir, lost, exited)
 
     def _start_guest(self, run: PersistentRun, run_id: int, values: dict[str, object],
                      spec: GraphSpec, guest: NodeDecl) -> NodeProcess:
@@ -352,8 +351,8 @@ class PersistentGraph:
         """What readers still miss (``missing``), the guest's /voltages counted too.
 
         An external controller matches the plant and the recorder before it sends (the
-        contract), not our inactive controllers, which only watch /voltages for a swap that
-        such a run cannot have: what they miss of it is not counted.
+        contract), not our inactive controllers, which only watch /voltages for a swap such a
+        run cannot have: what they miss of it is not counted.
         """
         short = missing(self._with_guest(self._done(run_id), guest))
         if guest is None:

@@ -38,11 +38,6 @@ class NodeProcess:
     tail: deque[str] = field(default_factory=lambda: deque(maxlen=20))
     reader: threading.Thread | None = None
     stopped_by_us: bool = False
-    marks: dict[str, threading.Event] = field(default_factory=dict)  # text seen in its output
-
-    def watch(self, text: str) -> threading.Event:
-        """An event set whenever a line of this node's output contains ``text``."""
-        return self.marks.setdefault(text, threading.Event())
 
     def describe_exit(self) -> str:
         """'exit 0', 'exit 2' or 'killed by SIGKILL'."""
@@ -59,10 +54,7 @@ class NodeProcess:
 def _pump(stream: IO[str], node: NodeProcess, out: IO[str], lock: threading.Lock) -> None:
     for line in stream:
         line = line.rstrip("\n")
-        node.tail.append(line)
-        for text, event in list(node.marks.items()):
-            if text in line:
-                event.set()
+        node.tail.append(line)  # shown when the node dies; nothing acts on its text
         with lock:
             print(f"[{node.name}] {line}", file=out, flush=True)
 

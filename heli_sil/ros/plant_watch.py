@@ -1,0 +1,121 @@
+"""What the orchestrator knows of a running plant, as data: its run summary and its status.
+
+``heli-sil run`` (heli_sil.tools.orchestrator) acts on three things the plant says, and learns
+each from a message, never from the plant's log:
+
+- the run is over: its RunSummary on /heli_plant/run_summary (heli_sil.contract.run_summary;
+  transient local, so a watch that matched late still gets it);
+- the commands stopped coming (0 V after the command timeout) and came back: the plant's
+  ``/diagnostics`` key ``command_timeout``;
+- the body rests on its table with the motors off, and that state has been published: the
+  key ``resting``.
+
+The plant sends its status at once when either key changes (and at 1 Hz besides), so the
+watch follows them as closely as its log did.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.experimental import EventsExecutor
+from rclpy.qos import DurabilityPolicy
+from std_msgs.msg import String
+
+from heli_sil.contract.graph import DIAGNOSTICS, LATCHED, PLANT, RUN_SUMMARY
+from heli_sil.contract.run_summary import RunSummary, RunSummaryError
+from heli_sil.ros.common import graph_qos
+
+PLANT_STATUS = f"{PLANT.name}: plant"  # the plant's DiagnosticStatus name
+# the environment Fast DDS and rcl read when a participant is made: the graph's, for the watch
+_DDS_ENV_PREFIXES = ("ROS_", "RMW_", "FASTRTPS_", "FASTDDS_")
+
+
+@contextmanager
+def _environment(env: dict[str, str]) -> Iterator[None]:
+    """os.environ's DDS settings as ``env`` has them, while a participant is made."""
+    keys = {k for k in (*os.environ, *env) if k.startswith(_DDS_ENV_PREFIXES)}
+    saved = {k: os.environ.get(k) for k in keys}
+    for k in keys:
+        if k in env:
+            os.environ[k] = env[k]
+        else:
+            os.environ.pop(k, None)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+class PlantWatch:
+    """An rclpy node of its own on the graph's domain that follows the plant (see above).
+
+    ``summary``: the run's RunSummary once it came (None before); ``timed_out`` and
+    ``timed_out_at_s`` (simulated time of the first status saying so); ``resting``.
+    """
+
+    def __init__(self, domain_id: int, env: dict[str, str]) -> None:
+        self.summary: RunSummary | None = None
+        self.timed_out, self.resting = False, False
+        self.timed_out_at_s: float | None = None
+        self.malformed: str | None = None  # a summary that was not one: what was wrong
+        self._context = rclpy.Context()
+        with _environment(env):
+            rclpy.init(context=self._context, domain_id=domain_id)
+            self._node = rclpy.create_node(f"heli_sil_run_{os.getpid()}",
+                                           context=self._context,
+                                           start_parameter_services=False)
+            self._node.create_subscription(
+                String, RUN_SUMMARY, self._on_summary,
+                graph_qos(LATCHED[RUN_SUMMARY], DurabilityPolicy.TRANSIENT_LOCAL))
+            self._node.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_status,
+                                           graph_qos())
+        self._executor = EventsExecutor(context=self._context)
+        self._executor.add_node(self._node)
+
+    def _on_summary(self, msg: String) -> None:
+        try:
+            self.summary = RunSummary.from_json(msg.data)
+        except RunSummaryError as err:
+            self.malformed = str(err)
+
+    def _on_status(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name != PLANT_STATUS:
+                continue
+            values = {kv.key: kv.value for kv in status.values}
+            timed_out = values.get("command_timeout") == "true"
+            if timed_out and not self.timed_out:
+                self.timed_out_at_s = _seconds(values.get("simulated_time_s"))
+            self.timed_out = timed_out
+            self.resting = values.get("resting") == "true"
+
+    def spin(self, seconds: float) -> None:
+        """Take in what came, for up to ``seconds``."""
+        end = time.monotonic() + seconds
+        while True:
+            self._executor.spin_once(timeout_sec=max(0.0, min(0.05, end - time.monotonic())))
+            if time.monotonic() >= end:
+                return
+
+    def close(self) -> None:
+        """Leave the domain."""
+        self._executor.remove_node(self._node)
+        self._node.destroy_node()
+        rclpy.try_shutdown(context=self._context)
+
+
+def _seconds(text: str | None) -> float | None:
+    try:
+        return float(text) if text is not None else None
+    except ValueError:
+        return None
