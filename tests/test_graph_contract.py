@@ -22,10 +22,16 @@ def test_every_topic_starts_with_a_stamp_the_recorder_can_read():
     from rclpy.serialization import serialize_message
 
     from heli_sil.contract.cdr import leading_stamp_ns
+    from heli_sil.contract.graph import CONTROLLERS, PLANT, RECORDER, RUN_SUMMARY, GraphSpec
     from heli_sil.ros.common import joint_state, to_time
     from heli_sil.ros.recorder import message_class
     stamp = 12 * 10**9 + 345_678_901
+    # the run summary has no stamp: it is never recorded (nor offered to the recorder)
+    every = GraphSpec((PLANT, *CONTROLLERS.values(), RECORDER))
+    assert RUN_SUMMARY in every.published() and RUN_SUMMARY not in every.recorded()
     for topic, type_name in TOPIC_TYPES.items():
+        if topic == RUN_SUMMARY:
+            continue
         cls = message_class(type_name)
         msg = cls()
         if hasattr(msg, "header"):

@@ -143,7 +143,8 @@ def test_a_reset_after_a_swap_a_fault_or_an_interrupt_is_a_fresh_run(session, ba
         assert prior.summary.fault_time_s == pytest.approx(0.5, abs=0.011), prior.summary
         assert prior.summary.fault and "plant fault at t = 0.5" in prior.summary.fault
         assert "stopped by a fault at t = 0.5" in prior.summary.line()
-        assert prior.summary.problems().endswith("stopped by a fault at t = 0.50 s")
+        assert prior.summary.problems() == (f"stopped by a fault at t = "
+                                            f"{prior.summary.fault_time_s:.2f} s"), prior.summary
     else:
         stop = threading.Event()
         timer = threading.Timer(0.5, stop.set)  # wall time: the run is 60 s simulated
