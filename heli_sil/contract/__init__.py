@@ -5,8 +5,9 @@ Holds the topology declared once (``graph``: topics, types, QoS, node declaratio
 sample's step, pacing and status (``plant_loop``); a controller's answering rules
 (``answering``), its samples (``controller_loop``: with ``intake``, ``ownership``,
 ``controller_diagnostics``); the recorder's subscriptions and bags (``recording``, ``rosbag``);
-the live view's pairing (``reference_at_states``); the persistent-run protocol
-(``run_protocol``, ``run_params``) and the CDR bytes of the standard messages (``cdr``).
+the live view's pairing (``reference_at_states``); the plant's account of a run
+(``run_summary``); the persistent-run protocol (``run_protocol``, ``run_params``) and the CDR
+bytes of the standard messages (``cdr``).
 
 May import: heli_core. Not rclpy, and nothing above it.
 """

@@ -18,13 +18,15 @@ from typing import Any, NamedTuple
 
 from heli_core.config import ConfigError
 from heli_sil.contract.cdr import leading_stamp_ns
-from heli_sil.contract.graph import JOINT_STATES, REFERENCE, TOPIC_TYPES
+from heli_sil.contract.graph import JOINT_STATES, REFERENCE, RUN_SUMMARY, TOPIC_TYPES
 from heli_sil.contract.rosbag import BagWriter
 
 # The recorder's settings, all read-only parameters: name -> (default, description).
 SETTINGS: dict[str, tuple[object, str]] = {
     "bag_dir": ("", "bag directory to create (must not exist)"),
-    "topics": (sorted(TOPIC_TYPES), "topics to record (types from the graph contract)"),
+    "topics": (sorted(set(TOPIC_TYPES) - {RUN_SUMMARY}),
+               "topics to record (types from the graph contract; the run summary has no "
+               "stamp: not by default)"),
     "run_info": ("{}", "JSON stored in the bag: seed, scenario, parameters, version"),
     "drain_s": (0.5, "after SIGINT, stop when no message came for this long [unit: s]"),
     "max_drain_s": (3.0, "bound on the drain after SIGINT [unit: s]"),
