@@ -88,6 +88,30 @@ def test_the_plant_publishes_its_run_summary_as_data_and_the_run_ends_on_it(tmp_
     assert len(read_trajectory(tmp_path / "bag").stamp_ns) == 150  # the last samples too
 
 
+def test_a_graph_runs_outcome_gives_each_nodes_cpu_per_sample_as_data(tmp_path):
+    """What bench reads: run_graph_result's CPU per sample of every node of the graph, from
+    /proc between the plant's first status with samples and its run summary, no log text."""
+    import io
+    import math
+
+    from heli_sil.contract.graph import CONTROLLERS, PLANT, RECORDER, REFERENCE_NODE
+    from heli_sil.tools.orchestrator import RunRequest, run_graph_result, run_info
+    loaded = load_scenario()
+    out = io.StringIO()
+    result = run_graph_result(RunRequest(
+        controller="pid", mode="lockstep", seed=3, scenario_file=loaded.path,
+        bag_dir=tmp_path / "bag", duration_s=20.0, domain_id=free_domain(),
+        run_info=run_info(loaded, 3, controller="pid", mode="lockstep")), out=out)
+    assert result.code == 0 and result.summary is not None, out.getvalue()
+    assert result.summary.states == 2000
+    nodes = {d.name for d in (PLANT, REFERENCE_NODE, CONTROLLERS["pid"], RECORDER)}
+    assert set(result.node_cpu_us) == nodes, (result.node_cpu_us, out.getvalue())
+    # every node does some work per sample (the reference's horizon is published ahead: its
+    # share may round to 0 at /proc's 10 ms resolution, never below)
+    assert all(math.isfinite(v) and v >= 0.0 for v in result.node_cpu_us.values())
+    assert result.node_cpu_us[PLANT.name] > 0 and result.node_cpu_us["pid_controller"] > 0
+
+
 def test_lockstep_graph_equals_in_process_run(lockstep_nnpd_run):
     _, bag = lockstep_nnpd_run
     graph = read_trajectory(bag)

@@ -60,13 +60,15 @@ class PlantWatch:
     """An rclpy node of its own on the graph's domain that follows the plant (see above).
 
     ``summary``: the run's RunSummary once it came (None before); ``timed_out`` and
-    ``timed_out_at_s`` (simulated time of the first status saying so); ``resting``.
+    ``timed_out_at_s`` (simulated time of the first status saying so); ``resting``; ``states``
+    (the states the plant had published by its last status).
     """
 
     def __init__(self, domain_id: int, env: dict[str, str]) -> None:
         self.summary: RunSummary | None = None
         self.timed_out, self.resting = False, False
         self.timed_out_at_s: float | None = None
+        self.states: int | None = None  # the plant's states published, by its last status
         self.malformed: str | None = None  # a summary that was not one: what was wrong
         self._context = rclpy.Context()
         with _environment(env):
@@ -94,6 +96,8 @@ class PlantWatch:
                 continue
             values = {kv.key: kv.value for kv in status.values}
             timed_out = values.get("command_timeout") == "true"
+            if (states := values.get("states", "")).isdigit():
+                self.states = int(states)
             if timed_out and not self.timed_out:
                 self.timed_out_at_s = _seconds(values.get("simulated_time_s"))
             self.timed_out = timed_out

@@ -21,6 +21,49 @@ def proc_cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+class CpuWindow:
+    """Each process's CPU per sample between two moments whose sample counts are known.
+
+    Measured from outside (/proc), so every node of a graph is measured alike, whatever it is:
+    the window opens at the plant's first status with samples and closes at its run summary,
+    start-up and shutdown left out.
+    """
+
+    def __init__(self) -> None:
+        self._opened: tuple[int, dict[str, float]] | None = None
+
+    @property
+    def open(self) -> bool:
+        """Whether the window has been opened."""
+        return self._opened is not None
+
+    def start(self, samples: int, pids: dict[str, int]) -> None:
+        """Open the window: ``samples`` published so far."""
+        self._opened = samples, _cpu_of(pids)
+
+    def end(self, samples: int, pids: dict[str, int]) -> dict[str, float]:
+        """{name: CPU us per sample} since ``start``.
+
+        Empty if it never opened or no sample passed; a process that ended is left out.
+        """
+        if self._opened is None or samples <= self._opened[0]:
+            return {}
+        first, before = self._opened
+        now = _cpu_of(pids)
+        return {n: (now[n] - before[n]) / (samples - first) * 1e6
+                for n in now if n in before}
+
+
+def _cpu_of(pids: dict[str, int]) -> dict[str, float]:
+    out = {}
+    for name, pid in pids.items():
+        try:
+            out[name] = proc_cpu_s(pid)
+        except (OSError, IndexError, ValueError):  # it ended (or is a zombie being reaped)
+            continue
+    return out
+
+
 def own_cpu_s() -> float:
     """CPU seconds of this process and of its reaped descendants (a graph's nodes)."""
     return sum(u.ru_utime + u.ru_stime for u in (resource.getrusage(resource.RUSAGE_SELF),

@@ -17,7 +17,6 @@ from __future__ import annotations
 import io
 import math
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -58,7 +57,13 @@ from heli_sil.tools.accounting import (
 )
 from heli_sil.tools.engines import GraphPool
 from heli_sil.tools.inprocess import InProcessPool
-from heli_sil.tools.orchestrator import DomainLease, RunRequest, run_graph_result, run_info
+from heli_sil.tools.orchestrator import (
+    DomainLease,
+    GraphOutcome,
+    RunRequest,
+    run_graph_result,
+    run_info,
+)
 from heli_sil.tools.persistent_graph import PersistentGraph, PersistentRun
 
 PING, PONG = "/bench/ping", "/bench/pong"
@@ -145,8 +150,10 @@ def free_domain() -> int:
     return domain
 
 
-def graph_run(controller: str, mode: str, duration_s: float) -> tuple[str, RunSummary]:
-    """One graph run of the paper scenario: its output, the plant's RunSummary.
+def graph_run(controller: str, mode: str, duration_s: float) -> tuple[str, GraphOutcome]:
+    """One graph run of the paper scenario: its output, and how it went (GraphOutcome).
+
+    The outcome is data: the plant's RunSummary, each node's CPU per sample.
 
     RuntimeError if it failed, or if no summary came.
     """
@@ -162,26 +169,14 @@ def graph_run(controller: str, mode: str, duration_s: float) -> tuple[str, RunSu
         raise RuntimeError(f"the graph run failed:\n{text}")
     if result.summary is None:
         raise RuntimeError(f"the plant sent no run summary:\n{text}")
-    return text, result.summary
-
-
-def node_cpu(text: str, summary: RunSummary) -> dict[str, float]:
-    """{node: CPU us per sample}: the plant's from its RunSummary, the others' from text.
-
-    The other nodes say theirs only in a ``cpu per sample:`` line when they exit
-    (heli_sil.ros.common.SampleCpu): they send it as no message yet.
-    """
-    cpu = {m.group(1): float(m.group(2)) for m in re.finditer(
-        r"cpu per sample: (\S+) ([\d.]+|nan) us over \d+ samples", text)}
-    plant = summary.cpu_us_per_sample
-    cpu[PLANT.name] = math.nan if plant is None else plant
-    return cpu
+    return text, result
 
 
 def cpu_table(runs: dict[str, dict[str, float]]) -> str:
     """Per node and run, CPU us per sample (start-up excluded)."""
     nodes = sorted({n for r in runs.values() for n in r})
-    lines = ["CPU per sample (us, each node's own process, start-up excluded):",
+    lines = ["CPU per sample (us, each node's own process from /proc, from the plant's first "
+             "status to its run summary):",
              f"  {'node':<18}" + "".join(f"{name:>14}" for name in runs)]
     def cell(us: float | None) -> str:  # a node not in that run, or without samples: "-"
         return f"{'-':>14}" if us is None or math.isnan(us) else f"{us:>14.1f}"
@@ -200,33 +195,36 @@ def bench_lockstep(duration_s: float, round_trips: int) -> str:
              f"median {median_ms:.3f} ms"]
     cpus = {}
     for controller in ("nnpd", "pid"):
-        text, summary = graph_run(controller, "lockstep", duration_s)
+        text, result = graph_run(controller, "lockstep", duration_s)
+        summary = result.summary
+        assert summary is not None  # graph_run said so
         if summary.steady_rate is None:
             raise RuntimeError(f"no steady rate in the run's summary:\n{text}")
         steady = summary.steady_rate
         lines.append(f"lockstep graph, {controller.upper()}, {duration_s:g} s simulated: "
                      f"{steady:.0f} samples/s in steady state = {steady / 100:.1f}x real time; "
                      f"ratio to the ping-pong rate {steady / rate:.2f}")
-        cpus[f"lockstep {controller}"] = node_cpu(text, summary)
+        cpus[f"lockstep {controller}"] = result.node_cpu_us
     return "\n".join(lines + [cpu_table(cpus)])
 
 
 def bench_realtime(duration_s: float, controller: str = "nnpd") -> str:
     """A real-time run at 100 Hz: the whole graph's CPU in steady state, in cores.
 
-    Each node measures its own process's CPU time from its first sample to its last
-    (SampleCpu: start-up and shutdown left out); their sum per sample, times the sample rate,
-    is the share of one core the graph needs to keep up with the rig.
+    Each node's process CPU time is read from /proc over the run (tools.accounting.CpuWindow:
+    start-up and shutdown left out); their sum per sample, times the sample rate, is the share
+    of one core the graph needs to keep up with the rig.
     """
-    text, summary = graph_run(controller, "realtime", duration_s)
-    cpu = node_cpu(text, summary)
+    _, result = graph_run(controller, "realtime", duration_s)
+    summary, cpu = result.summary, result.node_cpu_us
+    assert summary is not None  # graph_run said so
     rate_hz = 1.0 / load_scenario().scenario.sample_time_s
     per_sample_us = sum(cpu.values())
     cores = per_sample_us * 1e-6 * rate_hz
     jitter = summary.jitter
     lines = [f"real time at {rate_hz:g} Hz, {controller.upper()}, {duration_s:g} s: the whole "
              f"graph uses {cores:.3f} of a core in steady state ({per_sample_us:.0f} us of CPU "
-             f"per sample across its processes; goal <= 0.1 core)"]
+             f"per sample across its processes; the floor of a process per node is below)"]
     if jitter is not None:
         lines.append(f"loop period jitter: p50 {jitter.p50_ms:.3f} ms, p99 {jitter.p99_ms:.3f} "
                      f"ms, max {jitter.max_ms:.3f} ms")
@@ -351,7 +349,8 @@ def bench_soak(minutes: float, controller: str = "nnpd", warm_up_s: float = 10.0
 
     def run() -> None:
         try:
-            result["text"], result["summary"] = graph_run(controller, "realtime", duration_s)
+            _, outcome = graph_run(controller, "realtime", duration_s)
+            result["summary"] = outcome.summary
         except BaseException as err:  # reported by the caller's thread
             result["error"] = err
 

@@ -19,7 +19,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
@@ -36,6 +36,7 @@ from heli_sil.contract.run_params import (  # noqa: F401  (re-exported: callers 
 )
 from heli_sil.contract.run_summary import RunSummary
 from heli_sil.ros.dds import graph_env
+from heli_sil.tools.accounting import CpuWindow
 from heli_sil.tools.hosts import controller_host_line, rtps_ports
 from heli_sil.tools.leases import DomainInUse, DomainLease  # noqa: F401  (re-exported)
 from heli_sil.tools.supervise import Graph, NodeProcess, supervising
@@ -48,10 +49,15 @@ LINK_LOST_AFTER_S = 2.0
 
 @dataclass(frozen=True)
 class GraphOutcome:
-    """How a graph run ended: its exit code and the plant's RunSummary (None: none came)."""
+    """How a graph run ended: its exit code, the plant's RunSummary, each node's CPU.
+
+    ``summary`` is None when none came; ``node_cpu_us``: CPU us per sample over the run
+    (tools.accounting.CpuWindow), what the benchmarks read.
+    """
 
     code: int
     summary: RunSummary | None
+    node_cpu_us: dict[str, float] = field(default_factory=dict)
 
 
 def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
@@ -98,6 +104,7 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
                       f"{env.get('ROS_STATIC_PEERS') or 'none'}, UDP ports {low}-{high}; "
                       f"start it there with: {controller_host_line(req, env)}")
         failed: NodeProcess | None = None
+        node_cpu: dict[str, float] = {}
         link_lost = False  # a remote controller's commands stopped coming
         watch: Any = None
         try:
@@ -108,11 +115,15 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
                 from heli_sil.ros.plant_watch import PlantWatch  # defers rclpy
                 watch = PlantWatch(lease.domain_id, env)
                 silent_since: float | None = None
+                cpu = CpuWindow()
                 while not interrupted["flag"]:
                     if stop is not None and stop.is_set():
                         interrupted["flag"] = True
                         break
+                    if not cpu.open and watch.states:  # its first status with samples
+                        cpu.start(watch.states, _pids(nodes))
                     if watch.summary is not None:  # the run is over: the recorder drains first
+                        node_cpu = cpu.end(watch.summary.states, _pids(nodes))
                         break
                     if plant.process.poll() is not None:
                         if plant.process.returncode != 0:  # a fault, or killed: name it
@@ -168,8 +179,13 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
         ok = graph.report()
         summary = None if watch is None else watch.summary
         if interrupted["flag"]:  # 130 after SIGINT, 143 after SIGTERM
-            return GraphOutcome(128 + int(interrupted["signal"]), summary)
-        return GraphOutcome(1 if failed is not None or link_lost or not ok else 0, summary)
+            return GraphOutcome(128 + int(interrupted["signal"]), summary, node_cpu)
+        return GraphOutcome(1 if failed is not None or link_lost or not ok else 0, summary,
+                            node_cpu)
+
+
+def _pids(nodes: list[NodeProcess]) -> dict[str, int]:
+    return {n.name: n.process.pid for n in nodes if n.process is not None}
 
 
 def _settle(graph: Graph, plant: NodeProcess, watch: Any, timeout_s: float,
