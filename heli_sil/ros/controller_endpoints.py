@@ -8,7 +8,7 @@ release, already sent by a swap, may take ``RELEASE_WAIT_S``), and completes onl
 expected subscriber of /voltages is matched: the plant steps on as soon as the swap returns,
 and a command held for a late match would leave samples without one. Sleeping in the
 transition is safe: matching runs on the middleware's threads, not the executor. A controller
-started on its own on another host ends once the plant it answered has left (``PlantWatch``).
+started on its own on another host ends once the plant it answered has left (``PlantPresence``).
 """
 
 from __future__ import annotations
@@ -186,7 +186,7 @@ class Handover:
         return True
 
 
-class PlantWatch:
+class PlantPresence:
     """Whether the /joint_states publisher once matched has gone (checked at 2 Hz)."""
 
     PERIOD_S = 0.5

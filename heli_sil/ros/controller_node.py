@@ -44,8 +44,8 @@ class ControllerNode(LifecycleNode):
         self.tally = Tally(subscribed=(g.JOINT_STATES, g.REFERENCE, g.VOLTAGES))
         self.status = endpoints.StatusOutput(self, self.tally, s.session, self._report)
         self.handover = endpoints.Handover(self, self.rules.claims, self._on_transition,
-                                 s.activation_timeout_s)
-        self._plant = endpoints.PlantWatch(self) if s.exit_when_plant_leaves else None
+                                           s.activation_timeout_s)
+        self._plant = endpoints.PlantPresence(self) if s.exit_when_plant_leaves else None
         self.get_logger().info(f"{kind} controller ready; LQR gain rows "
                                f"{np.round(s.design.lqr.k, 4).tolist()}")
         self._starting = True  # autostart: the MatchedPublisher holds, nothing waits
