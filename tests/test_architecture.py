@@ -155,7 +155,6 @@ def test_no_two_product_modules_share_a_name():
 SHARED_SHELLS = ("heli_sil/ros/controller_node.py", "heli_sil/ros/recorder.py",
                  "heli_sil/ros/foxglove_bridge.py")
 SHELL_LINES = 150
-LONG_SHELLS = {"heli_plant_node/node.py"}  # known to be longer: other work (issue 23) splits it
 
 
 def test_every_declared_node_is_a_console_script_whose_module_is_a_thin_shell():
@@ -168,6 +167,6 @@ def test_every_declared_node_is_a_console_script_whose_module_is_a_thin_shell():
         module, _, attribute = scripts[decl.executable].partition(":")
         assert attribute == "console" and callable(importlib.import_module(module).console)
         shells.add(module.replace(".", "/") + ".py")
-    long = {s: n for s in sorted(shells) if s not in LONG_SHELLS
-            and (n := len((ROOT / s).read_text().splitlines())) >= SHELL_LINES}
+    long = {s: n for s in sorted(shells)
+            if (n := len((ROOT / s).read_text().splitlines())) >= SHELL_LINES}
     assert long == {}, f"node shells of {SHELL_LINES} lines or more: {long}"
