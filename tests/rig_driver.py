@@ -14,6 +14,7 @@ MODEL_NOTES §3).
 
 import math
 import sys
+import time
 
 import numpy as np
 import rclpy
@@ -34,6 +35,7 @@ from heli_sil.ros.scenario_parameters import ScenarioParameters
 
 COUNTS_PER_REV = np.array([4096.0, 4096.0, 8192.0])  # elevation, pitch (roll), travel
 SUBSTEPS = 10  # 1 kHz inside a 100 Hz sample
+LINGER_S = 1.0  # after the last sample, before exiting
 
 
 def quantise(q: np.ndarray) -> np.ndarray:
@@ -91,8 +93,11 @@ class Driver(Node):
             kernels.step(self.c, self.stops.lower, self.stops.upper, x, u, d, dt / SUBSTEPS,
                          SUBSTEPS)
         self.get_logger().info(f"done: {n} states (rig driver, 1 kHz, quantised encoders)")
-        while rclpy.ok():  # publishers up until the orchestrator stops us (the bag drains)
-            executor.spin_once(timeout_sec=0.1)
+        # a driver ends its run by exiting (heli-sil run --plant-cmd): first a linger, so
+        # that every reader (the recorder) has taken the last states and clocks
+        linger_until = time.monotonic() + LINGER_S
+        while rclpy.ok() and time.monotonic() < linger_until:
+            executor.spin_once(timeout_sec=0.05)
 
 
 def main() -> int:

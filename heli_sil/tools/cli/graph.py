@@ -165,7 +165,8 @@ def add_plant_cmd_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plant-cmd", default=None, metavar="COMMAND",
                    help="run this command in the plant's place: a rig's driver (or another "
                         "simulator) that publishes /clock, /joint_states and /diagnostics as "
-                        "heli_plant, answers in lockstep and logs 'done: ' at the end")
+                        "heli_plant, answers in lockstep and exits after its last sample (or "
+                        "publishes a RunSummary on /heli_plant/run_summary, as the plant does)")
 
 
 def add_parsers(sub: Any) -> None:
