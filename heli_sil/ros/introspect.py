@@ -97,10 +97,10 @@ def cmd_topic_info(s: InspectionNode, args: argparse.Namespace) -> int:
 
 
 def _subscribe(s: InspectionNode, topic: str, callback: Any, wait_s: float | None) -> bool:
-    """Subscribe once the topic has a publisher.
+    """Subscribe once the topic has a publisher, and let the writers seen by then match.
 
     Like ros2 topic echo, wait for one to appear (``wait_s`` at most, or for ever), saying
-    so once.
+    so once; then up to ``--spin-time`` for the subscription to match them.
     """
     from heli_sil.ros.common import graph_qos, message_class  # defers rclpy
     end = None if wait_s is None else time.monotonic() + wait_s
@@ -114,7 +114,14 @@ def _subscribe(s: InspectionNode, topic: str, callback: Any, wait_s: float | Non
             return False
         s.spin_for(0.1)
         types = dict(s.node.get_topic_names_and_types()).get(topic)
-    s.node.create_subscription(message_class(types[0]), topic, callback, graph_qos(100))
+    sub = s.node.create_subscription(message_class(types[0]), topic, callback, graph_qos(100))
+    # the writers seen so far matched first, so that --duration counts from there (a loaded
+    # machine's endpoint matching took seconds: a 3 s window got one status of two writers)
+    bound_s = s.rule.bound_s if wait_s is None else min(wait_s, s.rule.bound_s)
+    until = time.monotonic() + bound_s
+    while (sub.get_publisher_count() < s.node.count_publishers(topic)
+           and time.monotonic() < until):
+        s.spin_for(0.05)
     return True
 
 
