@@ -81,7 +81,9 @@ PLAN: dict[str, Plan] = {
     "inspect": Plan(subs=(("--domain-id 3", "--domain-id {domain}"),), graph=True,
                     also=("/heli_plant", "Subscription count: 3", "average rate:",
                           "Setting parameter failed: R needs 2 weights > 0"),
-                    bounds=((r"average rate: ([\d.]+)", 50.0, 150.0),)),  # the plant's 100 Hz
+                    # the plant's 100 Hz as received: a stall of the loaded machine delivers
+                    # a burst (162 Hz over one second was seen), lockstep would be ~1000s
+                    bounds=((r"average rate: ([\d.]+)", 50.0, 250.0),)),
     "two-hosts-both": Plan(not_run=NETNS),
     "two-hosts-plant": Plan(not_run=NETNS),
     "two-hosts-controller": Plan(not_run=NETNS),

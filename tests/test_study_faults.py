@@ -125,8 +125,8 @@ def _finish(proc: subprocess.Popen, killer: threading.Thread, done: threading.Ev
 
 def _kill_plan(tag: str, plan: dict[int, str], rng: random.Random, done: threading.Event,
                killed: list[tuple[int, str]]) -> None:
-    """For each run of ``plan``: once its graph has the run's bag open, after a seeded random
-    share of the run, SIGKILL the planned node of that graph."""
+    """For each run of ``plan``: once its graph has the run's bag open, hold its plant, and
+    after a seeded random while SIGKILL the planned node of that graph."""
     for run, node in sorted(plan.items()):
         graph: dict[str, int] = {}
         while node not in graph and not done.is_set():
@@ -134,19 +134,32 @@ def _kill_plan(tag: str, plan: dict[int, str], rng: random.Random, done: threadi
             time.sleep(0.01)
         if done.is_set():
             return
-        # a seeded share of the run, short of its end: a 4 s lockstep run keeps its bag open
-        # for well under a second on an idle machine, and a kill after the bag is closed is
-        # the next run's fault (a delay of up to 0.5 s landed there, and the retry line named
-        # that run); the graph is looked at again just before the kill to make sure
-        time.sleep(rng.uniform(0.01, 0.1))
-        graph = _run_graph(tag, f"nnpd_{run:04d}")
-        if node not in graph:
-            continue  # the run ended first: the caller's count of kills says so
+        # The kill must land inside the run: a 4 s lockstep run keeps its bag open for a
+        # fraction of a second, and a kill after the bag is closed is the next run's fault.
+        # Looking for the graph in /proc takes a while on a loaded machine (three of four
+        # planned kills came after their runs' end, in a merged suite), so the plant, which
+        # paces the lockstep graph, is held (SIGSTOP) from the moment its run is seen: the run
+        # cannot end before the kill. The other nodes go on for a seeded while (what they are
+        # doing when it strikes varies), then the node dies and the plant goes on (SIGCONT).
+        plant = graph.get("heli_plant")
+        if plant is not None:
+            _signal(plant, signal.SIGSTOP)
         try:
-            os.kill(graph[node], signal.SIGKILL)
-            killed.append((run, node))
-        except ProcessLookupError:
-            pass
+            time.sleep(rng.uniform(0.01, 0.1))
+            if _signal(graph[node], signal.SIGKILL):
+                killed.append((run, node))
+        finally:
+            if plant is not None and plant != graph[node]:
+                _signal(plant, signal.SIGCONT)
+
+
+def _signal(pid: int, sig: signal.Signals) -> bool:
+    """Send ``sig`` to ``pid``; False if it is gone."""
+    try:
+        os.kill(pid, sig)
+        return True
+    except ProcessLookupError:
+        return False
 
 
 def _case_retries(tmp_path: Path, engine: str, plan: dict[int, str]) -> None:
