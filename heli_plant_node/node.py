@@ -1,8 +1,8 @@
 """PlantNode: owns simulated time, publishes /clock and /joint_states, applies /voltages.
 
-At the end of every run it logs its summary's line and publishes the RunSummary
-(heli_sil.contract.run_summary) on /heli_plant/run_summary: the orchestrator learns from it that
-the run is over.
+At the end of every run it logs its summary's line, publishes the RunSummary
+(heli_sil.contract.run_summary) on /heli_plant/run_summary and writes it to the orchestrator's
+file: the orchestrator learns from it that the run is over.
 
 Scheduling and I/O only (docs/graph.md): physics in heli_core.plant; command rules, steps,
 status, reports in heli_sil.contract (plant_loop), when states go out and what is said when in
@@ -13,6 +13,7 @@ heli_plant_node.runs. A PlantFault stops it: exit code 3.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from typing import Any
@@ -29,7 +30,7 @@ from heli_sil.contract import graph as g
 from heli_sil.contract import plant_loop as report
 from heli_sil.contract.plant_schedule import PlantSchedule, Said
 from heli_sil.contract.run_protocol import RunOrder
-from heli_sil.contract.run_summary import RunSummary
+from heli_sil.contract.run_summary import SUMMARY_FILE_ENV, RunSummary, write_summary_file
 from heli_sil.process import console_script
 from heli_sil.ros import common as ros
 from heli_sil.ros.run_link import Tally, declare_run_link
@@ -134,6 +135,8 @@ class PlantNode(Node):
         line = self.summary.line()
         (self.get_logger().info if self.context.ok() else print)(line)  # rosout gone
         self.io.summary(self.summary)
+        if (path := os.environ.get(SUMMARY_FILE_ENV)) and not self.session:
+            write_summary_file(self.summary, path)  # for the orchestrator that started us
         return "fault" if self.loop.fault is not None else outcome
 
 

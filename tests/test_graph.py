@@ -101,7 +101,8 @@ def test_a_graph_runs_outcome_gives_each_nodes_cpu_per_sample_as_data(tmp_path):
     result = run_graph_result(RunRequest(
         controller="pid", mode="lockstep", seed=3, scenario_file=loaded.path,
         bag_dir=tmp_path / "bag", duration_s=20.0, domain_id=free_domain(),
-        run_info=run_info(loaded, 3, controller="pid", mode="lockstep")), out=out)
+        run_info=run_info(loaded, 3, controller="pid", mode="lockstep")), out=out,
+        measure_cpu=True)
     assert result.code == 0 and result.summary is not None, out.getvalue()
     assert result.summary.states == 2000
     nodes = {d.name for d in (PLANT, REFERENCE_NODE, CONTROLLERS["pid"], RECORDER)}

@@ -3,7 +3,8 @@
 The plant computes it at the end of every run (heli_sil.contract.plant_loop.summary_of),
 logs ``line()`` (the ``done: ...`` line users read), publishes ``to_json()`` on
 ``/heli_plant/run_summary`` (heli_sil.contract.graph.RUN_SUMMARY, std_msgs/String, transient
-local: a reader that comes late still gets the last run's) and, in a graph that stays up,
+local: a reader that comes late still gets the last run's), writes it to the file
+``$HELI_SIL_RUN_SUMMARY_FILE`` names (the orchestrator's) and, in a graph that stays up,
 sends it in its ``done`` report (heli_sil.contract.run_protocol.RunStatus.summary). The
 orchestrator learns from it that a run is over; the Monte Carlo (``problems``) and the
 benchmarks read its fields. Nobody parses the line.
@@ -13,12 +14,19 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
 from typing import Any
 
 from heli_core.errors import HeliSilError
 
 STEADY_FROM = 100  # the first samples carry the graph's warm-up (matching, first answers)
+# A process that started the plant (the orchestrator) learns its RunSummary from this file,
+# written once the run's last sample is done: a DDS participant of its own in the graph's
+# domain made ros2cli-like inspection of a live graph list a changing part of its topics
+# (Fast DDS discovery on LOCALHOST with one participant more), so it does not join
+SUMMARY_FILE_ENV = "HELI_SIL_RUN_SUMMARY_FILE"
 
 
 class RunSummaryError(HeliSilError, ValueError):
@@ -171,3 +179,20 @@ def _check(name: str, value: object, kind: type, optional: bool = False) -> None
         what = {int: "an integer", float: "a number", str: "a string"}[kind]
         raise RunSummaryError(f"a run summary's {name} must be {what}"
                               f"{' or null' if optional else ''}, got {value!r}")
+
+
+def write_summary_file(summary: RunSummary, path: str | os.PathLike[str]) -> None:
+    """``summary`` as JSON at ``path``, whole or not at all (written aside, then renamed)."""
+    target = Path(path)
+    aside = target.with_name(target.name + ".part")
+    aside.write_text(summary.to_json(), encoding="utf-8")
+    os.replace(aside, target)
+
+
+def read_summary_file(path: str | os.PathLike[str]) -> RunSummary | None:
+    """The RunSummary at ``path``; None while there is none (RunSummaryError if malformed)."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return None
+    return RunSummary.from_json(text)

@@ -190,6 +190,9 @@ def format_status(stamp_s: float, status: Any) -> str:
 def cmd_diagnostics(s: InspectionNode, args: argparse.Namespace) -> int:
     """Print /diagnostics live, one line per status."""
     received: deque[Any] = deque()
+    # every node has its status: first until their writers stop appearing (as topic info)
+    s.settle(lambda: sorted(i.node_name for i in s.node.get_publishers_info_by_topic(
+        "/diagnostics")), found=bool)
     if not _subscribe(s, "/diagnostics", lambda m: received.append(m), args.duration):
         return 1
     end = None if args.duration is None else time.monotonic() + args.duration

@@ -163,7 +163,7 @@ def graph_run(controller: str, mode: str, duration_s: float) -> tuple[str, Graph
         req = RunRequest(controller=controller, mode=mode, seed=0, scenario_file=loaded.path,
                          bag_dir=Path(tmp) / "bag", duration_s=duration_s, domain_id=None,
                          run_info=run_info(loaded, 0, controller=controller, mode=mode))
-        result = run_graph_result(req, out=out)
+        result = run_graph_result(req, out=out, measure_cpu=True)
         text = out.getvalue()
     if result.code != 0:
         raise RuntimeError(f"the graph run failed:\n{text}")

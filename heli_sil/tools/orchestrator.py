@@ -3,11 +3,13 @@
 Each run gets a ROS domain of its own (tools.leases: a free one is claimed with a lock file
 unless given) and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; its parameters derive from the
 request (contract.run_params); its processes are supervised by a Graph (tools.supervise). Node
-output is echoed prefixed with the node's name. What the run does next it learns from messages
-(heli_sil.ros.plant_watch: the plant's RunSummary says the run is over, its /diagnostics that
-commands stopped or that the body rests) and from the processes' exits, never from their
-output. The nodes are stopped in the graph's order; the recorder last, so it drains what the
-others published.
+output is echoed prefixed with the node's name. What the run does next it learns from data,
+never from the nodes' output: the plant's RunSummary, in the file it writes once its last
+sample is done (contract.run_summary), says the run is over; the processes' exits say who
+died; the plant's /diagnostics say that commands stopped or that the body rests, read by a
+PlantWatch (heli_sil.ros.plant_watch) that joins the domain only when that is needed. The
+nodes are stopped in the graph's order; the recorder last, so it drains what the others
+published.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from heli_sil.contract.run_params import (  # noqa: F401  (re-exported: callers 
     run_info,
     write_params_file,
 )
-from heli_sil.contract.run_summary import RunSummary
+from heli_sil.contract.run_summary import SUMMARY_FILE_ENV, RunSummary, read_summary_file
 from heli_sil.ros.dds import graph_env
 from heli_sil.tools.accounting import CpuWindow
 from heli_sil.tools.hosts import controller_host_line, rtps_ports
@@ -70,13 +72,21 @@ def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
 
 
 def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
-                     stop: threading.Event | None = None) -> GraphOutcome:
-    """``run_graph``, with the plant's RunSummary as data (what the benchmarks read)."""
+                     stop: threading.Event | None = None, measure_cpu: bool = False
+                     ) -> GraphOutcome:
+    """``run_graph``, with the plant's RunSummary as data (what the benchmarks read).
+
+    ``measure_cpu``: each node's CPU per sample too, which needs a PlantWatch (a participant
+    of ours in the graph's domain) from the start; otherwise one joins only when it is
+    needed: a remote controller's link, or waiting for the body to rest after a death.
+    """
     lease = DomainLease(req.domain_id)
     env = graph_env(dict(os.environ), lease.domain_id, remote=req.remote_controller)
     bindir = Path(sys.executable).parent
     with tempfile.TemporaryDirectory(prefix="heli-sil-") as tmp:
         params = Path(tmp) / "params.yaml"
+        summary_file = Path(tmp) / "run_summary.json"  # the plant writes it (contract.run_summary)
+        env[SUMMARY_FILE_ENV] = str(summary_file)
         spec = graph_spec(req)
         values, per_node = node_parameters(req, spec)
         if req.remote_controller and "startup_timeout_s" not in req.overrides:
@@ -106,25 +116,33 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
         failed: NodeProcess | None = None
         node_cpu: dict[str, float] = {}
         link_lost = False  # a remote controller's commands stopped coming
+        summary: RunSummary | None = None
         watch: Any = None
+
+        def watching() -> Any:
+            nonlocal watch
+            if watch is None:
+                from heli_sil.ros.plant_watch import PlantWatch  # defers rclpy
+                watch = PlantWatch(lease.domain_id, env)
+            return watch
         try:
             with supervising(nodes) as interrupted:
                 graph.start()
                 plant = graph.find(PLANT.name)
                 assert plant.process is not None
-                from heli_sil.ros.plant_watch import PlantWatch  # defers rclpy
-                watch = PlantWatch(lease.domain_id, env)
+                if measure_cpu or req.remote_controller:
+                    watching()
                 silent_since: float | None = None
                 cpu = CpuWindow()
                 while not interrupted["flag"]:
                     if stop is not None and stop.is_set():
                         interrupted["flag"] = True
                         break
-                    if not cpu.open and watch.states:  # its first status with samples
+                    if watch is not None and not cpu.open and watch.states:  # first samples
                         cpu.start(watch.states, _pids(nodes))
-                    if watch.summary is not None:  # the run is over: the recorder drains first
-                        node_cpu = cpu.end(watch.summary.states, _pids(nodes))
-                        break
+                    if (summary := read_summary_file(summary_file)) is not None:
+                        node_cpu = cpu.end(summary.states, _pids(nodes))
+                        break  # the run is over: the recorder drains first
                     if plant.process.poll() is not None:
                         if plant.process.returncode != 0:  # a fault, or killed: name it
                             failed = plant
@@ -142,13 +160,16 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
                             break
                     elif req.remote_controller:
                         silent_since = None
-                    watch.spin(0.05)
+                    if watch is not None:
+                        watch.spin(0.05)
+                    else:
+                        time.sleep(0.05)
                 if link_lost:
                     at = watch.timed_out_at_s
                     graph.say(f"no commands from {req.controller} on the other host: command "
                               f"timeout{'' if at is None else f' at t = {at:.2f} s'}, 0 V "
                               "applied; the link to it is down, or it stopped")
-                    _settle(graph, plant, watch, req.failure_settle_timeout_s,
+                    _settle(graph, plant, watching(), req.failure_settle_timeout_s,
                             lambda: bool(interrupted["flag"]))
                 if failed is not None:
                     graph.say(f"{failed.name} died ({failed.describe_exit()}); last output:")
@@ -162,13 +183,12 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
                             if c in here:  # a remote one lands the body when its horizon ends
                                 graph.stop(graph.find(c.name))
                     if failed.name not in (RECORDER.name, PLANT.name):
-                        _settle(graph, plant, watch, req.failure_settle_timeout_s,
+                        _settle(graph, plant, watching(), req.failure_settle_timeout_s,
                                 lambda: bool(interrupted["flag"]))
                 elif interrupted["flag"]:
                     graph.say(f"interrupted ({signal.Signals(interrupted['signal']).name}): "
                               "stopping the graph")
-                if (watch.summary is not None and failed is None
-                        and not interrupted["flag"]):
+                if summary is not None and failed is None and not interrupted["flag"]:
                     graph.stop(graph.find(RECORDER.name))  # while every writer is still up
                 graph.stop_all([d.name for d in spec.stop_order() if d in here])
         finally:
@@ -177,7 +197,7 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
             graph.close()
             lease.release()
         ok = graph.report()
-        summary = None if watch is None else watch.summary
+        summary = summary or read_summary_file(summary_file)  # a plant that ended meanwhile
         if interrupted["flag"]:  # 130 after SIGINT, 143 after SIGTERM
             return GraphOutcome(128 + int(interrupted["signal"]), summary, node_cpu)
         return GraphOutcome(1 if failed is not None or link_lost or not ok else 0, summary,
