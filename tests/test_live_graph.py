@@ -104,7 +104,8 @@ def test_diagnostics_are_published_and_printed_live(live_graph):
     assert p["mode"] == "realtime" and p["on_lower_stop"] == "false"  # it flies
     # the plant's own clock: one state a sample period (10 ms), and every state answered
     # (a deadline missed on a loaded machine is counted, never an answer lost)
-    assert abs(int(p["states"]) - float(p["simulated_time_s"]) / 0.01) <= 1, p
+    # states lead by at most one (the next is out); 1e-6: 38.69 / 0.01 is 3868.9999999999995
+    assert abs(int(p["states"]) - float(p["simulated_time_s"]) / 0.01) <= 1 + 1e-6, p
     assert int(p["states"]) - int(q["states"]) == pytest.approx(
         (float(p["t"]) - float(q["t"])) / 0.01, abs=2), (p, q)
     assert int(p["commands_applied"]) + int(p["missing"]) + int(p["timeout_samples"]) \
