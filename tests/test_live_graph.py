@@ -63,11 +63,14 @@ def test_topic_echo(live_graph):
 
 
 def test_topic_hz(live_graph):
-    res = cli(live_graph, "topic", "hz", "/clock", "--duration", "3")
+    res = cli(live_graph, "topic", "hz", "/clock", "--duration", "5")
     assert res.returncode == 0, res.stderr
-    m = re.search(r"average rate: ([\d.]+)\n\tmin: [\d.]+s max: [\d.]+s std dev: [\d.]+s "
-                  r"window: \d+", res.stdout)
-    assert m and 90 < float(m.group(1)) < 110  # the plant's 100 Hz
+    rates = re.findall(r"average rate: ([\d.]+)\n\tmin: [\d.]+s max: [\d.]+s std dev: "
+                       r"[\d.]+s window: \d+", res.stdout)
+    # the plant's 100 Hz as this process received it, over the whole window (the last line,
+    # 4 s): a loaded machine's stall delivers a burst (one second's line read 149.6 Hz on CI);
+    # over 4 s a stall of 0.8 s still reads under 130, and lockstep would be ~1000s
+    assert rates and 80 < float(rates[-1]) < 130, res.stdout
 
 
 def test_param_list_get_set(live_graph):
