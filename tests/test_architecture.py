@@ -150,6 +150,17 @@ def test_no_two_product_modules_share_a_name():
     assert shared == {}
 
 
+MODULE_LINES = 400  # issue 23, point 7: a module stays readable in one sitting
+
+
+def test_no_module_is_over_400_lines():
+    """Product and tests alike: a longer module is split by responsibility, not at a line."""
+    long = {str(path.relative_to(ROOT)): n
+            for package in (*PRODUCT, "tests") for path in sorted((ROOT / package).rglob("*.py"))
+            if (n := len(path.read_text(encoding="utf-8").splitlines())) > MODULE_LINES}
+    assert long == {}, f"modules over {MODULE_LINES} lines: {long}"
+
+
 # the node shells (docs/architecture.md, "Node shells"): the four node packages, and the
 # shared shells in heli_sil.ros behind the controllers' packages and the recorder and bridge
 SHARED_SHELLS = ("heli_sil/ros/controller_node.py", "heli_sil/ros/recorder.py",
