@@ -17,6 +17,7 @@ watch follows them as closely as its log did.
 from __future__ import annotations
 
 import os
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -34,26 +35,30 @@ from heli_sil.ros.common import graph_qos
 PLANT_STATUS = f"{PLANT.name}: plant"  # the plant's DiagnosticStatus name
 # the environment Fast DDS and rcl read when a participant is made: the graph's, for the watch
 _DDS_ENV_PREFIXES = ("ROS_", "RMW_", "FASTRTPS_", "FASTDDS_")
+# rcl reads os.environ when a participant is made, so the swap is process-wide: two watches
+# made from two threads at once must not see each other's settings
+_ENVIRONMENT_LOCK = threading.Lock()
 
 
 @contextmanager
 def _environment(env: dict[str, str]) -> Iterator[None]:
     """os.environ's DDS settings as ``env`` has them, while a participant is made."""
-    keys = {k for k in (*os.environ, *env) if k.startswith(_DDS_ENV_PREFIXES)}
-    saved = {k: os.environ.get(k) for k in keys}
-    for k in keys:
-        if k in env:
-            os.environ[k] = env[k]
-        else:
-            os.environ.pop(k, None)
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
+    with _ENVIRONMENT_LOCK:
+        keys = {k for k in (*os.environ, *env) if k.startswith(_DDS_ENV_PREFIXES)}
+        saved = {k: os.environ.get(k) for k in keys}
+        for k in keys:
+            if k in env:
+                os.environ[k] = env[k]
             else:
-                os.environ[k] = v
+                os.environ.pop(k, None)
+        try:
+            yield
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
 
 
 class PlantWatch:
