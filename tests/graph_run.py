@@ -7,12 +7,11 @@ import subprocess
 import threading
 import time
 
-from helpers import BIN, assert_no_graph_left, heli_sil
+from helpers import BIN, heli_sil
 
 from heli_sil.ros.dds import remove_broken_shm_ports
 
-# BIN and assert_no_graph_left are helpers'; still importable from here for older tests
-__all__ = ["BIN", "GraphRun", "RosClient", "assert_no_graph_left", "clean_stale_shm", "cli",
+__all__ = ["GraphRun", "RosClient", "clean_stale_shm", "cli",
            "free_domain", "wait_until_answering"]
 
 

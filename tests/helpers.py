@@ -1,5 +1,6 @@
 """What the tests share and no graph needs: the installed executables, one way to run
-``heli-sil``, the environment of a test-side node, process checks and the Monte Carlo's rows.
+``heli-sil``, the environment of a test-side node, process checks (by pid, and by the tag a
+case's processes carry) and the Monte Carlo's rows.
 
 A module of its own, not part of ``graph_run`` (which starts and watches a graph in the
 background): the tests that start no graph (the CLI's, the user errors', the evaluation's)
@@ -17,6 +18,10 @@ from pathlib import Path
 from typing import Any
 
 BIN = Path(sys.executable).parent  # the environment's executables: heli-sil, the nodes, fastdds
+# An environment variable a case sets on what it starts, to find every process of it: a forked
+# node's /proc/PID/environ is its fork server's, which is the graph's, so the tag reaches them
+# all, whatever their names.
+TAG = "HELI_SIL_TEST_TAG"
 
 
 def heli_sil(*args: str, timeout: float = 180, **kw: Any) -> subprocess.CompletedProcess[str]:
@@ -40,12 +45,52 @@ def gone(pid: int) -> bool:
     return stat[stat.rfind(")") + 2] == "Z"
 
 
-def wait_gone(pid: int, within_s: float = 60.0) -> None:
-    """Block until ``pid`` has ended (``gone``); fail after ``within_s``."""
+def ppid(pid: int) -> int:
+    """Its parent's pid (0: it has gone)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return 0
+    return int(stat[stat.rfind(")") + 2:].split()[1])
+
+
+def cmdline(pid: int) -> str:
+    """Its command line, arguments joined by spaces ("": it has gone)."""
+    try:
+        raw = Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return ""
+    return " ".join(a.decode(errors="replace") for a in raw.split(b"\0") if a)
+
+
+def tagged(tag: str) -> list[int]:
+    """The live (not zombie) processes whose environment holds ``TAG=tag``."""
+    mark = f"{TAG}={tag}".encode()
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            if mark in (entry / "environ").read_bytes().split(b"\0"):
+                found.append(int(entry.name))
+        except OSError:
+            continue
+    return [p for p in found if not gone(p)]
+
+
+def gone_within(pid: int, within_s: float) -> bool:
+    """Whether ``pid`` ends (``gone``) within ``within_s``."""
     deadline = time.monotonic() + within_s
     while not gone(pid):
-        assert time.monotonic() < deadline, f"pid {pid} still runs"
-        time.sleep(0.05)
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
+def wait_gone(pid: int, within_s: float = 60.0) -> None:
+    """Block until ``pid`` has ended (``gone``); fail after ``within_s``."""
+    assert gone_within(pid, within_s), f"pid {pid} still runs"
 
 
 def assert_no_graph_left(tmp_dir: Path, within_s: float = 60.0) -> None:
@@ -63,9 +108,14 @@ def assert_no_graph_left(tmp_dir: Path, within_s: float = 60.0) -> None:
         time.sleep(0.2)
 
 
+def run_table(out: Path) -> list[dict[str, str]]:
+    """A Monte Carlo's ``runs.csv`` in ``out`` as it is written, every column, by run."""
+    with (out / "runs.csv").open(newline="") as fh:
+        return sorted(csv.DictReader(fh), key=lambda r: (r["controller"], int(r["run"])))
+
+
 def rows(out: Path) -> list[tuple[str, int, int, float, float]]:
     """A Monte Carlo's ``runs.csv`` in ``out``: (controller, run, seed, MAE theta, MAE psi),
     sorted."""
-    with (out / "runs.csv").open() as fh:
-        return sorted((r["controller"], int(r["run"]), int(r["seed"]), float(r["mae_theta_deg"]),
-                       float(r["mae_psi_deg"])) for r in csv.DictReader(fh))
+    return sorted((r["controller"], int(r["run"]), int(r["seed"]), float(r["mae_theta_deg"]),
+                   float(r["mae_psi_deg"])) for r in run_table(out))

@@ -2,12 +2,10 @@
 
 import json
 import re
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import heli_sil
 
 from heli_core.scenario import load_scenario, with_overrides
 from heli_sil.evaluation.calibrate_space import (
@@ -17,8 +15,6 @@ from heli_sil.evaluation.calibrate_space import (
     controller_variant,
     one_at_a_time_alternatives,
 )
-
-BIN = Path(sys.executable).parent
 
 
 def test_every_single_alternative_is_a_valid_change_of_the_paper(paper):
@@ -52,12 +48,11 @@ def test_the_calibration_study_reports_its_readings_and_writes_a_scenario(tmp_pa
     what breaks them; the closest reading becomes a scenario file that loads and says what
     it is."""
     scenario = tmp_path / "calibrated.yaml"
-    res = subprocess.run([str(BIN / "heli-sil"), "calibrate", "--oat-runs", "2", "--plants",
-                          "3", "--shapes", "2", "--pid-variants", "2", "--nnpd-variants", "2",
-                          "--screen-runs", "2", "--refine-best", "1", "--refine-shapes", "2",
-                          "--confirm-best", "2", "--confirm-runs", "2", "--duration", "1",
-                          "--out", str(tmp_path / "cal"), "--write-scenario", str(scenario),
-                          "--no-progress"], capture_output=True, text=True, timeout=600)
+    res = heli_sil("calibrate", "--oat-runs", "2", "--plants", "3", "--shapes", "2",
+                   "--pid-variants", "2", "--nnpd-variants", "2", "--screen-runs", "2",
+                   "--refine-best", "1", "--refine-shapes", "2", "--confirm-best", "2",
+                   "--confirm-runs", "2", "--duration", "1", "--out", str(tmp_path / "cal"),
+                   "--write-scenario", str(scenario), "--no-progress", timeout=600)
     assert res.returncode == 0, res.stdout + res.stderr
     result = json.loads((tmp_path / "cal" / "calibration.json").read_text())
     oat = result["one_at_a_time"]

@@ -51,13 +51,11 @@ def test_the_hint_names_the_command_that_prints_the_domain():
                                   ("swap", "--to", "nnpd")])
 def test_a_verb_on_a_domain_without_a_graph_says_so_within_its_spin_time(verb, held_domain):
     """Not an empty answer with exit 0: the domain, the wait and the hint, exit 1, in time."""
-    import subprocess
     import time
 
-    from graph_run import BIN
+    from helpers import heli_sil
     start = time.monotonic()
-    res = subprocess.run([str(BIN / "heli-sil"), *verb, "--domain-id", str(held_domain),
-                          "--spin-time", "2"], capture_output=True, text=True, timeout=60)
+    res = heli_sil(*verb, "--domain-id", str(held_domain), "--spin-time", "2", timeout=60)
     wall = time.monotonic() - start
     assert res.returncode == 1, res.stdout + res.stderr
     assert res.stdout == ""

@@ -154,8 +154,7 @@ def test_a_bag_with_broken_metadata_is_read_from_its_mcap_file_and_says_so(tmp_p
     traj = read_trajectory(bag)
     assert len(traj.stamp_ns) == 200 and len(traj.notes) == 1, traj.notes
     assert "metadata.yaml" in traj.notes[0] and "without it" in traj.notes[0]
-    res = subprocess.run([str(BIN / "heli-sil"), "analyze", str(bag)], capture_output=True,
-                         text=True, timeout=120)
+    res = heli_sil("analyze", str(bag), timeout=120)
     assert res.returncode == 0 and "Traceback" not in res.stdout + res.stderr, res.stderr
     said = [ln for ln in res.stdout.splitlines() if "metadata.yaml" in ln]
     assert said == [f"    warning: {traj.notes[0]}"], res.stdout

@@ -3,11 +3,10 @@ failed runs with their reasons, resume, and the paired report with its figures (
 
 import csv
 import math
-import subprocess
 import sys
 from pathlib import Path
 
-from helpers import BIN, heli_sil
+from helpers import heli_sil
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "lqr_feedforward" / "lqr_feedforward_controller.py"
@@ -48,13 +47,12 @@ except KeyboardInterrupt:
 
 def montecarlo(out, faulty):
     py = sys.executable
-    return subprocess.run(
-        [str(BIN / "heli-sil"), "montecarlo", "--through-graph", "--runs", "2", "--duration",
-         "3", "--jobs", "1", "--no-progress", "--out", str(out), "--controllers", "pid",
-         "--label", "lqr_ff", "--controller-cmd", f"{py} {EXAMPLE}",
-         "--label", "nan_once", "--controller-cmd", f"{py} {faulty} nan",
-         "--label", "crasher", "--controller-cmd", f"{py} {faulty} crash"],
-        capture_output=True, text=True, timeout=600)
+    return heli_sil(
+        "montecarlo", "--through-graph", "--runs", "2", "--duration", "3", "--jobs", "1",
+        "--no-progress", "--out", str(out), "--controllers", "pid",
+        "--label", "lqr_ff", "--controller-cmd", f"{py} {EXAMPLE}",
+        "--label", "nan_once", "--controller-cmd", f"{py} {faulty} nan",
+        "--label", "crasher", "--controller-cmd", f"{py} {faulty} crash", timeout=600)
 
 
 def test_external_controllers_run_on_the_same_seeds_and_failures_are_reported(tmp_path):

@@ -11,7 +11,6 @@ and 60 s of the nominal rig (mixed rigs).
 """
 
 import json
-import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
@@ -20,12 +19,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from helpers import heli_sil
 
 from heli_core.identify.output_error import PREDICT_WINDOW_S, rms_error_deg
 from heli_core.scenario import load_scenario, with_parameter_set
 from heli_sil.evaluation.identify_data import read_bag, windows
 
-BIN = Path(sys.executable).parent
 NOMINAL = yaml.safe_load((resources.files("heli_core") / "data" / "params"
                           / "quanser_body_heavy.yaml").read_text())
 TRUTH = {"body_mass_kg": 1.426 * 1.007, "thrust_per_volt_n_per_v": 0.1188 * 0.96,
@@ -34,8 +33,7 @@ TRUTH = {"body_mass_kg": 1.426 * 1.007, "thrust_per_volt_n_per_v": 0.1188 * 0.96
 
 
 def cli(*args, timeout=300):
-    return subprocess.run([str(BIN / "heli-sil"), *map(str, args)], capture_output=True,
-                          text=True, timeout=timeout)
+    return heli_sil(*map(str, args), timeout=timeout)
 
 
 def true_rig(path: Path) -> Path:

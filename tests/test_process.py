@@ -1,8 +1,12 @@
 """heli_sil.process: console scripts end without the interpreter's last collection."""
 
+import os
+import signal
 import subprocess
 import sys
 from importlib.metadata import entry_points
+
+from helpers import gone_within
 
 SCRIPT = """
 import gc, sys
@@ -83,20 +87,12 @@ os._exit(0)
 """
 
 
-def _gone_within(pid, within_s=10.0):
-    import os
-    import time
-    from pathlib import Path
-    deadline = time.monotonic() + within_s
-    while Path(f"/proc/{pid}").exists():
-        stat = Path(f"/proc/{pid}/stat").read_text() if Path(f"/proc/{pid}").exists() else ""
-        if stat and stat[stat.rfind(")") + 2] == "Z":
-            return True
-        if time.monotonic() > deadline:
-            os.kill(pid, 9)
-            return False
-        time.sleep(0.01)
-    return True
+def _gone_within(pid: int, within_s: float = 10.0) -> bool:
+    """It ends within ``within_s``; if not, it is killed (no orphan outlives the test)."""
+    if gone_within(pid, within_s):
+        return True
+    os.kill(pid, signal.SIGKILL)
+    return False
 
 
 def test_a_child_whose_parent_died_before_it_was_bound_ends_at_once(tmp_path):

@@ -10,73 +10,83 @@ their environment; a run's graph is found by the recorder that holds its bag ope
 
 from __future__ import annotations
 
-import csv
 import math
 import os
 import random
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import pytest
 from graph_run import clean_stale_shm
-from test_supervision import TAG, _tagged
+from helpers import BIN, TAG, cmdline, gone, ppid, run_table, tagged
 
 from heli_sil.evaluation.montecarlo import run_montecarlo, settings_for
 from heli_sil.tools.inprocess import InProcessPool
 
 pytestmark = pytest.mark.faults
-BIN = Path(sys.executable).parent
 RUNS, DURATION_S, SEED = 6, 4.0, 5
+JOBS = 2  # graphs that stay up, side by side
 EXECUTABLES = {"heli_plant": "heli_plant_node", "nnpd_controller": "nnpd_controller_node",
                "pid_controller": "pid_controller_node", "reference": "reference_node",
                "recorder": "heli_recorder"}
+WHOLE = len(EXECUTABLES) + 1  # a graph's nodes and its fork server
 
 
-def _cmdline(pid: int) -> list[str]:
+class _Graphs:
+    """The graphs of a study (``jobs`` of them), found in /proc and then watched cheaply.
+
+    A lockstep run keeps its bag open for a fraction of a second, and a search of all of
+    /proc (every process's environment, then every tagged one's descriptors) takes tens of
+    milliseconds on an idle machine and more on a loaded one: a run could pass between two
+    searches unseen (one did, in a merged suite, and every later kill of its plan waited for
+    it in vain). So the search runs only while some graph is not known whole (at the start,
+    and after a kill replaced one); in between only the known recorders' descriptors are read.
+    """
+
+    def __init__(self, tag: str, jobs: int) -> None:
+        self.tag, self.jobs = tag, jobs
+        self.by_recorder: dict[int, dict[str, int]] = {}
+
+    def in_flight(self) -> dict[int, dict[str, int]]:
+        """{run: {node: pid}} of the runs whose bag a recorder holds open now."""
+        known = {r: g for r, g in self.by_recorder.items() if not gone(r)}
+        if len(known) < self.jobs or any(len(g) < WHOLE for g in known.values()):
+            known = self._search()
+        self.by_recorder = known
+        return {run: graph for recorder, graph in known.items()
+                if (run := _open_run(recorder)) is not None}
+
+    def _search(self) -> dict[int, dict[str, int]]:
+        procs = {pid: cmdline(pid) for pid in tagged(self.tag)}
+        graphs: dict[str, dict[str, int]] = {}  # by --params-file: a graph's nodes share it
+        for pid, argv in procs.items():
+            if "--params-file " not in argv:
+                continue
+            params = argv.split("--params-file ", 1)[1].split()[0]
+            for node, exe in EXECUTABLES.items():
+                if f"/{exe} " in argv or argv.startswith(f"{exe} "):
+                    graphs.setdefault(params, {})[node] = pid
+        for graph in graphs.values():
+            server = ppid(graph.get("recorder", 0))
+            if "heli_sil.tools.forkserver" in procs.get(server, ""):
+                graph["fork server"] = server
+        return {g["recorder"]: g for g in graphs.values() if "recorder" in g}
+
+
+def _open_run(recorder: int) -> int | None:
+    """The run whose bag ``recorder`` holds open (``.../nnpd_0003/...``), if any."""
     try:
-        raw = Path(f"/proc/{pid}/cmdline").read_bytes()
+        fds = [os.readlink(f) for f in Path(f"/proc/{recorder}/fd").iterdir()]
     except OSError:
-        return []
-    return [a.decode(errors="replace") for a in raw.split(b"\0") if a]
-
-
-def _run_graph(tag: str, bag_name: str) -> dict[str, int]:
-    """{node: pid} of the graph whose recorder holds ``bag_name`` open ("fork server" too)."""
-    for pid in _tagged(tag):
-        try:
-            fds = [os.readlink(f) for f in Path(f"/proc/{pid}/fd").iterdir()]
-        except OSError:
-            continue
-        if not any(f"/{bag_name}/" in fd for fd in fds):
-            continue
-        title = " ".join(_cmdline(pid))
-        params = title.split("--params-file ", 1)[-1].split()[0] if "--params-file" in title \
-            else None
-        if params is None:
-            continue
-        graph = {}
-        for other in _tagged(tag):
-            argv = " ".join(_cmdline(other))
-            if f"--params-file {params}" in argv:
-                for node, exe in EXECUTABLES.items():
-                    if f"/{exe} " in argv or argv.startswith(exe):
-                        graph[node] = other
-        if "recorder" in graph:
-            parent = Path(f"/proc/{graph['recorder']}/stat").read_text()
-            ppid = int(parent[parent.rfind(")") + 2:].split()[1])
-            if "heli_sil.tools.forkserver" in " ".join(_cmdline(ppid)):
-                graph["fork server"] = ppid
-        return graph
-    return {}
-
-
-def _rows(out: Path) -> list[dict[str, str]]:
-    with (out / "runs.csv").open(newline="") as fh:
-        return sorted(csv.DictReader(fh), key=lambda r: int(r["run"]))
+        return None
+    for fd in fds:
+        for part in Path(fd).parts[:-1]:
+            if part.startswith("nnpd_") and part[5:].isdigit():
+                return int(part[5:])
+    return None
 
 
 def _in_process(tmp_path: Path) -> dict[int, tuple[float, float]]:
@@ -92,7 +102,8 @@ def _study(tmp_path: Path, tag: str, engine: str, *extra: str) -> subprocess.Pop
     return subprocess.Popen(
         [str(BIN / "heli-sil"), "montecarlo", "--through-graph", "--engine", engine,
          "--runs", str(RUNS), "--controllers", "nnpd", "--duration", str(DURATION_S),
-         "--seed", str(SEED), "--jobs", "2", "--no-progress", "--out", str(tmp_path / "study"),
+         "--seed", str(SEED), "--jobs", str(JOBS), "--no-progress",
+         "--out", str(tmp_path / "study"),
          *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env={**os.environ, TAG: tag, "TMPDIR": str(scratch)})
 
@@ -105,8 +116,8 @@ def _no_engine_noise(text: str) -> None:
 
 def _assert_nothing_left(tag: str, within_s: float = 30.0) -> None:
     deadline = time.monotonic() + within_s
-    while left := _tagged(tag):
-        assert time.monotonic() < deadline, [" ".join(_cmdline(p))[:120] for p in left]
+    while left := tagged(tag):
+        assert time.monotonic() < deadline, [cmdline(p)[:120] for p in left]
         time.sleep(0.1)
 
 
@@ -125,22 +136,27 @@ def _finish(proc: subprocess.Popen, killer: threading.Thread, done: threading.Ev
 
 def _kill_plan(tag: str, plan: dict[int, str], rng: random.Random, done: threading.Event,
                killed: list[tuple[int, str]]) -> None:
-    """For each run of ``plan``: once its graph has the run's bag open, hold its plant, and
-    after a seeded random while SIGKILL the planned node of that graph."""
-    for run, node in sorted(plan.items()):
-        graph: dict[str, int] = {}
-        while node not in graph and not done.is_set():
-            graph = _run_graph(tag, f"nnpd_{run:04d}")
-            time.sleep(0.01)
-        if done.is_set():
+    """For each (run, node) of ``plan``: in that run, or the first later one seen while its
+    bag is open, hold its plant and after a seeded random while SIGKILL that graph's node.
+    ``killed``: (run, node) of each kill that struck."""
+    graphs = _Graphs(tag, JOBS)
+    struck: set[int] = set()
+    for first_run, node in sorted(plan.items()):
+        target: tuple[int, dict[str, int]] | None = None
+        while target is None and not done.is_set():
+            target = min(((run, graph) for run, graph in graphs.in_flight().items()
+                          if run >= first_run and run not in struck and node in graph),
+                         default=None, key=lambda item: item[0])
+            time.sleep(0.005)
+        if target is None:
             return
-        # The kill must land inside the run: a 4 s lockstep run keeps its bag open for a
-        # fraction of a second, and a kill after the bag is closed is the next run's fault.
-        # Looking for the graph in /proc takes a while on a loaded machine (three of four
-        # planned kills came after their runs' end, in a merged suite), so the plant, which
-        # paces the lockstep graph, is held (SIGSTOP) from the moment its run is seen: the run
-        # cannot end before the kill. The other nodes go on for a seeded while (what they are
-        # doing when it strikes varies), then the node dies and the plant goes on (SIGCONT).
+        run, graph = target
+        struck.add(run)
+        # The kill must land inside the run: a kill after the bag is closed is the next
+        # run's fault. The plant paces the lockstep graph, so holding it (SIGSTOP) from the
+        # moment its run is seen keeps the run from ending before the kill. The other nodes
+        # go on for a seeded while (what they are doing when it strikes varies), then the
+        # node dies and the plant goes on (SIGCONT).
         plant = graph.get("heli_plant")
         if plant is not None:
             _signal(plant, signal.SIGSTOP)
@@ -173,7 +189,7 @@ def _case_retries(tmp_path: Path, engine: str, plan: dict[int, str]) -> None:
     out, err = _finish(proc, killer, done)
     assert proc.returncode == 0, out + err
     _no_engine_noise(out + err)
-    rows = _rows(tmp_path / "study")
+    rows = run_table(tmp_path / "study")
     assert [int(r["run"]) for r in rows] == list(range(RUNS)), rows
     for r in rows:
         assert not r["failure"], r
@@ -201,8 +217,8 @@ def _case_every_run_fails(tmp_path: Path, engine: str) -> None:
         while not done.is_set():
             rows = study / "runs.csv"
             if rows.exists() and len(rows.read_text().splitlines()) >= 3:
-                for pid in _tagged(tag):
-                    if " ".join(_cmdline(pid)).split(" ")[0].endswith("/heli_plant_node"):
+                for pid in tagged(tag):
+                    if cmdline(pid).split(" ")[0].endswith("/heli_plant_node"):
                         try:
                             os.kill(pid, signal.SIGKILL)
                         except ProcessLookupError:
@@ -216,7 +232,7 @@ def _case_every_run_fails(tmp_path: Path, engine: str) -> None:
     stopped = [ln for ln in err.splitlines() if ln.startswith("heli-sil: ")]
     assert len(stopped) == 1 and "the study stopped: 2 runs failed, more than " \
         "--max-failures 1" in stopped[0], err
-    rows = _rows(study)  # whole rows only: the file reads back as a run table
+    rows = run_table(study)  # whole rows only: the file reads back as a run table
     good = [r for r in rows if not r["failure"]]
     bad = [r for r in rows if r["failure"]]
     assert len(good) >= 2 and len(bad) == 2, rows

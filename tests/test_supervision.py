@@ -26,43 +26,19 @@ from pathlib import Path
 
 import pytest
 from graph_run import clean_stale_shm, free_domain
+from helpers import BIN, TAG, cmdline, heli_sil, ppid, tagged
 
 from heli_sil.tools.leases import DomainInUse, DomainLease, describe_domain, start_ticks
 
 pytestmark = pytest.mark.faults
-BIN = Path(sys.executable).parent
 MOMENTS = int(os.environ.get("HELI_SIL_KILL_MOMENTS", "3"))
-TAG = "HELI_SIL_TEST_SUPERVISION"
 GONE_WITHIN_S = 20.0  # after the kill: the kernel's SIGKILLs, and the processes' exits
 STARTED = re.compile(r"started (\S+) \(pid (\d+)\)")
 RUN_NODES, SESSION_NODES = 4, 5  # a `heli-sil run` graph's nodes, a session graph's
 
 
-def _tagged(tag: str) -> list[int]:
-    """The live (not zombie) processes whose environment holds ``TAG=tag``."""
-    mark = f"{TAG}={tag}".encode()
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            if mark in (entry / "environ").read_bytes().split(b"\0"):
-                found.append(int(entry.name))
-        except OSError:
-            continue
-    return [p for p in found if start_ticks(p) >= 0]
-
-
-def _argv(pid: int) -> bytes:
-    """Its /proc/PID/cmdline (b"": it has gone meanwhile)."""
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes()
-    except OSError:
-        return b""
-
-
 def _fork_server(tag: str) -> int | None:
-    return next((p for p in _tagged(tag) if b"heli_sil.tools.forkserver" in _argv(p)), None)
+    return next((p for p in tagged(tag) if "heli_sil.tools.forkserver" in cmdline(p)), None)
 
 
 def _domains_of(pid: int) -> list[int]:
@@ -74,24 +50,15 @@ def _domains_of(pid: int) -> list[int]:
     return [int(d) for d in re.findall(rb"ROS_DOMAIN_ID=(\d+)", environ)]
 
 
-def _ppid(pid: int) -> int:
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return 0
-    return int(stat[stat.rfind(")") + 2:].split()[1])
-
-
 def _escaped(tag: str, root: int | None) -> list[str]:
     """Tagged processes not under the live supervisor ``root`` (None: none may be left)."""
     left = []
-    for pid in _tagged(tag):
+    for pid in tagged(tag):
         up = pid
         while up not in (0, 1, os.getpid()) and up != root:
-            up = _ppid(up)
+            up = ppid(up)
         if root is None or up != root:
-            left.append(f"{pid} (ppid {_ppid(pid)}): "
-                        + _argv(pid).replace(b"\0", b" ").decode(errors="replace")[:100])
+            left.append(f"{pid} (ppid {ppid(pid)}): {cmdline(pid)[:100]}")
     return left
 
 
@@ -108,7 +75,7 @@ def _assert_free_or_ours(domain: int, tag: str, root: int | None, what: str) -> 
     deadline = time.monotonic() + GONE_WITHIN_S
     while True:
         use = describe_domain(domain)
-        ours = set(_tagged(tag))
+        ours = set(tagged(tag))
         if use is None or (not use.stale and not any(
                 h.pid in ours and h.pid in {int(x.split()[0]) for x in _escaped(tag, root)}
                 for h in use.holders)):
@@ -242,7 +209,7 @@ def test_a_killed_fork_server_takes_its_nodes_and_the_run_ends_in_order(tmp_path
 
 
 def _children(pid: int, tag: str) -> int:
-    return sum(1 for p in _tagged(tag) if _ppid(p) == pid)
+    return sum(1 for p in tagged(tag) if ppid(p) == pid)
 
 
 @pytest.mark.parametrize("engine", ["pool", "dask"])
@@ -269,7 +236,7 @@ def test_a_killed_monte_carlo_worker_leaves_no_node_of_its_graph(tmp_path, engin
                     and start_ticks(server) >= 0:
                 time.sleep(0.001)
             time.sleep(delay)
-            worker = _ppid(server) if server is not None else 0
+            worker = ppid(server) if server is not None else 0
             if worker > 1 and worker != proc.pid:
                 phases.append(_phase(_children(server, tag), SESSION_NODES))
                 domains = _domains_of(server)
@@ -302,8 +269,7 @@ def _holder(domain: int, uid: int | None = None) -> subprocess.Popen:
 
 
 def _domains(*args: str) -> str:
-    res = subprocess.run([str(BIN / "heli-sil"), "domains", *args], capture_output=True,
-                         text=True, timeout=60)
+    res = heli_sil("domains", *args, timeout=60)
     assert res.returncode == 0, res.stdout + res.stderr
     return res.stdout
 
