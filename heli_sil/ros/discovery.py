@@ -18,7 +18,12 @@ from typing import Any
 
 from heli_sil.ros.dds import remove_broken_shm_ports
 
-QUIET_S = 2.0  # no new endpoint for this long: discovery has settled
+# No new endpoint for this long: discovery has settled. Longer than Fast DDS's periods of
+# 3 s (a participant's announcement, and the heartbeat of the reliable writers that carry
+# endpoints): a discovery message lost on a loaded machine is sent again within one period.
+# 2 s was not: a CI run's `topic list` answered with one participant's first few topics, the
+# rest of the graph unseen.
+QUIET_S = 3.5
 HINT = "is a graph running there? `heli-sil run` prints its domain"
 
 
