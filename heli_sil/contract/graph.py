@@ -62,7 +62,9 @@ REFERENCE_HISTORY_DEPTH = 40
 # that history's depth; every other topic is volatile, QOS_DEPTH
 LATCHED: dict[str, int] = {REFERENCE: REFERENCE_HISTORY_DEPTH, RUN_SUMMARY: 1}
 # topics no node of the graph reads, and the tool that does (docs/graph.md's table)
-TOOL_READERS: dict[str, str] = {RUN_SUMMARY: "`heli-sil run` (the run is over)"}
+# (/heli_plant/run_summary: any ROS tool's; `heli-sil run` reads the same summary from the
+# file the plant writes for it, contract.run_summary)
+TOOL_READERS: dict[str, str] = {RUN_SUMMARY: "any tool (`heli-sil topic echo`)"}
 
 
 class Role(enum.Enum):

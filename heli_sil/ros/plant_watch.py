@@ -1,12 +1,11 @@
-"""What the orchestrator knows of a running plant, as data: its run summary and its status.
+"""What the orchestrator knows of a running plant's status, as data.
 
-``heli-sil run`` (heli_sil.tools.orchestrator) acts on three things the plant says, and learns
-each from a message, never from the plant's log:
+``heli-sil run`` (heli_sil.tools.orchestrator) learns that the run is over from the plant's
+RunSummary file (heli_sil.contract.run_summary), or from its exit. Two more things it learns
+from the plant's ``/diagnostics``, never from its log, through this watch:
 
-- the run is over: its RunSummary on /heli_plant/run_summary (heli_sil.contract.run_summary;
-  transient local, so a watch that matched late still gets it);
-- the commands stopped coming (0 V after the command timeout) and came back: the plant's
-  ``/diagnostics`` key ``command_timeout``;
+- the commands stopped coming (0 V after the command timeout) and came back: the key
+  ``command_timeout``;
 - the body rests on its table with the motors off, and that state has been published: the
   key ``resting``.
 
@@ -25,11 +24,8 @@ from contextlib import contextmanager
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.experimental import EventsExecutor
-from rclpy.qos import DurabilityPolicy
-from std_msgs.msg import String
 
-from heli_sil.contract.graph import DIAGNOSTICS, LATCHED, PLANT, RUN_SUMMARY
-from heli_sil.contract.run_summary import RunSummary, RunSummaryError
+from heli_sil.contract.graph import DIAGNOSTICS, PLANT
 from heli_sil.ros.common import graph_qos
 
 PLANT_STATUS = f"{PLANT.name}: plant"  # the plant's DiagnosticStatus name
@@ -64,36 +60,24 @@ def _environment(env: dict[str, str]) -> Iterator[None]:
 class PlantWatch:
     """An rclpy node of its own on the graph's domain that follows the plant (see above).
 
-    ``summary``: the run's RunSummary once it came (None before); ``timed_out`` and
-    ``timed_out_at_s`` (simulated time of the first status saying so); ``resting``; ``states``
-    (the states the plant had published by its last status).
+    ``timed_out`` and ``timed_out_at_s`` (simulated time of the first status saying so);
+    ``resting``; ``states`` (the states the plant had published by its last status).
     """
 
     def __init__(self, domain_id: int, env: dict[str, str]) -> None:
-        self.summary: RunSummary | None = None
         self.timed_out, self.resting = False, False
         self.timed_out_at_s: float | None = None
         self.states: int | None = None  # the plant's states published, by its last status
-        self.malformed: str | None = None  # a summary that was not one: what was wrong
         self._context = rclpy.Context()
         with _environment(env):
             rclpy.init(context=self._context, domain_id=domain_id)
             self._node = rclpy.create_node(f"heli_sil_run_{os.getpid()}",
                                            context=self._context,
                                            start_parameter_services=False)
-            self._node.create_subscription(
-                String, RUN_SUMMARY, self._on_summary,
-                graph_qos(LATCHED[RUN_SUMMARY], DurabilityPolicy.TRANSIENT_LOCAL))
             self._node.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_status,
                                            graph_qos())
         self._executor = EventsExecutor(context=self._context)
         self._executor.add_node(self._node)
-
-    def _on_summary(self, msg: String) -> None:
-        try:
-            self.summary = RunSummary.from_json(msg.data)
-        except RunSummaryError as err:
-            self.malformed = str(err)
 
     def _on_status(self, msg: DiagnosticArray) -> None:
         for status in msg.status:

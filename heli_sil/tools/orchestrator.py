@@ -23,7 +23,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING
 
 from heli_sil.contract.graph import PLANT, RECORDER, REFERENCE_NODE
 from heli_sil.contract.run_params import (  # noqa: F401  (re-exported: callers import them here)
@@ -42,6 +42,9 @@ from heli_sil.tools.accounting import CpuWindow
 from heli_sil.tools.hosts import controller_host_line, rtps_ports
 from heli_sil.tools.leases import DomainInUse, DomainLease  # noqa: F401  (re-exported)
 from heli_sil.tools.supervise import Graph, NodeProcess, supervising
+
+if TYPE_CHECKING:  # made only when needed, in run_graph_result (rclpy)
+    from heli_sil.ros.plant_watch import PlantWatch
 
 REMOTE_STARTUP_TIMEOUT_S = 600.0  # --remote-controller: the plant waits this long for it
 # a remote controller: this long (wall s) with no command after the plant's timeout, and the
@@ -117,9 +120,9 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
         node_cpu: dict[str, float] = {}
         link_lost = False  # a remote controller's commands stopped coming
         summary: RunSummary | None = None
-        watch: Any = None
+        watch: PlantWatch | None = None
 
-        def watching() -> Any:
+        def watching() -> PlantWatch:
             nonlocal watch
             if watch is None:
                 from heli_sil.ros.plant_watch import PlantWatch  # defers rclpy
@@ -208,7 +211,7 @@ def _pids(nodes: list[NodeProcess]) -> dict[str, int]:
     return {n.name: n.process.pid for n in nodes if n.process is not None}
 
 
-def _settle(graph: Graph, plant: NodeProcess, watch: Any, timeout_s: float,
+def _settle(graph: Graph, plant: NodeProcess, watch: PlantWatch, timeout_s: float,
             interrupted: Callable[[], bool] = lambda: False) -> None:
     """After a death: keep the plant (and the recorder) running until the body rests.
 
