@@ -61,7 +61,7 @@ class PlantNode(Node):
         self.mode, self.p, self._run_start = str(p["mode"]), p, time.monotonic()
         self.samples, self.n_samples, self.arbiter, self.loop = report.new_run(loaded, p)
         self.schedule = PlantSchedule(self.loop, self.samples, p)
-        self.run_cpu = ros.SampleCpu()  # this run's (``cpu``: the process's, said at exit)
+        self.run_cpu = ros.SampleCpu()  # this run's; into ``cpu`` (the process's) at its end
 
     def reset_run(self, order: RunOrder) -> None:
         """A persistent run's scenario and settings over the start-up ones (ConfigError)."""
@@ -99,7 +99,6 @@ class PlantNode(Node):
     def _publish_state(self, k: int) -> Said:
         self.io.state(self.schedule.going_out(k), self.loop.plant.angles_rad.tolist())
         said = self.schedule.published(k, time.monotonic())
-        self.cpu.tick()
         self.run_cpu.tick()
         return said
 
@@ -132,6 +131,7 @@ class PlantNode(Node):
             print(f"interrupted at t = {self.loop.plant.time_s:.2f} s", flush=True)
         self.summary = report.summary_of(self.loop, time.monotonic() - self._run_start,
                                          self.run_cpu.per_sample_us())
+        self.cpu.absorb(self.run_cpu)
         line = self.summary.line()
         (self.get_logger().info if self.context.ok() else print)(line)  # rosout gone
         self.io.summary(self.summary)

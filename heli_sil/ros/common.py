@@ -259,7 +259,7 @@ class SampleCpu:
     (what ``heli-sil bench`` reports per node). ``tick()`` once per sample handled.
     """
 
-    MARK = "cpu per sample:"  # the line the benchmarks read
+    MARK = "cpu per sample:"  # the line a node says at exit (a person reads it)
 
     def __init__(self) -> None:
         self.samples = 0
@@ -273,6 +273,15 @@ class SampleCpu:
             self._first = now
         self._last = now
         self.samples += samples
+
+    def absorb(self, run: SampleCpu) -> None:
+        """Count a later window's samples (``run``: one run's) into this one, as if ticked."""
+        if run._first is None:
+            return
+        if self._first is None:
+            self._first = run._first
+        self._last = run._last
+        self.samples += run.samples
 
     def per_sample_us(self) -> float | None:
         """CPU µs per sample from the first sample to the last; None before two samples."""
