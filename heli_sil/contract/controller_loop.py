@@ -29,7 +29,7 @@ from heli_sil.contract.answering import (
     read_horizon,
 )
 from heli_sil.contract.controller_diagnostics import ControllerDiagnostics
-from heli_sil.contract.graph import CONTROLLERS, parse_command
+from heli_sil.contract.graph import CONTROLLERS, SampleClock, parse_command
 from heli_sil.contract.intake import StateIntake
 from heli_sil.contract.ownership import Claims
 
@@ -63,7 +63,7 @@ class ControllerLoop:
                  clock: Callable[[], float]) -> None:
         window_ns = int(round(CLAIM_WINDOW_SAMPLES * scenario.sample_time_s * 1e9))
         claims = Claims(name, [d.name for d in CONTROLLERS.values()], window_ns)
-        self.rules = AnswerRules(claims, period_ns(scenario), activation_timeout_s, swap)
+        self.rules = AnswerRules(claims, _period_ns(scenario), activation_timeout_s, swap)
         self._make_controller, self._clock = make_controller, clock
         self.new_run(scenario, swap)
 
@@ -73,7 +73,7 @@ class ControllerLoop:
         self.controller: Controller | None = None
         self.intake = StateIntake()  # /joint_states refused, counted per reason
         self.diagnostics = ControllerDiagnostics()
-        self.rules.new_run(period_ns(scenario), swap)
+        self.rules.new_run(_period_ns(scenario), swap)
 
     def redesign(self, law: ControlLaw, scenario: Scenario) -> None:
         """An accepted live parameter set: new gains; the law's state carries on."""
@@ -151,6 +151,5 @@ class ControllerLoop:
             law_values=c.law.diagnostics(c.state) if c is not None and with_law else {})
 
 
-def period_ns(scenario: Scenario) -> int:
-    """The sample time in ns."""
-    return int(round(scenario.sample_time_s * 1e9))
+def _period_ns(scenario: Scenario) -> int:
+    return SampleClock(scenario.sample_time_s).sample_ns

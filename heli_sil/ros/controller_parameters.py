@@ -9,7 +9,7 @@ parameter get), rewritten after each accepted set. The node's own settings (``au
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -86,7 +86,7 @@ class ControllerParameters:
             raise ConfigError(f"activation_timeout_s must be a finite number > 0, "
                               f"got {self.activation_timeout_s}")
         self.min_nn_subscribers = int(p["min_nn_subscribers"])
-        self.swap = SwapTimes(float(p["swap.activate_at_s"]), float(p["swap.deactivate_at_s"]))
+        self.swap = _swap_times(p)
         self.exit_when_plant_leaves = bool(p["exit_when_plant_leaves"])
 
     @property
@@ -103,15 +103,14 @@ class ControllerParameters:
     def for_run(self, order: RunOrder) -> tuple[str, SwapTimes]:
         """A session run's design; (its lifecycle state, active or inactive; its swap)."""
         settings = order.settings(self._node.get_name())
-        autostart = settings.get("autostart", "active")
+        autostart = settings.get("autostart", SETTINGS["autostart"][0])
         if autostart not in ("active", "inactive"):
             raise ConfigError(f"autostart must be active or inactive in a session, "
                               f"got {autostart!r}")
         self._scenario.for_run(order.scenario_file, settings)  # validated by a design
         self.design = self._candidate
         self._set_gain_parameter()
-        return autostart, SwapTimes(float(settings.get("swap.activate_at_s", -1.0)),
-                                    float(settings.get("swap.deactivate_at_s", -1.0)))
+        return autostart, _swap_times(settings)
 
     def _gain_list(self) -> list[float]:
         return [float(v) for v in self.design.lqr.k.reshape(-1)]
@@ -145,3 +144,10 @@ class ControllerParameters:
         finally:
             self._setting_gain = False
 
+
+
+def _swap_times(values: Mapping[str, object]) -> SwapTimes:
+    """The scheduled swap ``values`` set (a setting they lack: its default, SETTINGS)."""
+    def at_s(key: str) -> float:
+        return float(values.get(key, SETTINGS[key][0]))  # type: ignore[arg-type]
+    return SwapTimes(at_s("swap.activate_at_s"), at_s("swap.deactivate_at_s"))
