@@ -48,6 +48,16 @@ TOPIC_TYPES = {
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
     RUN_SUMMARY: "std_msgs/msg/String",
 }
+# The topics whose messages carry no stamp and come after a run's samples: the recorder and
+# the Foxglove bridge leave them out (what the run did is the bag itself)
+UNSTAMPED = frozenset({RUN_SUMMARY})
+STAMPED_TOPICS = sorted(set(TOPIC_TYPES) - UNSTAMPED)  # the recorder's and bridge's defaults
+
+
+def require_known_topics(topics: Sequence[str]) -> None:
+    """Refuse a topic the graph contract has no type for (ValueError, naming them)."""
+    if unknown := [t for t in topics if t not in TOPIC_TYPES]:
+        raise ValueError(f"no known type for topic(s) {unknown}")
 
 JOINT_NAMES = ("pitch", "roll", "yaw")  # = q order [theta, phi, psi]
 REFERENCE_JOINTS = ("pitch", "yaw")
@@ -170,11 +180,11 @@ class GraphSpec:
         the summary comes after the run's last sample and has no stamp (what the run did is
         the bag itself; the orchestrator prints the summary's line).
         """
-        return [t for t in self.published() if t not in (CLOCK, RUN_SUMMARY)]
+        return [t for t in self.published() if t != CLOCK and t not in UNSTAMPED]
 
     def streamed(self) -> list[str]:
         """What the Foxglove bridge shows: every published topic but the run summary."""
-        return [t for t in self.published() if t != RUN_SUMMARY]
+        return [t for t in self.published() if t not in UNSTAMPED]
 
     def readers(self, topic: str, besides: NodeDecl | None = None) -> int:
         """How many nodes of this run subscribe to ``topic`` (other than ``besides``)."""

@@ -18,13 +18,19 @@ from typing import Any, NamedTuple
 
 from heli_core.config import ConfigError
 from heli_sil.contract.cdr import leading_stamp_ns
-from heli_sil.contract.graph import JOINT_STATES, REFERENCE, RUN_SUMMARY, TOPIC_TYPES
+from heli_sil.contract.graph import (
+    JOINT_STATES,
+    REFERENCE,
+    STAMPED_TOPICS,
+    TOPIC_TYPES,
+    require_known_topics,
+)
 from heli_sil.contract.rosbag import BagWriter
 
 # The recorder's settings, all read-only parameters: name -> (default, description).
 SETTINGS: dict[str, tuple[object, str]] = {
     "bag_dir": ("", "bag directory to create (must not exist)"),
-    "topics": (sorted(set(TOPIC_TYPES) - {RUN_SUMMARY}),
+    "topics": (STAMPED_TOPICS,
                "topics to record (types from the graph contract; the run summary has no "
                "stamp: not by default)"),
     "run_info": ("{}", "JSON stored in the bag: seed, scenario, parameters, version"),
@@ -65,9 +71,7 @@ class SubscriptionPlan:
 
     def __init__(self, topics: Sequence[str], min_publishers: Sequence[int], session: bool,
                  publisher_wait_s: float) -> None:
-        unknown = [t for t in topics if t not in TOPIC_TYPES]
-        if unknown:
-            raise ValueError(f"no known type for topic(s) {unknown}")
+        require_known_topics(topics)
         if list(min_publishers) != [0] and len(min_publishers) != len(topics):
             raise ValueError(f"min_publishers has {len(min_publishers)} entries for "
                              f"{len(topics)} topics")

@@ -33,8 +33,9 @@ from heli_sil.contract.graph import (
     REFERENCE,
     REFERENCE_HISTORY_DEPTH,
     REFERENCE_JOINTS,
-    RUN_SUMMARY,
+    STAMPED_TOPICS,
     TOPIC_TYPES,
+    require_known_topics,
 )
 from heli_sil.contract.reference_at_states import ReferenceAtStates, Sample
 from heli_sil.contract.rosbag import message_definition
@@ -57,12 +58,10 @@ class FoxgloveBridge(Node):
         super().__init__("foxglove_bridge")
         port = int(self.declare_parameter("port", 8765, ParameterDescriptor(
             description="WebSocket port on 127.0.0.1", read_only=True)).value)
-        topics = list(self.declare_parameter("topics", sorted(set(TOPIC_TYPES) - {RUN_SUMMARY}),
+        topics = list(self.declare_parameter("topics", STAMPED_TOPICS,
                                               ParameterDescriptor(
             description="topics to stream", read_only=True)).value)
-        unknown = [t for t in topics if t not in TOPIC_TYPES]
-        if unknown:
-            raise ValueError(f"no known type for topic(s) {unknown}")
+        require_known_topics(topics)
         self.server = foxglove.start_server(name="heli-sil", host="127.0.0.1", port=port)
         self._channels: dict[str, Any] = {}
         for topic in topics:
