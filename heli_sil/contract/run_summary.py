@@ -130,7 +130,7 @@ class RunSummary:
                                   f"{type(data).__name__}")
         names = {f.name for f in fields(cls)}
         unknown, absent = sorted(set(data) - names), sorted(
-            f.name for f in fields(cls) if f.name in _REQUIRED and f.name not in data)
+            f.name for f in fields(cls) if f.name in _COUNTS and f.name not in data)
         if unknown or absent:
             raise RunSummaryError(f"a run summary's fields: unknown {unknown}, missing "
                                   f"{absent}")
@@ -161,8 +161,7 @@ class RunSummary:
         return cls(**{**data, "rejected": dict(rejected), "jitter": jitter})
 
 
-_COUNTS = ("states", "commands_applied", "missing", "late", "timeout_samples")
-_REQUIRED = _COUNTS
+_COUNTS = ("states", "commands_applied", "missing", "late", "timeout_samples")  # required
 
 
 def _is(value: object, kind: type) -> bool:
