@@ -6,6 +6,7 @@ import argparse
 import os
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -36,22 +37,25 @@ def _report(loaded: LoadedScenario, out: Path, runs: int, seed: int, jobs: int,
     from heli_sil.evaluation.montecarlo import format_table, run_montecarlo, settings_for
     from heli_sil.evaluation.report import sensitivity, write_report
     from heli_sil.tools.inprocess import InProcessPool
-    settings = settings_for(loaded.path, runs, ("pid", "nnpd"), seed, False, duration_s)
-    engine = InProcessPool(jobs)
-    table, _ = run_montecarlo(settings, out / "montecarlo", engine, progress=progress)
-    print(format_table(table))
-    tables = {loaded.scenario.name: table}
-    descriptions = {loaded.scenario.name: loaded.scenario.description}
-    if "paper_calibrated" in builtin_scenarios() and loaded.scenario.name != "paper_calibrated":
-        calibrated = load_scenario("paper_calibrated")
-        table_c, _ = run_montecarlo(settings_for(calibrated.path, runs, ("pid", "nnpd"), seed,
-                                                 False, duration_s),
-                                    out / "montecarlo_paper_calibrated", engine,
-                                    progress=progress)
-        tables[calibrated.scenario.name] = table_c
-        descriptions[calibrated.scenario.name] = calibrated.scenario.description
-    rows = (sensitivity(loaded, sensitivity_runs, seed, out / "sensitivity", engine, progress,
-                        duration_s) if with_sensitivity else None)
+    # one pool of worker processes for every study of the report (the scenarios' Monte
+    # Carlos and up to 21 sensitivity variations), each worker importing Numba once
+    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+        engine = InProcessPool(jobs, executor=pool)
+        settings = settings_for(loaded.path, runs, ("pid", "nnpd"), seed, False, duration_s)
+        table, _ = run_montecarlo(settings, out / "montecarlo", engine, progress=progress)
+        print(format_table(table))
+        tables = {loaded.scenario.name: table}
+        descriptions = {loaded.scenario.name: loaded.scenario.description}
+        if (other := "paper_calibrated") in builtin_scenarios() and loaded.scenario.name != other:
+            calibrated = load_scenario(other)
+            table_c, _ = run_montecarlo(settings_for(calibrated.path, runs, ("pid", "nnpd"), seed,
+                                                     False, duration_s),
+                                        out / "montecarlo_paper_calibrated", engine,
+                                        progress=progress)
+            tables[calibrated.scenario.name] = table_c
+            descriptions[calibrated.scenario.name] = calibrated.scenario.description
+        rows = (sensitivity(loaded, sensitivity_runs, seed, out / "sensitivity", engine, progress,
+                            duration_s) if with_sensitivity else None)
     return write_report(out / "report", loaded, table, f"in-process, {runs} runs", seed,
                         series, sources, rows, sensitivity_runs, tables, descriptions)
 
