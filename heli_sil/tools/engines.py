@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 from heli_core.config import ConfigError
-from heli_core.scenario import load_scenario
 from heli_sil.evaluation.montecarlo import failed_row
 from heli_sil.evaluation.study import Engine, Fault, Study, retried
 from heli_sil.tools.graph_runner import GraphRunner
@@ -70,7 +69,6 @@ def _graph_worker(index: int, settings: Any, tasks: list[tuple[str, int, int]],
     the parent): the running run is stopped where it is and not counted.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    loaded = load_scenario(settings.scenario_file)
     bags = out_dir / "bags"
     bags.mkdir(parents=True, exist_ok=True)
     with (bags / f"graph_{index}.log").open("a", encoding="utf-8") as log:
@@ -83,7 +81,7 @@ def _graph_worker(index: int, settings: Any, tasks: list[tuple[str, int, int]],
                 if stop.is_set():
                     break
                 row = runner.run(settings, controller, run, seed,
-                                 bags / f"{controller}_{run:04d}", stop, loaded,
+                                 bags / f"{controller}_{run:04d}", stop,
                                  retry=retry_first or k > 0)
                 if row is None:
                     break  # stopped by us (Ctrl-C): not a result, redone on resume
