@@ -93,11 +93,6 @@ def exact_into(a: Array, rate: Array, c: float, dt: float) -> None:
         a[idx] = decay * a[idx] + factor * (rate[idx] + c * a[idx])
 
 
-def sigmoid(z: Array) -> Array:
-    """Eq. (16)."""
-    return np.asarray(1.0 / (1.0 + np.exp(-z)))
-
-
 def nn_forward(w: Array, v: Array, x: Array) -> tuple[Array, Array, Array]:
     """(f_hat, sigma_aug, z) for one input x (11,): f_hat = W^T [1, sigma(V^T x)]."""
     z, sig_aug, f_hat = np.empty(v.shape[-1]), np.empty(v.shape[-1] + 1), np.empty(2)

@@ -34,7 +34,6 @@ from heli_sil.contract.run_summary import RunSummary, RunSummaryError
 
 RUN_TOPIC = "/heli_sil/run"  # the conductor's orders (transient local: a late node sees them)
 STATUS_TOPIC = "/heli_sil/run_status"  # the nodes' reports
-RUN_MESSAGE_TYPE = "std_msgs/msg/String"
 
 ACTIONS = ("reset", "go", "stop", "end", "close")
 STATES = ("ready", "done", "closed", "error")

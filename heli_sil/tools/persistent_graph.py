@@ -35,7 +35,7 @@ from heli_sil.contract.run_params import (
     external_controller_env,
     write_params_file,
 )
-from heli_sil.contract.run_protocol import (  # noqa: F401  (PersistentRun, PersistentRunResult: re-exported)
+from heli_sil.contract.run_protocol import (
     PersistentRun,
     PersistentRunResult,
     RunOrder,
