@@ -17,11 +17,16 @@ import time
 from pathlib import Path
 from typing import Any
 
+from heli_sil.tools.leases import start_ticks
+
 BIN = Path(sys.executable).parent  # the environment's executables: heli-sil, the nodes, fastdds
 # An environment variable a case sets on what it starts, to find every process of it: a forked
 # node's /proc/PID/environ is its fork server's, which is the graph's, so the tag reaches them
 # all, whatever their names.
 TAG = "HELI_SIL_TEST_TAG"
+# the product's packages (the layers' contract and the tests that read the tree)
+PACKAGES = ("heli_core", "heli_sil", "heli_plant_node", "reference_node", "pid_controller_node",
+            "nnpd_controller_node")
 
 
 def heli_sil(*args: str, timeout: float = 180, **kw: Any) -> subprocess.CompletedProcess[str]:
@@ -38,11 +43,7 @@ def node_env(domain: int | str) -> dict[str, str]:
 def gone(pid: int) -> bool:
     """The process has ended: there is none of that pid, or it is a zombie (ended, its
     parent has yet to reap it)."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return True
-    return stat[stat.rfind(")") + 2] == "Z"
+    return start_ticks(pid) < 0
 
 
 def ppid(pid: int) -> int:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import PACKAGES
 
 from heli_core import law as laws
 from heli_core.simulate import simulate
@@ -124,8 +125,6 @@ def test_the_pure_layers_load_no_rclpy(layer):
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-PRODUCT = ("heli_core", "heli_sil", "heli_plant_node", "reference_node", "pid_controller_node",
-           "nnpd_controller_node")
 # the same role in sibling packages: every package has these, every node package its node
 SAME_ROLE = {"__init__", "__main__", "setup", "node"}
 
@@ -137,7 +136,7 @@ def test_no_two_product_modules_share_a_name():
     ...), so they are left out; a package's name counts as a module's.
     """
     seen: dict[str, list[str]] = {}
-    for package in PRODUCT:
+    for package in PACKAGES:
         for path in (ROOT / package).rglob("*.py"):
             rel = path.relative_to(ROOT)
             if "cli" in rel.parts or path.stem in SAME_ROLE:
@@ -156,7 +155,7 @@ MODULE_LINES = 400  # issue 23, point 7: a module stays readable in one sitting
 def test_no_module_is_over_400_lines():
     """Product and tests alike: a longer module is split by responsibility, not at a line."""
     long = {str(path.relative_to(ROOT)): n
-            for package in (*PRODUCT, "tests") for path in sorted((ROOT / package).rglob("*.py"))
+            for package in (*PACKAGES, "tests") for path in sorted((ROOT / package).rglob("*.py"))
             if (n := len(path.read_text(encoding="utf-8").splitlines())) > MODULE_LINES}
     assert long == {}, f"modules over {MODULE_LINES} lines: {long}"
 

@@ -14,9 +14,9 @@ import ast
 from collections import Counter
 from pathlib import Path
 
+from helpers import PACKAGES
+
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("heli_core", "heli_sil", "heli_plant_node", "reference_node", "pid_controller_node",
-            "nnpd_controller_node")
 
 # (module file, imported module): how many such imports, undeclared
 UNDECLARED: Counter[tuple[str, str]] = Counter()  # none left after the merge of the branches

@@ -199,9 +199,8 @@ def _case_retries(tmp_path: Path, engine: str, plan: dict[int, str]) -> None:
     assert len(killed) == len(plan), killed  # every planned kill struck
     lines = [ln for ln in err.splitlines() if "retried on a fresh graph" in ln]
     for run, node in killed:
-        node_name = "fork server" if node == "fork server" else node
         assert any(ln.startswith(f"run {run} (seed ") and ln.endswith(": done")
-                   and "killed by SIGKILL" in ln for ln in lines), (run, node_name, err)
+                   and "killed by SIGKILL" in ln for ln in lines), (run, node, err)
     assert f"retries: {len(killed)}; runs failed after their retry: 0" in out, out
     _assert_nothing_left(tag)
     clean_stale_shm()
@@ -219,10 +218,7 @@ def _case_every_run_fails(tmp_path: Path, engine: str) -> None:
             if rows.exists() and len(rows.read_text().splitlines()) >= 3:
                 for pid in tagged(tag):
                     if cmdline(pid).split(" ")[0].endswith("/heli_plant_node"):
-                        try:
-                            os.kill(pid, signal.SIGKILL)
-                        except ProcessLookupError:
-                            pass
+                        _signal(pid, signal.SIGKILL)
             time.sleep(0.02)
 
     killer = threading.Thread(target=kill_every_plant, daemon=True)

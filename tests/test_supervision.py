@@ -26,9 +26,9 @@ from pathlib import Path
 
 import pytest
 from graph_run import clean_stale_shm, free_domain
-from helpers import BIN, TAG, cmdline, heli_sil, ppid, tagged
+from helpers import BIN, TAG, cmdline, gone, heli_sil, ppid, tagged
 
-from heli_sil.tools.leases import DomainInUse, DomainLease, describe_domain, start_ticks
+from heli_sil.tools.leases import DomainInUse, DomainLease, describe_domain
 
 pytestmark = pytest.mark.faults
 MOMENTS = int(os.environ.get("HELI_SIL_KILL_MOMENTS", "3"))
@@ -233,7 +233,7 @@ def test_a_killed_monte_carlo_worker_leaves_no_node_of_its_graph(tmp_path, engin
                 server = _fork_server(tag)
                 assert time.monotonic() < deadline, "no fork server"
             while server is not None and _children(server, tag) < after \
-                    and start_ticks(server) >= 0:
+                    and not gone(server):
                 time.sleep(0.001)
             time.sleep(delay)
             worker = ppid(server) if server is not None else 0
@@ -307,6 +307,6 @@ def test_a_stale_lease_held_by_another_user_s_process_is_reported_and_left(tmp_p
         assert f"pid {theirs} (sleep 300, user 65534)" in line, line
         assert "not this user's" in line, line
         assert f"ROS domain {domain}: ended" not in ended, ended
-        assert start_ticks(theirs) >= 0  # left running
+        assert not gone(theirs)  # left running
     finally:
         os.kill(theirs, signal.SIGKILL)
