@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from heli_core import kernels
+from heli_core import actuator, kernels
 from heli_core.scenario import load_scenario
 from heli_core.simulate import simulate, simulate_batch
 
@@ -17,6 +17,7 @@ from heli_core.simulate import simulate, simulate_batch
 def warm() -> None:
     """Run each kernel once with the types the plant, the laws and the batch runner use."""
     kernels.warm()
+    actuator.warm()
     loaded = load_scenario()
     for law in ("pid", "nnpd"):
         simulate(loaded, law, duration_s=0.05)

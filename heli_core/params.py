@@ -119,6 +119,72 @@ class RigFriction:
     coulomb_velocity_scale_rad_s: float
 
 
+# Bounds of the actuator options: a motor lag of a second, a dead band of the whole 5 V
+# saturation or a thrust curve that doubles its slope within 1 V describe no rig's motors.
+MAX_LAG_S = 1.0
+MAX_DEAD_BAND_V = 5.0
+MAX_CURVATURE_PER_V = 0.5
+
+
+@dataclass(frozen=True)
+class RigActuator:
+    """Each motor between its command and its thrust (issue 32): new physics, off by default.
+
+    The paper's model turns a command V into the thrust Kf V at once (eq. 1); a real motor
+    does not. Three options of a rig, each zero in ``paper`` and ``paper_calibrated``:
+    - ``dead_band_volts`` d: small commands give no thrust (brushes and bearings' static
+      friction hold the rotor): v = sign(V) max(|V| - d, 0);
+    - ``thrust_curvature_per_v`` c: thrust grows faster than the voltage (a propeller's
+      thrust goes with the square of its speed): thrust volts u = v + c v |v| (monotone);
+    - ``lag_time_constant_s`` tau: the rotor's inertia makes the thrust lag its static value
+      u by a first-order lag, tau F' = Kf u - F.
+    The plant applies the thrust Kf a, ``a`` the lagged thrust volts (heli_core.kernels.
+    step_actuated); with every option zero a = V exactly and the plant is the paper's.
+    """
+
+    lag_time_constant_s: float = 0.0
+    dead_band_volts: float = 0.0
+    thrust_curvature_per_v: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name, top in (("lag_time_constant_s", MAX_LAG_S), ("dead_band_volts", MAX_DEAD_BAND_V),
+                          ("thrust_curvature_per_v", MAX_CURVATURE_PER_V)):
+            value = getattr(self, name)
+            require(isinstance(value, float | int) and math.isfinite(value)
+                    and 0.0 <= value <= top,
+                    f"actuator.{name} must be a number in [0, {top:g}], got {value!r}")
+
+    @property
+    def ideal(self) -> bool:
+        """The paper's actuator: thrust Kf V at once (every option zero)."""
+        return (self.lag_time_constant_s == 0.0 and self.dead_band_volts == 0.0
+                and self.thrust_curvature_per_v == 0.0)
+
+    def thrust_volts(self, volts: float) -> float:
+        """The static thrust volts u of a held command V (dead band, then the curve)."""
+        v = max(abs(volts) - self.dead_band_volts, 0.0)
+        return math.copysign(v + self.thrust_curvature_per_v * v * v, volts)
+
+    def command_volts(self, thrust_volts: float) -> float:
+        """The held command whose static thrust volts are ``thrust_volts`` (the inverse)."""
+        u, c = abs(thrust_volts), self.thrust_curvature_per_v
+        v = u if c == 0.0 else (math.sqrt(1.0 + 4.0 * c * u) - 1.0) / (2.0 * c)
+        return math.copysign(v + self.dead_band_volts, thrust_volts) if u > 0.0 else 0.0
+
+    def slope(self, volts: float) -> float:
+        """dU/dV of the static curve at a command beyond the dead band (1 for the paper's)."""
+        v = max(abs(volts) - self.dead_band_volts, 0.0)
+        return 1.0 + 2.0 * self.thrust_curvature_per_v * v if v > 0.0 else 0.0
+
+    def as_array(self) -> tuple[float, float, float]:
+        """(tau, d, c): the compiled step's constants (heli_core.kernels.step_actuated)."""
+        return (float(self.lag_time_constant_s), float(self.dead_band_volts),
+                float(self.thrust_curvature_per_v))
+
+
+IDEAL_ACTUATOR = RigActuator()
+
+
 @dataclass(frozen=True)
 class ParameterSet:
     """A named parameter set with the source of each value."""
@@ -128,6 +194,7 @@ class ParameterSet:
     params: HeliParams
     sources: dict[str, str] = field(default_factory=dict)
     friction: RigFriction | None = None
+    actuator: RigActuator = IDEAL_ACTUATOR
 
 
 @dataclass(frozen=True)
@@ -136,6 +203,7 @@ class _ParameterFile:
     description: str
     values: HeliParams
     friction: RigFriction | None = None
+    actuator: RigActuator | None = None
 
 
 def builtin_parameter_sets() -> list[str]:
@@ -164,14 +232,22 @@ def load_parameter_set(name_or_path: str | Path) -> ParameterSet:
     missing = [f"values.{k}" for k in MEASURED if f"values.{k}" not in notes]
     if missing:
         raise ConfigError(f"{path}: every measured value needs a source; none for {missing}")
+    if data.actuator is not None:
+        unsourced = [f"actuator.{k}" for k in ACTUATOR_FIELDS  # an option left at 0 is off
+                     if getattr(data.actuator, k) != 0.0 and f"actuator.{k}" not in notes]
+        if unsourced:
+            raise ConfigError(f"{path}: every actuator option needs its source or physical "
+                              f"reason; none for {unsourced}")
     problem = data.values.rest_problem()
     if problem is not None:
         raise ConfigError(f"{path}: parameter set {data.name!r} refused (rule: rests on its "
                           f"table at 0 V): {problem}")
-    return ParameterSet(data.name, data.description, data.values, notes, data.friction)
+    return ParameterSet(data.name, data.description, data.values, notes, data.friction,
+                        data.actuator or IDEAL_ACTUATOR)
 
 
 # Values a parameter file must give, each with its source.
 MEASURED = ("thrust_per_volt_n_per_v", "body_mass_kg", "counterweight_mass_kg", "arm_body_m",
             "arm_counterweight_m", "arm_motor_m", "elevation_rest_deg",
             "elevation_upper_stop_deg", "roll_stop_deg")
+ACTUATOR_FIELDS = ("lag_time_constant_s", "dead_band_volts", "thrust_curvature_per_v")

@@ -15,11 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from heli_core import kernels
+from heli_core import actuator, kernels
 from heli_core.config import require
 from heli_core.errors import HeliSilError
 from heli_core.model import Friction, Rig
-from heli_core.params import HeliParams
+from heli_core.params import IDEAL_ACTUATOR, HeliParams, RigActuator
 from heli_core.stops import Stops, substep
 
 Array = NDArray[np.float64]
@@ -38,6 +38,7 @@ class PlantConfig:
     disturbance_bound_n_m: float  # Property 2: |tau_d,i| <= bound (draws are clipped)
     mass_step_time_s: float
     mass_step_added_kg: float  # at point C; 0 means no step
+    actuator: RigActuator = IDEAL_ACTUATOR  # the motors (the rig's option; the paper's: ideal)
 
     def __post_init__(self) -> None:
         require(self.saturation_volts > 0.0, "saturation_volts must be > 0")
@@ -95,6 +96,29 @@ def step_state(cfg: PlantConfig, rig: Rig, x: Array, volts_applied: Array,
                    cfg.sample_time_s / cfg.substeps, stops, cfg.substeps)
 
 
+def step_actuated_state(cfg: PlantConfig, rig: Rig, x: Array, thrust_volts: Array,
+                        volts_applied: Array, disturbance_n_m: Array,
+                        stops: Stops | None = None) -> tuple[Array, Array]:
+    """``step_state`` with the rig's actuator: (x, thrust volts) (..., 6) and (..., 2) after.
+
+    ``thrust_volts`` is each motor's lagged thrust / Kf at the sample's start
+    (heli_core.actuator). The plant's own actuated step, for the identification's windows.
+    """
+    stops = cfg.stops if stops is None else stops
+    shape = np.shape(x)
+    flat = np.array(np.asarray(x, dtype=float).reshape(-1, 6))
+    n = len(flat)
+
+    def rows(v: Array, width: int) -> Array:  # writable contiguous (n, width) for Numba
+        return np.array(np.broadcast_to(np.asarray(v, float), shape[:-1] + (width,))
+                        .reshape(n, width))
+    a, u, d = rows(thrust_volts, 2), rows(volts_applied, 2), rows(disturbance_n_m, 3)
+    actuator.step_actuated(kernels.constants(rig, cfg.friction),
+                           np.array(cfg.actuator.as_array()), stops.lower, stops.upper, flat, a,
+                           u, d, cfg.sample_time_s / cfg.substeps, cfg.substeps)
+    return flat.reshape(shape), a.reshape(shape[:-1] + (2,))
+
+
 def check_state(x: Array, stops: Stops, time_s: float) -> None:
     """Raise PlantFault unless every state in ``x`` (..., 6) is finite and inside the stops."""
     flat = np.ascontiguousarray(np.asarray(x, dtype=float).reshape(-1, 6))
@@ -123,6 +147,9 @@ class Plant:
         # the compiled step's constants before and after the mass step, built once
         self._consts = tuple(kernels.constants(Rig.from_params(cfg.params, m), cfg.friction)
                              for m in (0.0, cfg.mass_step_added_kg))
+        # each motor's thrust / Kf (heli_core.actuator): none at rest, the motors off
+        self.thrust_volts = np.zeros(self.x.shape[:-1] + (2,))
+        self._act = None if cfg.actuator.ideal else np.array(cfg.actuator.as_array())
         self._draws = np.empty((0,) + self.x.shape[:-1] + (3,))
         self._next_draw = 0
         check_state(self.x, self._stops, 0.0)
@@ -167,10 +194,18 @@ class Plant:
         n = len(x_rows)
         u = np.array(np.broadcast_to(applied, self.x.shape[:-1] + (2,)), dtype=float)
         d = np.array(np.broadcast_to(tau_d, self.x.shape[:-1] + (3,)), dtype=float)
-        kernels.step(c, self._stops.lower, self._stops.upper, x_rows, u.reshape(n, 2),
-                     d.reshape(n, 3), cfg.sample_time_s / cfg.substeps, cfg.substeps)
+        h = cfg.sample_time_s / cfg.substeps
+        if self._act is None:  # the paper's actuator: thrust Kf V at once
+            kernels.step(c, self._stops.lower, self._stops.upper, x_rows, u.reshape(n, 2),
+                         d.reshape(n, 3), h, cfg.substeps)
+            a_rows = u.reshape(n, 2)
+        else:
+            a_rows = np.array(self.thrust_volts, dtype=float).reshape(n, 2)
+            actuator.step_actuated(c, self._act, self._stops.lower, self._stops.upper, x_rows,
+                                   a_rows, u.reshape(n, 2), d.reshape(n, 3), h, cfg.substeps)
         x = x_rows.reshape(self.x.shape)
         check_state(x, self._stops, self.time_s + cfg.sample_time_s)
         self.x = x
+        self.thrust_volts = a_rows.reshape(self.thrust_volts.shape)
         self.step_index += 1
         return applied

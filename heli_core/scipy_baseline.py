@@ -24,21 +24,29 @@ Array = NDArray[np.float64]
 
 
 def solve_ivp_sample(c: Array, lo: Array, hi: Array, x: Array, volts: Array, tau_d: Array,
-                     span_s: float) -> Array:
+                     span_s: float, lag: tuple[float, Array] | None = None) -> Array:
     """One sample the plain way: scipy's RK45 (rtol 1e-8), its own event location.
 
-    The physics (eq. 1, impacts, resting contact) is the kernels'.
+    The physics (eq. 1, impacts, resting contact) is the kernels'. With ``lag`` = (tau,
+    static thrust volts), x carries each motor's thrust volts as states 6-7 and the lag
+    tau a' = u* - a is integrated with the body (not solved in closed form, as the plant's
+    step does): ``volts`` are then ignored, the body sees a.
     """
     x, t = np.array(x, dtype=float), 0.0
+    n = len(x)
     for _ in range(kernels.MAX_EVENTS_PER_SUBSTEP):
-        kernels.resolve_impacts(c, lo, hi, x)
-        held = kernels.held_joints(c, lo, hi, x, volts, tau_d)
+        kernels.resolve_impacts(c, lo, hi, x[:6])
+        thrust = x[6:] if lag is not None else volts
+        held = kernels.held_joints(c, lo, hi, x[:6], np.array(thrust), tau_d)
 
         def f(_t: float, y: Array, held: tuple[bool, bool] = held) -> Array:
-            a = kernels.accel(c, y[0], y[1], y[3], y[4], y[5], volts[0], volts[1], tau_d[0],
+            u = y[6:] if lag is not None else volts
+            a = kernels.accel(c, y[0], y[1], y[3], y[4], y[5], u[0], u[1], tau_d[0],
                               tau_d[1], tau_d[2], held[0], held[1])
-            return np.array([0.0 if held[0] else y[3], 0.0 if held[1] else y[4], y[5],
-                             a[0], a[1], a[2]])
+            out = [0.0 if held[0] else y[3], 0.0 if held[1] else y[4], y[5], a[0], a[1], a[2]]
+            if lag is not None:
+                out += list((lag[1] - y[6:]) / lag[0])
+            return np.array(out[:n])
         events = []
         for j in (0, 1):
             if not held[j]:
@@ -53,7 +61,7 @@ def solve_ivp_sample(c: Array, lo: Array, hi: Array, x: Array, volts: Array, tau
             break
         for j in (0, 1):  # the joint that reached its stop: exactly on it
             x[j] = min(max(x[j], lo[j]), hi[j])
-    kernels.resolve_impacts(c, lo, hi, x)
+    kernels.resolve_impacts(c, lo, hi, x[:6])
     return x
 
 
@@ -63,7 +71,9 @@ def solve_ivp_run(loaded: LoadedScenario, kind: str, seed: int) -> tuple[float, 
     cfg = loaded.plant_config()
     consts = [kernels.constants(rig, cfg.friction) for rig in loaded.rigs()]
     plant_rng, controller_rng = rng_streams(seed)
-    x = np.concatenate([np.deg2rad(s.initial_posture_deg), np.zeros(3)])
+    act = cfg.actuator
+    lagged = act.lag_time_constant_s > 0.0
+    x = np.concatenate([np.deg2rad(s.initial_posture_deg), np.zeros(5 if lagged else 3)])
     controller = Controller(make_law(kind, design(loaded), s), x[:3], controller_rng)
     n = s.n_samples
     times = np.arange(n, dtype=np.float64) * s.sample_time_s
@@ -76,6 +86,8 @@ def solve_ivp_run(loaded: LoadedScenario, kind: str, seed: int) -> tuple[float, 
                                          s.sample_time_s), cfg.saturation_volts)
         tau_d = draw_disturbance(cfg, plant_rng)
         c = consts[1] if cfg.mass_step_active(times[k]) else consts[0]
-        x = solve_ivp_sample(c, stops.lower, stops.upper, x, volts, tau_d, s.sample_time_s)
+        thrust = np.array([act.thrust_volts(v) for v in volts])  # the motors' static curve
+        x = solve_ivp_sample(c, stops.lower, stops.upper, x, thrust, tau_d, s.sample_time_s,
+                             (act.lag_time_constant_s, thrust) if lagged else None)
     mae = np.rad2deg(err / n)
     return float(mae[0]), float(mae[1])
