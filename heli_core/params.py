@@ -186,6 +186,23 @@ IDEAL_ACTUATOR = RigActuator()
 
 
 @dataclass(frozen=True)
+class RigDisturbance:
+    """The rig's own disturbance (issue 32): what its residuals say acts on each axis.
+
+    An identified set carries it (heli-sil identify: the equation error's level per axis);
+    a scenario draws it instead of its own reading with ``disturbance.source: rig``.
+    """
+
+    std_n_m: tuple[float, float, float]  # per axis [theta, phi, psi], per sample
+
+    def __post_init__(self) -> None:
+        require(len(self.std_n_m) == 3 and all(
+            isinstance(v, float | int) and math.isfinite(v) and 0.0 <= v <= 10.0
+            for v in self.std_n_m),
+            f"disturbance.std_n_m must be 3 numbers in [0, 10] N m, got {self.std_n_m!r}")
+
+
+@dataclass(frozen=True)
 class ParameterSet:
     """A named parameter set with the source of each value."""
 
@@ -195,6 +212,7 @@ class ParameterSet:
     sources: dict[str, str] = field(default_factory=dict)
     friction: RigFriction | None = None
     actuator: RigActuator = IDEAL_ACTUATOR
+    disturbance: RigDisturbance | None = None
 
 
 @dataclass(frozen=True)
@@ -204,6 +222,7 @@ class _ParameterFile:
     values: HeliParams
     friction: RigFriction | None = None
     actuator: RigActuator | None = None
+    disturbance: RigDisturbance | None = None
 
 
 def builtin_parameter_sets() -> list[str]:
@@ -242,8 +261,10 @@ def load_parameter_set(name_or_path: str | Path) -> ParameterSet:
     if problem is not None:
         raise ConfigError(f"{path}: parameter set {data.name!r} refused (rule: rests on its "
                           f"table at 0 V): {problem}")
+    if data.disturbance is not None and "disturbance.std_n_m" not in notes:
+        raise ConfigError(f"{path}: the rig's disturbance.std_n_m needs its source")
     return ParameterSet(data.name, data.description, data.values, notes, data.friction,
-                        data.actuator or IDEAL_ACTUATOR)
+                        data.actuator or IDEAL_ACTUATOR, data.disturbance)
 
 
 # Values a parameter file must give, each with its source.

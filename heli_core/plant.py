@@ -39,6 +39,8 @@ class PlantConfig:
     mass_step_time_s: float
     mass_step_added_kg: float  # at point C; 0 means no step
     actuator: RigActuator = IDEAL_ACTUATOR  # the motors (the rig's option; the paper's: ideal)
+    # each axis's share of the std and the bound: a rig's own disturbance (issue 32)
+    disturbance_axis_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
     def __post_init__(self) -> None:
         require(self.saturation_volts > 0.0, "saturation_volts must be > 0")
@@ -72,8 +74,9 @@ def saturate(volts: Array, limit_volts: float) -> Array:
 def draw_disturbance(cfg: PlantConfig, rng: np.random.Generator, shape: tuple[int, ...] = ()
                      ) -> Array:
     """tau_d for one sample: N(0, std^2) per axis, clipped to the bound (paper Property 2)."""
-    draw = rng.standard_normal(shape + (3,)) * cfg.disturbance_std_n_m
-    return np.clip(draw, -cfg.disturbance_bound_n_m, cfg.disturbance_bound_n_m)
+    w = np.asarray(cfg.disturbance_axis_weights)  # (1, 1, 1) but for a rig's own: exact
+    draw = rng.standard_normal(shape + (3,)) * cfg.disturbance_std_n_m * w
+    return np.clip(draw, -cfg.disturbance_bound_n_m * w, cfg.disturbance_bound_n_m * w)
 
 
 class PlantFault(HeliSilError, RuntimeError):

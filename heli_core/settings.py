@@ -17,6 +17,13 @@ from heli_core.reference import ReferenceStart
 __all__ = ["GainMapping", "NnpdSettings", "PidSettings", "ReferenceStart"]  # re-exported
 
 
+class DisturbanceSource(enum.Enum):
+    """Whose disturbance a run draws (issue 32)."""
+
+    SCENARIO = "scenario"  # the scenario's reading of the paper's tau_d, the same on every rig
+    RIG = "rig"  # the parameter set's own, per axis (an identified set carries it)
+
+
 class DisturbanceMeaning(enum.Enum):
     """How to read the 0.01 of the paper's tau_d ~ N(0; 0.01)."""
 
@@ -87,6 +94,7 @@ class DisturbanceSettings:
     value: float
     meaning: DisturbanceMeaning
     bound_sigmas: float
+    source: DisturbanceSource = DisturbanceSource.SCENARIO
 
     @property
     def std_n_m(self) -> float:
