@@ -186,6 +186,27 @@ IDEAL_ACTUATOR = RigActuator()
 
 
 @dataclass(frozen=True)
+class RigEncoders:
+    """What the rig's encoders read (issue 32): each joint's angle in whole counts.
+
+    The paper's model measures the angles exactly; a real rig's encoders quantise them
+    (Quanser states 4096 counts/rev for elevation and pitch, 8192 for travel). The
+    controllers see the quantised angles, and at 0.088 deg a count the NNPD's elevation
+    error grows by a third (examples/rig_driver: 0.30 to 0.40 deg), so a set of a real rig
+    says its resolution (heli-sil identify reads it off the bags' angle lattice).
+    """
+
+    counts_per_rev: tuple[float, float, float]  # [theta, phi, psi]; 0: read exactly
+
+    def __post_init__(self) -> None:
+        require(len(self.counts_per_rev) == 3 and all(
+            isinstance(c, float | int) and math.isfinite(c) and (c == 0 or 16 <= c <= 1e8)
+            for c in self.counts_per_rev),
+            f"encoders.counts_per_rev must be 3 counts, each 0 (exact) or in [16, 1e8], got "
+            f"{self.counts_per_rev!r}")
+
+
+@dataclass(frozen=True)
 class RigDisturbance:
     """The rig's own disturbance (issue 32): what its residuals say acts on each axis.
 
@@ -213,6 +234,7 @@ class ParameterSet:
     friction: RigFriction | None = None
     actuator: RigActuator = IDEAL_ACTUATOR
     disturbance: RigDisturbance | None = None
+    encoders: RigEncoders | None = None
 
 
 @dataclass(frozen=True)
@@ -223,6 +245,7 @@ class _ParameterFile:
     friction: RigFriction | None = None
     actuator: RigActuator | None = None
     disturbance: RigDisturbance | None = None
+    encoders: RigEncoders | None = None
 
 
 def builtin_parameter_sets() -> list[str]:
@@ -261,10 +284,11 @@ def load_parameter_set(name_or_path: str | Path) -> ParameterSet:
     if problem is not None:
         raise ConfigError(f"{path}: parameter set {data.name!r} refused (rule: rests on its "
                           f"table at 0 V): {problem}")
-    if data.disturbance is not None and "disturbance.std_n_m" not in notes:
-        raise ConfigError(f"{path}: the rig's disturbance.std_n_m needs its source")
+    for section, leaf in (("disturbance", "std_n_m"), ("encoders", "counts_per_rev")):
+        if getattr(data, section) is not None and f"{section}.{leaf}" not in notes:
+            raise ConfigError(f"{path}: the rig's {section}.{leaf} needs its source")
     return ParameterSet(data.name, data.description, data.values, notes, data.friction,
-                        data.actuator or IDEAL_ACTUATOR, data.disturbance)
+                        data.actuator or IDEAL_ACTUATOR, data.disturbance, data.encoders)
 
 
 # Values a parameter file must give, each with its source.

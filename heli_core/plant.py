@@ -41,6 +41,8 @@ class PlantConfig:
     actuator: RigActuator = IDEAL_ACTUATOR  # the motors (the rig's option; the paper's: ideal)
     # each axis's share of the std and the bound: a rig's own disturbance (issue 32)
     disturbance_axis_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    # what the encoders read: whole counts per revolution of each joint, 0 exact (the paper's)
+    encoder_counts_per_rev: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         require(self.saturation_volts > 0.0, "saturation_volts must be > 0")
@@ -153,6 +155,10 @@ class Plant:
         # each motor's thrust / Kf (heli_core.actuator): none at rest, the motors off
         self.thrust_volts = np.zeros(self.x.shape[:-1] + (2,))
         self._act = None if cfg.actuator.ideal else np.array(cfg.actuator.as_array())
+        counts = np.asarray(cfg.encoder_counts_per_rev, dtype=float)
+        self._count_rad = (None if not np.any(counts > 0) else
+                           np.where(counts > 0, 2.0 * np.pi / np.where(counts > 0, counts, 1.0),
+                                    0.0))
         self._draws = np.empty((0,) + self.x.shape[:-1] + (3,))
         self._next_draw = 0
         check_state(self.x, self._stops, 0.0)
@@ -170,8 +176,13 @@ class Plant:
 
     @property
     def angles_rad(self) -> Array:
-        """What the encoders measure: q (..., 3)."""
-        return np.asarray(self.x[..., :3].copy())
+        """What the encoders measure: q (..., 3), in whole counts where the rig says so."""
+        q = np.asarray(self.x[..., :3].copy())
+        if self._count_rad is None:
+            return q
+        step = np.where(self._count_rad > 0.0, self._count_rad, 1.0)
+        counted = np.round(q / step) * step
+        return np.asarray(np.where(self._count_rad > 0.0, counted, q))
 
     def _disturbance(self) -> Array:
         """Tau_d of the sample, from a block drawn ahead (``DRAW_BLOCK`` samples at a time)."""

@@ -58,3 +58,18 @@ def test_a_rig_disturbance_without_a_source_is_refused(tmp_path):
     path = _set(tmp_path / "w.yaml", {"std_n_m": [0.05, 0.02, 0.08]})
     with pytest.raises(ConfigError, match="disturbance.std_n_m needs its source"):
         load_parameter_set(path)
+
+
+def test_a_rigs_encoders_give_the_controllers_whole_counts(paper):
+    from heli_core.plant import Plant
+    cfg = dataclasses.replace(paper.plant_config(), encoder_counts_per_rev=(4096.0, 0.0, 8192.0))
+    plant = Plant(cfg, np.deg2rad([-10.0, 3.3, 0.0]), np.random.default_rng(0))
+    for _ in range(50):
+        plant.step(np.array([3.0, 2.5]))
+    q, seen = plant.x[:3], plant.angles_rad
+    counts = seen / (2 * np.pi / np.array([4096.0, 1.0, 8192.0]))
+    assert np.allclose(counts[[0, 2]], np.round(counts[[0, 2]]), atol=1e-9)
+    assert seen[1] == q[1]  # the roll read exactly (0 counts)
+    assert np.all(np.abs(seen - q) <= np.pi / np.array([4096.0, np.inf, 8192.0]) + 1e-15)
+    exact = Plant(paper.plant_config(), np.deg2rad([-10.0, 3.3, 0.0]), np.random.default_rng(0))
+    np.testing.assert_array_equal(exact.angles_rad, exact.x[:3])
