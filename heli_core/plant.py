@@ -78,7 +78,7 @@ def draw_disturbance(cfg: PlantConfig, rng: np.random.Generator, shape: tuple[in
     """tau_d for one sample: N(0, std^2) per axis, clipped to the bound (paper Property 2)."""
     w = np.asarray(cfg.disturbance_axis_weights)  # (1, 1, 1) but for a rig's own: exact
     draw = rng.standard_normal(shape + (3,)) * cfg.disturbance_std_n_m * w
-    return np.clip(draw, -cfg.disturbance_bound_n_m * w, cfg.disturbance_bound_n_m * w)
+    return np.asarray(np.clip(draw, -cfg.disturbance_bound_n_m * w, cfg.disturbance_bound_n_m * w))
 
 
 class PlantFault(HeliSilError, RuntimeError):

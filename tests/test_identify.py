@@ -126,12 +126,14 @@ def test_a_set_that_breaks_a_rule_is_refused_with_the_rules_name(tmp_path):
         with_parameter_set(load_scenario(), path)
 
 
-@pytest.mark.parametrize("body_mass_kg, rule", [
-    (1.30, "rests on its table at 0 V"), (1.55, "hover inside the saturation margin")])
-def test_identify_names_the_estimate_behind_a_broken_rule(body_mass_kg, rule):
+@pytest.mark.parametrize("body_mass_kg, refusal", [
+    (1.30, r"\(rule: rests on its table at 0 V\)"), (1.55, r"\(it cannot hover\)")])
+def test_identify_names_the_estimate_behind_an_unphysical_set(body_mass_kg, refusal):
+    """Counterweight-heavy, or hovering beyond the saturation (7.5 V): refused (a set that
+    breaks only a scenario's rule is written: tests/test_identify_warnings.py)."""
     from heli_core.identify.regressor import PHYSICAL_NAMES
     from heli_sil.evaluation.identification import Identification, check_rules
-    nominal = load_scenario("excite")
+    nominal = load_scenario("excite", check=False)  # the set's rules, not the scenario's
     pmap = PhysicalMap(nominal.parameters.params)
     theta = pmap.theta_of(nominal.parameters.params, nominal.scenario.friction)
     theta[0] = body_mass_kg
@@ -139,7 +141,7 @@ def test_identify_names_the_estimate_behind_a_broken_rule(body_mass_kg, rule):
                      np.ones(8, dtype=bool), {}, 100, 10)
     ident = Identification(("b1",), e, theta, None, theta, {}, pmap, 0.01, (),
                            np.zeros((3, 3)), np.zeros(3))
-    with pytest.raises(ConfigError, match=f"rule: {rule}.*body_mass_kg = {body_mass_kg:g}"):
+    with pytest.raises(ConfigError, match=f"{refusal}.*body_mass_kg = {body_mass_kg:g}"):
         check_rules(ident, nominal)
 
 

@@ -20,7 +20,10 @@ Z^T W y are summed once, so a resample costs one 8x8 solve.
 
 Identifiability. The condition number is that of Z^T W X with unit-norm columns. A parameter
 whose interval is wider than ``MAX_RELATIVE_WIDTH`` of its value, or whose column carries no
-signal, is not identifiable from these bags and is named, not reported.
+signal, is not identifiable from these bags and is named, not reported. Every parameter is
+physical and positive (masses, Kf, friction): one whose interval lies wholly below zero is
+named apart, for what it says: the data ask for the wrong sign, the model's term does not fit
+them (a too-wide interval is too little excitation; this is not).
 """
 
 from __future__ import annotations
@@ -140,7 +143,10 @@ def estimate(blocks: Blocks, names: tuple[str, ...], n_boot: int, seed: int) -> 
     why: dict[str, str] = {}
     for k, name in enumerate(names):
         width = high[k] - low[k]
-        if not width <= MAX_RELATIVE_WIDTH * abs(value[k]):
+        if high[k] < 0.0:  # tight or not, the data ask for the wrong sign: not a noise issue
+            why[name] = (f"95 % interval [{low[k]:.4g}, {high[k]:.4g}] excludes the physical "
+                         "sign (< 0): the model's term does not fit the data")
+        elif not width <= MAX_RELATIVE_WIDTH * abs(value[k]):
             why[name] = (f"95 % interval [{low[k]:.4g}, {high[k]:.4g}] is wider than "
                          f"{MAX_RELATIVE_WIDTH:.0%} of the estimate {value[k]:.4g}: too "
                          "little excitation of its term for the noise")

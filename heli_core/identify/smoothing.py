@@ -52,3 +52,32 @@ def lowpass(x: Array, sample_time_s: float) -> Array:
     """The smoother (deriv 0) along axis 0 of any array: the regression's columns."""
     return np.asarray(savgol_filter(x, window_samples(sample_time_s), POLYORDER, axis=0,
                                     mode="interp"))
+
+
+def _impulse_norm(response_of: str, sample_time_s: float) -> float:
+    """RMS gain of the regression's filters from a unit per-sample input to its equation error.
+
+    ``torque``: a torque held over one sample on a unit inertia (the disturbance: positions by
+    exact double integration, then the acceleration estimate and the columns' smoother);
+    ``angle``: an angle error at one sample (an encoder's quantisation), the same filters.
+    """
+    n, mid, dt = 601, 300, sample_time_s
+    q = np.zeros(n)
+    if response_of == "torque":
+        k = np.arange(n) - mid
+        q = np.where(k > 0, dt * dt * (k - 0.5), 0.0)  # v = T after the sample, q = T^2/2 then
+    else:
+        q[mid] = 1.0
+    acc = savgol_filter(q, window_samples(dt), POLYORDER, deriv=2, delta=dt, mode="interp")
+    e = lowpass(acc, dt)
+    return float(np.sqrt(np.sum(e[50:-50] ** 2)))
+
+
+def disturbance_gain(sample_time_s: float) -> float:
+    """Std of the equation error per unit std of a white per-sample torque (unit inertia)."""
+    return _impulse_norm("torque", sample_time_s)
+
+
+def quantisation_gain(sample_time_s: float) -> float:
+    """Std of the acceleration estimate's error per unit std of a white angle error."""
+    return _impulse_norm("angle", sample_time_s)

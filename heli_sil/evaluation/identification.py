@@ -3,8 +3,10 @@
 What is estimated: theta = [m_h, Kf, viscous (3), Coulomb (3)]; the anchor (lengths, the
 counterweight's mass, g, the stops) is the nominal set's, since angles and volts give only
 ratios (heli_core.identify.regressor). The result is written as a parameter set in the
-project's format (``heli_core/data/params/*.yaml``) with the identified friction; the
-load-time physical rules are applied to it before it is written.
+project's format (``heli_core/data/params/*.yaml``) with the identified friction, whenever
+its estimates are physical (``check_rules``: positive m_h and Kf, a rig resting on its table
+by its own weight, a hover below the saturation); the scenario's rules it breaks are returned
+as warnings, not refusals: the set describes the rig, whether or not a scenario suits it.
 """
 
 from __future__ import annotations
@@ -21,16 +23,28 @@ from heli_core.config import ConfigError
 from heli_core.identify import estimate as est
 from heli_core.identify import output_error as oe
 from heli_core.identify.regressor import FRICTION_NAMES, PHYSICAL_NAMES, PhysicalMap
+from heli_core.identify.structure import Structure
 from heli_core.model import Friction
-from heli_core.params import MEASURED, HeliParams
+from heli_core.params import IDEAL_ACTUATOR, MEASURED, HeliParams, RigActuator
 from heli_core.scenario import LoadedScenario
 from heli_sil.evaluation.identify_data import (
+    BagData,
+    Coverage,
     Regression,
     concatenate,
+    coverage,
+    instrument_run,
     read_bag,
     regression,
     windows,
 )
+from heli_sil.evaluation.identify_rig import (
+    Verdict,
+    disturbance_levels,
+    encoder_counts,
+    verdict_of,
+)
+from heli_sil.evaluation.identify_structures import Comparison, compare, problem_of
 
 Array = NDArray[np.float64]
 
@@ -50,6 +64,12 @@ class Identification:
     not_identifiable_combinations: tuple[str, ...]
     whiteness: Array  # (lags, 3) autocorrelation of step 1's equation error
     whiteness_lags_s: Array
+    coverage: tuple[Coverage, ...] = ()  # per bag: what of the excitation experiment it holds
+    comparison: Comparison | None = None  # the candidate actuators (None: not compared)
+    actuator: RigActuator = IDEAL_ACTUATOR  # the structure written
+    verdict: Verdict | None = None  # does the written structure explain the data
+    disturbance_std_n_m: Array | None = None  # (3,) the rig's disturbance per axis
+    encoder_counts: tuple[float, float, float] = (0.0, 0.0, 0.0)  # read off the bags
 
     def model(self, theta: Array | None = None) -> tuple[HeliParams, Friction]:
         """The parameter set and friction of ``theta`` (the identified one by default)."""
@@ -98,11 +118,30 @@ def _step1(reg: Regression, seed: int, n_boot: int) -> est.Estimate:
 
 
 def identify(bag_paths: list[str], nominal: LoadedScenario, seed: int = 0,
-             n_boot: int = 400, output_error: bool = True) -> Identification:
-    """Identify the rig of ``bag_paths`` (its anchor and controller: ``nominal``'s)."""
-    bags = [read_bag(b, nominal) for b in bag_paths]
+             n_boot: int = 400, output_error: bool = True,
+             bags: list[BagData] | None = None,
+             structure: Structure | None = None) -> Identification:
+    """Identify the rig of ``bag_paths`` (its anchor and controller: ``nominal``'s).
+
+    ``bags``: the bags already read (``read_bag``, in the order of ``bag_paths``).
+    ``structure``: the actuator to fit; None compares every candidate and fits the one the
+    data support (heli_core.identify.gmm).
+    """
+    bags = [read_bag(b, nominal) for b in bag_paths] if bags is None else bags
     pmap = PhysicalMap(nominal.parameters.params)
-    regs = [regression([b], nominal, pmap, est.BLOCK_S) for b in bags]
+    runs = [instrument_run(b, nominal) for b in bags]  # once: every candidate's instrument
+    problem = problem_of(bags, nominal, pmap, runs)
+    comparison = None
+    if problem.segments:
+        comparison = compare(problem, tuple(Structure) if structure is None else
+                             (Structure.PAPER, structure) if structure is not Structure.PAPER
+                             else (Structure.PAPER,))
+        if structure is not None:  # the structure asked for, compared with the paper's
+            chosen = next(f for f in comparison.fits if f.structure is structure)
+            comparison = replace(comparison, chosen=chosen)
+    act = comparison.chosen.actuator if comparison is not None else IDEAL_ACTUATOR
+    regs = [regression([b], nominal, pmap, est.BLOCK_S, act, [r])
+            for b, r in zip(bags, runs, strict=True)]
     if len(regs) > 1:
         _check_one_rig(bag_paths, regs, seed)
     reg = concatenate(regs)
@@ -115,26 +154,66 @@ def identify(bag_paths: list[str], nominal: LoadedScenario, seed: int = 0,
     lags = np.round(np.array([0.5, 1.0, 1.5]) / dt)
     acf = est.residual_autocorrelation(reg.y - reg.x @ step1.value, reg.block,
                                        lags.astype(np.int64))
-    base = Identification(tuple(bag_paths), step1, theta, None, nominal_theta,
-                          {b.path: b.dropped for b in bags}, pmap, vs, (SCALE_NOTE,), acf,
-                          lags * dt)
     bad = [n for n, ok in zip(PHYSICAL_NAMES[:2], step1.identifiable[:2], strict=True) if not ok]
     if bad:
         raise est.NotIdentifiable("not identifiable from these bags: " + "; ".join(
             f"{n}: {step1.why_not[n]}" for n in bad))
+    levels = None
+    if theta[0] > 0 and theta[1] > 0:  # an unphysical estimate is refused by check_rules
+        levels = disturbance_levels(reg.y - reg.x @ step1.value, pmap.params_of(theta), bags,
+                                    dt)
+    base = Identification(tuple(bag_paths), step1, theta, None, nominal_theta,
+                          {b.path: b.dropped for b in bags}, pmap, vs, (SCALE_NOTE,), acf,
+                          lags * dt, tuple(coverage(b, dt) for b in bags), comparison, act,
+                          None if comparison is None else verdict_of(comparison),
+                          levels, encoder_counts(bags))
     if not output_error:
         return base
-    cfg = nominal.plant_config()
-    w = [windows(b, dt, oe.WINDOW_S) for b in bags]
+    cfg = replace(nominal.plant_config(), actuator=act)
+    w = [windows(b, dt, oe.WINDOW_S, act) for b in bags]
     win = oe.Windows(*(np.concatenate([getattr(x, f) for x in w]) for f in ("x0", "volts",
-                                                                             "angles")))
+                                                                             "angles",
+                                                                             "thrust0")))
     free = step1.identifiable & (np.arange(len(theta)) >= 2)  # the friction (docstring)
     fit = oe.fit(cfg, win, theta, free, base.model, step1.low, step1.high)
     return replace(base, theta=fit.theta, fit=fit)
 
 
-def check_rules(ident: Identification, nominal: LoadedScenario) -> None:
-    """The load-time physical rules on the identified set; a broken one names the estimate."""
+def holdout_predictions(ident: Identification, nominal: LoadedScenario, data: BagData
+                        ) -> tuple[oe.Windows, dict[str, Array]]:
+    """A held-out bag's 1 s windows and each set's prediction of them (nominal, identified).
+
+    The identified set's motors start each window where the bag's commands left them.
+    """
+    w = windows(data, nominal.scenario.sample_time_s, oe.PREDICT_WINDOW_S, ident.actuator)
+    cfg = nominal.plant_config()
+    return w, {"nominal": oe.simulate_windows(cfg, nominal.parameters.params,
+                                              nominal.scenario.friction, w),
+               "identified": oe.simulate_windows(replace(cfg, actuator=ident.actuator),
+                                                 *ident.model(), w)}
+
+
+@dataclass(frozen=True)
+class RuleWarning:
+    """A rule of the scenario the identified set breaks (the set is written all the same)."""
+
+    scenario: str
+    rule: str
+    found: str
+
+
+def check_rules(ident: Identification, nominal: LoadedScenario) -> list[RuleWarning]:
+    """Refuse an unphysical set (ConfigError, naming the estimates); the scenario's broken rules.
+
+    Unphysical: a non-positive m_h or Kf, a rig that does not rest on its table by its own
+    weight (counterweight-heavy), or one that hovers at or beyond the saturation voltage (it
+    cannot fly). Every other rule is the scenario's (the 80 % hover margin, the authority to
+    track its reference, its disturbance on the table): broken, it is returned, not refused.
+    """
+    m_h, kf = float(ident.theta[0]), float(ident.theta[1])
+    estimates = f"body_mass_kg = {m_h:.5g} kg, thrust_per_volt_n_per_v = {kf:.5g} N/V"
+    if not (m_h > 0.0 and kf > 0.0):
+        raise ConfigError(f"identified set refused (not physical): {estimates}")
     params, friction = ident.model()
     problem = params.rest_problem()
     if problem is not None:
@@ -142,14 +221,33 @@ def check_rules(ident: Identification, nominal: LoadedScenario) -> None:
                           f"{problem}; caused by the estimate body_mass_kg = "
                           f"{params.body_mass_kg:.5g} kg (with Kf = "
                           f"{params.thrust_per_volt_n_per_v:.5g} N/V)")
-    loaded = replace(nominal, parameters=replace(nominal.parameters, params=params),
+    loaded = replace(nominal, parameters=replace(nominal.parameters, params=params,
+                                                 actuator=ident.actuator),
                      scenario=replace(nominal.scenario, friction=friction))
-    for rule, ok, text in loaded.consistency():
-        if not ok and rule in ("rests on its table at 0 V", "hover inside the saturation margin"):
-            raise ConfigError(f"identified set refused (rule: {rule}): {text}; caused by the "
-                              f"estimates body_mass_kg = {params.body_mass_kg:.5g} kg, "
-                              f"thrust_per_volt_n_per_v = {params.thrust_per_volt_n_per_v:.5g}"
-                              f" N/V, coulomb_theta = {friction.coulomb_n_m[0]:.4g} N m")
+    hover, saturation = loaded.hover_volts()[0], nominal.scenario.saturation_volts
+    if hover >= saturation:
+        raise ConfigError(f"identified set refused (it cannot hover): hover voltage per motor "
+                          f"{hover:+.2f} V, at or beyond the {saturation:g} V saturation; "
+                          f"caused by the estimates {estimates}")
+    return [RuleWarning(nominal.scenario.name, rule, text)
+            for rule, ok, text in loaded.consistency() if not ok]
+
+
+def _source(ident: Identification, k: int) -> str:
+    """What happened to estimate k: step 1's value, output error's move, or nominal kept."""
+    s1, fit, name = ident.step1, ident.fit, PHYSICAL_NAMES[k]
+    if not s1.identifiable[k]:
+        return f"not identifiable ({s1.why_not[name]}): nominal value kept"
+    text = (f"step 1 IV estimate {s1.value[k]:.6g}, 95 % interval [{s1.low[k]:.6g}, "
+            f"{s1.high[k]:.6g}] (bootstrap over {s1.n_blocks} blocks)")
+    if fit is None:
+        return f"{text}; output error not run"
+    if not fit.free[k]:
+        return f"{text}; kept by output error (it moves the friction only)"
+    if fit.at_edge[k]:
+        return (f"{text}; output error reached {fit.reached[k]:.6g} at its interval's edge: "
+                "step 1's value kept")
+    return f"{text}; output error moved it from {s1.value[k]:.6g} to {fit.theta[k]:.6g}"
 
 
 def parameter_set_yaml(ident: Identification, nominal: LoadedScenario, name: str) -> str:
@@ -159,35 +257,61 @@ def parameter_set_yaml(ident: Identification, nominal: LoadedScenario, name: str
     bags = ", ".join(Path(b).name for b in ident.bags)
     src = f"identified from {bags}, {today}"
     nominal_sources = nominal.parameters.sources
-    s1 = ident.step1
     values: dict[str, object] = {}
     for key in MEASURED + ("gravity_m_s2",):
         value = getattr(params, key)
         if key in PHYSICAL_NAMES:
-            k = PHYSICAL_NAMES.index(key)
-            values[key] = {"value": float(value), "source": (
-                f"{src}; 95 % interval [{s1.low[k]:.6g}, {s1.high[k]:.6g}] (step 1, bootstrap "
-                f"over {s1.n_blocks} blocks), refined by output error")}
+            values[key] = {"value": float(value),
+                           "source": f"{src}; {_source(ident, PHYSICAL_NAMES.index(key))}"}
         else:
             values[key] = {"value": float(value), "source": "anchor, kept from the nominal "
                            f"set {nominal.parameters.name}: "
                            + nominal_sources.get(f"values.{key}", "nominal")}
     fr: dict[str, object] = {}
     for field_name, offset in (("viscous_n_m_s_per_rad", 0), ("coulomb_n_m", 3)):
-        parts, notes = [], []
-        for axis in range(3):
-            k = 2 + offset + axis
-            parts.append(float(ident.theta[k]))
-            label = FRICTION_NAMES[offset + axis]
-            notes.append(f"{label}: [{s1.low[k]:.4g}, {s1.high[k]:.4g}]" if s1.identifiable[k]
-                         else f"{label}: not identifiable ({s1.why_not[PHYSICAL_NAMES[k]]}), "
-                         "nominal value kept")
-        fr[field_name] = {"value": parts, "source": f"{src}; 95 % intervals " + "; ".join(notes)}
+        parts = [float(ident.theta[2 + offset + axis]) for axis in range(3)]
+        notes = [f"{FRICTION_NAMES[offset + axis]}: {_source(ident, 2 + offset + axis)}"
+                 for axis in range(3)]
+        fr[field_name] = {"value": parts, "source": f"{src}; " + "; ".join(notes)}
     fr["coulomb_velocity_scale_rad_s"] = {
         "value": friction.coulomb_velocity_scale_rad_s, "source": "the nominal scenario's"}
     doc = {"name": name, "description": (
-        f"Identified from {bags} on {today} by heli-sil identify (issue 25): body mass, Kf and "
-        f"friction; lengths, counterweight mass and stops kept from {nominal.parameters.name}. "
-        f"Not identifiable from angles and volts: {SCALE_NOTE}."),
-        "values": values, "friction": fr}
+        f"Identified from {bags} on {today} by heli-sil identify (issues 25, 32): body mass, "
+        f"Kf, friction, the motors' structure ({_structure_name(ident)}), the disturbance "
+        f"and the encoders; lengths, counterweight mass and stops kept from "
+        f"{nominal.parameters.name}. Not identifiable from angles and volts: {SCALE_NOTE}."),
+        "values": values, "friction": fr, **rig_sections(ident, src)}
     return yaml.safe_dump(doc, sort_keys=False, width=1000)
+
+
+def _structure_name(ident: Identification) -> str:
+    c = ident.comparison
+    return "not compared" if c is None else c.chosen.structure.value
+
+
+def rig_sections(ident: Identification, src: str) -> dict[str, object]:
+    """The set's actuator, disturbance and encoders sections, each value with its source."""
+    out: dict[str, object] = {}
+    c = ident.comparison
+    if c is not None and c.chosen.structure.free:
+        f = c.chosen
+        verdict = "" if ident.verdict is None else f"; verdict: {ident.verdict.sentence()}"
+        table = "; ".join(f"{g.structure.value}: Q {g.q:.1f} (p {g.p_value:.2g}), GMM-BIC "
+                          f"{g.criterion:.1f}" for g in c.fits)
+        out["actuator"] = {name: {"value": float(v), "source": (
+            f"{src}; structure '{f.structure.value}' chosen by the least GMM-BIC of the "
+            f"candidates ({table}); 95 % interval [{lo:.4g}, {hi:.4g}] (GMM){verdict}")}
+            for name, v, lo, hi in zip(f.structure.free, f.eta, f.eta_low, f.eta_high,
+                                       strict=True)}
+    if ident.disturbance_std_n_m is not None:
+        out["disturbance"] = {"std_n_m": {
+            "value": [float(v) for v in ident.disturbance_std_n_m],
+            "source": f"{src}; step 1's equation error per axis [theta, phi, psi] through the "
+                      "regression's filters, the encoders' quantisation taken off "
+                      "(heli_sil.evaluation.identify_rig); drawn by a scenario with "
+                      "disturbance.source: rig"}}
+    if any(ident.encoder_counts):
+        out["encoders"] = {"counts_per_rev": {
+            "value": [float(v) for v in ident.encoder_counts],
+            "source": f"{src}; the lattice of the recorded angles (0: not quantised)"}}
+    return out

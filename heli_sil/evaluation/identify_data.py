@@ -6,21 +6,29 @@ command on /voltages, inside one gap-free run of states, answered by one control
 hand-over drops ``HANDOVER_S`` either side), before any fault, not the last ``CUT_MARGIN_S``
 of a cut-off bag, and off the mechanical stops (a joint on a stop is held by a contact torque
 eq. (1) does not contain) by a smoother's window.
+
+What of the excitation experiment (heli_core/excitation.py) a bag holds is read from its
+recorded reference over the fitted samples (``coverage``): a bag of another experiment (a
+paper run: a circle and a mass step) is fitted too, and ``identify`` says what it lacks.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.signal import butter, sosfiltfilt
 
+from heli_core.actuator import thrust_history
 from heli_core.design import design
 from heli_core.identify import smoothing
-from heli_core.identify.output_error import Windows
+from heli_core.identify.output_error import PREDICT_WINDOW_S, Windows
 from heli_core.identify.regressor import PhysicalMap, regressor
 from heli_core.law import Controller, Reference, make_law
+from heli_core.params import IDEAL_ACTUATOR, RigActuator
 from heli_core.plant import Plant, saturate
 from heli_core.scenario import LoadedScenario
 from heli_core.seeding import rng_streams
@@ -34,6 +42,34 @@ CUT_MARGIN_S = 0.5
 STOP_MARGIN_RAD = float(np.deg2rad(0.5))
 MIN_SEGMENT_S = 1.0
 
+# What the excitation experiment puts in a bag, recognised in the recorded reference over the
+# fitted samples after the lead-in from the table (the bag's run info's reference.lead_in_s,
+# else LEAD_IN_S: the excitation's and the paper's; the climb from the table excites nothing).
+LEAD_IN_S = 5.0
+# the multi-sine: elevation content in 0.08-0.4 Hz. Band-passed a fifth beyond its outer
+# lines (0.065-0.5 Hz, 4th-order Butterworth, zero phase; the paper circle's 0.05 Hz below),
+# its 5 s moving RMS above 2 deg for 20 s or more in all. Measured on the experiment's
+# reference after its lead-in (seeds 0-5): 32-48 s above 2 deg with the multi-sine; without it
+# (the sweeps, the fast elevation drop, the steps) at most 13 s; the paper's circle 0.06 s
+MULTISINE_BAND_HZ = (0.065, 0.5)
+MULTISINE_RMS_WINDOW_S = 5.0
+MULTISINE_MIN_RMS_RAD = float(np.deg2rad(2.0))
+MULTISINE_MIN_S = 20.0
+# the slow travel sweeps: travel rates beyond 0.2 rad/s both ways, the friction's range of
+# rates (the experiment's turns reach 0.30-0.37 rad/s; the paper's circle 0.14, the multi-sine
+# at most 0.14)
+SWEEP_RATE_RAD_S = 0.2
+# the elevation sweep: an elevation range of 20 deg or more (the sweep spans -15 to +20 deg;
+# the multi-sine alone 16 deg), gravity's cos(theta) over the range
+ELEVATION_RANGE_RAD = float(np.deg2rad(20.0))
+# the steps: elevation moves of 1-10 deg (the experiment's: 3 and 6 deg in 2-3.5 s) done
+# within 5 s, between holds of 1.5 s or more (rate below 0.1 deg/s), at least one up and one
+# down; a circle never holds, the elevation sweep and drop move 15-35 deg in 6-14 s
+STEP_RANGE_RAD = (float(np.deg2rad(1.0)), float(np.deg2rad(10.0)))
+STEP_MAX_S = 5.0
+HOLD_MIN_S = 1.5
+HOLD_RATE_RAD_S = float(np.deg2rad(0.1))
+
 
 @dataclass
 class BagData:
@@ -46,6 +82,7 @@ class BagData:
     reference: Array  # (N, 2)
     valid: NDArray[np.bool_]
     dropped: list[str] = field(default_factory=list)
+    run_info: dict[str, Any] | None = None  # what the bag says of its run (run_params.run_info)
 
 
 def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
@@ -110,7 +147,26 @@ def read_bag(bag: str | Path, nominal: LoadedScenario) -> BagData:
     for a, b in _runs(valid):
         if (b - a) * dt < MIN_SEGMENT_S:
             valid[a:b] = False
-    return BagData(str(bag), np.arange(n) * dt, angles, volts, ref, valid, dropped)
+    return BagData(str(bag), np.arange(n) * dt, angles, volts, ref, valid, dropped,
+                   report.run_info)
+
+
+def read_holdout(bag: str | Path, nominal: LoadedScenario) -> BagData:
+    """The held-out bag, read and checked before anything is fitted.
+
+    BagError, the bag named as the held-out one, when it is missing, unreadable, lacks
+    /voltages or has no valid window of ``PREDICT_WINDOW_S``.
+    """
+    try:
+        data = read_bag(bag, nominal)
+    except BagError as err:
+        raise BagError(f"--holdout {bag}: {err}") from err
+    w = windows(data, nominal.scenario.sample_time_s, PREDICT_WINDOW_S)
+    if not len(w.x0):
+        raise BagError(f"--holdout {bag}: no valid {PREDICT_WINDOW_S:g} s window to predict "
+                       f"({int(data.valid.sum())} valid samples; "
+                       + ("; ".join(data.dropped) or "none dropped") + ")")
+    return data
 
 
 def instrument_run(data: BagData, nominal: LoadedScenario) -> tuple[Array, Array]:
@@ -160,17 +216,40 @@ def _columns(angles: Array, volts: Array, dt: float, vs: float) -> Array:
     return smoothing.lowpass(regressor(q, dq, ddq, smoothing.held_volts(volts), vs), dt)
 
 
+def held_commands(volts: Array) -> Array:
+    """The commands with each gap holding the last one (0 V before the first)."""
+    out = np.array(volts, dtype=float)
+    for k in np.flatnonzero(~np.all(np.isfinite(out), axis=1)):
+        out[k] = out[k - 1] if k else 0.0
+    return out
+
+
+def thrust(volts: Array, actuator: RigActuator, dt: float) -> Array:
+    """The mean thrust volts over each sample of a bag's commands (heli_core.actuator)."""
+    if actuator.ideal:
+        return volts
+    return thrust_history(actuator, held_commands(volts), dt)[0]
+
+
 def regression(bags: list[BagData], nominal: LoadedScenario, pmap: PhysicalMap,
-               block_s: float) -> Regression:
-    """The stacked IV regression of every bag's valid samples (segment by segment)."""
+               block_s: float, actuator: RigActuator = IDEAL_ACTUATOR,
+               instruments: list[tuple[Array, Array]] | None = None) -> Regression:
+    """The stacked IV regression of every bag's valid samples (segment by segment).
+
+    With ``actuator``, the thrust volts along the commands replace them (the instrument
+    run's commands through the same actuator); ``instruments``: the bags' instrument runs
+    when made already.
+    """
     dt = nominal.scenario.sample_time_s
     vs = nominal.scenario.friction.coulomb_velocity_scale_rad_s
     xs, ys, zs, blocks, which = [], [], [], [], []
     next_block = 0
     for i, data in enumerate(bags):
-        sim_angles, sim_volts = instrument_run(data, nominal)
+        sim_angles, sim_volts = (instrument_run(data, nominal) if instruments is None
+                                 else instruments[i])
+        volts, sim_volts = thrust(data.volts, actuator, dt), thrust(sim_volts, actuator, dt)
         for a, b in _runs(data.valid):
-            y_cols = _columns(data.angles[a:b], data.volts[a:b], dt, vs)
+            y_cols = _columns(data.angles[a:b], volts[a:b], dt, vs)
             z_cols = _columns(sim_angles[a:b], sim_volts[a:b], dt, vs)
             xs.append(y_cols @ pmap.jacobian)
             ys.append(-(y_cols @ pmap.offset))
@@ -186,19 +265,27 @@ def regression(bags: list[BagData], nominal: LoadedScenario, pmap: PhysicalMap,
                       np.concatenate(blocks), np.concatenate(which))
 
 
-def windows(data: BagData, dt: float, window_s: float) -> Windows:
-    """Output-error windows over the bag's valid segments (start states from the smoother)."""
+def windows(data: BagData, dt: float, window_s: float,
+            actuator: RigActuator = IDEAL_ACTUATOR) -> Windows:
+    """Output-error windows over the bag's valid segments (start states from the smoother).
+
+    Each window's motors start at the thrust the bag's commands before it left them in
+    (``actuator``'s lag along the whole bag).
+    """
     length = int(round(window_s / dt))
-    x0, volts, angles = [], [], []
+    begin = thrust_history(actuator, held_commands(data.volts), dt)[1]
+    x0, volts, angles, thrust0 = [], [], [], []
     for a, b in _runs(data.valid):
         q, dq, _ = smoothing.derivatives(data.angles[a:b], dt)
         for s in range(0, b - a - length, length):
             x0.append(np.concatenate([data.angles[a + s], dq[s]]))
             volts.append(data.volts[a + s:a + s + length])
             angles.append(data.angles[a + s:a + s + length + 1])
+            thrust0.append(begin[a + s])
     if not x0:
-        return Windows(np.zeros((0, 6)), np.zeros((0, length, 2)), np.zeros((0, length + 1, 3)))
-    return Windows(np.array(x0), np.array(volts), np.array(angles))
+        return Windows(np.zeros((0, 6)), np.zeros((0, length, 2)), np.zeros((0, length + 1, 3)),
+                       np.zeros((0, 2)))
+    return Windows(np.array(x0), np.array(volts), np.array(angles), np.array(thrust0))
 
 
 def concatenate(regs: list[Regression]) -> Regression:
@@ -210,3 +297,70 @@ def concatenate(regs: list[Regression]) -> Regression:
     return Regression(np.concatenate([r.x for r in regs]), np.concatenate([r.y for r in regs]),
                       np.concatenate([r.z for r in regs]), np.concatenate(blocks),
                       np.concatenate([r.bag + i for i, r in enumerate(regs)]))
+
+
+@dataclass(frozen=True)
+class Coverage:
+    """What of the excitation experiment one bag's fitted samples hold (module constants)."""
+
+    path: str
+    missing: tuple[str, ...]  # the experiment's parts not found in the recorded reference
+    mass_step_s: float | None  # a mass step inside the fitted samples (the bag's run info)
+    mass_step: str = ""  # the step as the run info states it
+
+
+def _filled(x: Array) -> Array:
+    """``x`` with its NaNs interpolated (the reference across a gap)."""
+    idx, good = np.arange(len(x)), np.isfinite(x)
+    return np.interp(idx, idx[good], x[good])
+
+
+def _steps(theta: Array, fitted: NDArray[np.bool_], dt: float) -> tuple[int, int]:
+    """(up, down): elevation moves of STEP_RANGE_RAD within STEP_MAX_S between two holds."""
+    hold = np.abs(np.gradient(theta, dt)) < HOLD_RATE_RAD_S
+    holds = [(a, b) for a, b in _runs(hold) if (b - a) * dt >= HOLD_MIN_S]
+    up = down = 0
+    for (_, start), (stop, _) in zip(holds, holds[1:], strict=False):
+        change = theta[stop] - theta[start - 1]
+        if ((stop - start) * dt <= STEP_MAX_S and fitted[start:stop].all()
+                and STEP_RANGE_RAD[0] <= abs(change) <= STEP_RANGE_RAD[1]):
+            up, down = up + int(change > 0), down + int(change < 0)
+    return up, down
+
+
+def _mass_step(data: BagData) -> tuple[float | None, str]:
+    """The time of a mass step inside the fitted samples, per the bag's run info."""
+    s = (data.run_info or {}).get("scenario", {})
+    kind, value = s.get("mass_step.interpretation", "none"), s.get("mass_step.value", 0.0)
+    if kind == "none" or not value > 0 or not data.valid.any():
+        return None, ""
+    t = float(s["mass_step.time_s"])
+    fitted_s = data.time_s[data.valid]
+    inside = fitted_s[0] < t <= fitted_s[-1]
+    return (t if inside else None), f"{kind} {value:g} at t = {t:g} s"
+
+
+def coverage(data: BagData, dt: float) -> Coverage:
+    """Which parts of the excitation experiment the bag's fitted samples hold, which not."""
+    lead_in = float((data.run_info or {}).get("scenario", {}).get("reference.lead_in_s",
+                                                                   LEAD_IN_S))
+    fitted = data.valid & (data.time_s >= lead_in)
+    parts = ("the multi-sine (elevation 0.08-0.4 Hz)",
+             f"the slow travel sweeps (travel rates beyond +-{SWEEP_RATE_RAD_S:g} rad/s)",
+             f"the elevation sweep (a {np.rad2deg(ELEVATION_RANGE_RAD):g} deg range)",
+             "the elevation steps (1-10 deg between holds, up and down)")
+    step_s, step = _mass_step(data)
+    if fitted.sum() * dt < MULTISINE_RMS_WINDOW_S or not np.isfinite(data.reference).any():
+        return Coverage(data.path, parts, step_s, step)
+    ref = np.stack([_filled(data.reference[:, j]) for j in range(2)], axis=1)
+    sos = butter(4, MULTISINE_BAND_HZ, btype="bandpass", fs=1.0 / dt, output="sos")
+    n = int(round(MULTISINE_RMS_WINDOW_S / dt))
+    rms = np.sqrt(np.convolve(sosfiltfilt(sos, ref[:, 0]) ** 2, np.ones(n) / n, "same"))
+    rate = np.gradient(ref[:, 1], dt)[fitted]
+    theta = ref[fitted, 0]
+    up, down = _steps(ref[:, 0], fitted, dt)
+    found = ((rms[fitted] >= MULTISINE_MIN_RMS_RAD).sum() * dt >= MULTISINE_MIN_S,
+             rate.max() >= SWEEP_RATE_RAD_S and rate.min() <= -SWEEP_RATE_RAD_S,
+             theta.max() - theta.min() >= ELEVATION_RANGE_RAD, up > 0 and down > 0)
+    return Coverage(data.path, tuple(p for p, ok in zip(parts, found, strict=True) if not ok),
+                    step_s, step)

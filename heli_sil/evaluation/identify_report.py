@@ -18,11 +18,11 @@ from typing import Any
 import numpy as np
 from scipy.signal import welch
 
-from heli_core.identify.output_error import PREDICT_WINDOW_S, simulate_windows
+from heli_core.identify.output_error import PREDICT_WINDOW_S
 from heli_core.identify.regressor import PHYSICAL_NAMES
 from heli_core.scenario import LoadedScenario
-from heli_sil.evaluation.identification import SCALE_NOTE, Identification
-from heli_sil.evaluation.identify_data import read_bag, windows
+from heli_sil.evaluation.identification import SCALE_NOTE, Identification, holdout_predictions
+from heli_sil.evaluation.identify_data import BagData, read_holdout
 
 AXES = ("theta", "phi", "psi")
 
@@ -61,17 +61,14 @@ def _correlation(ident: Identification, out: Path) -> None:
     plt.close(fig)
 
 
-def _holdout(ident: Identification, nominal: LoadedScenario, bag: Path, out: Path
-             ) -> dict[str, Any]:
+def _holdout(ident: Identification, nominal: LoadedScenario, bag: Path, out: Path,
+             data: BagData) -> dict[str, Any]:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     dt = nominal.scenario.sample_time_s
-    w = windows(read_bag(bag, nominal), dt, PREDICT_WINDOW_S)
-    cfg = nominal.plant_config()
-    sets = {"nominal": (nominal.parameters.params, nominal.scenario.friction),
-            "identified": ident.model()}
-    predicted = {k: simulate_windows(cfg, p, f, w) for k, (p, f) in sets.items()}
+    w, predicted = holdout_predictions(ident, nominal, data)
+    sets = predicted
     length = w.volts.shape[1]
     t = (np.arange(len(w.x0))[:, None] * length + np.arange(length + 1)[None, :]) * dt
     fig, axes = plt.subplots(3, 1, figsize=(11, 8), sharex=True)
@@ -107,9 +104,33 @@ def _holdout(ident: Identification, nominal: LoadedScenario, bag: Path, out: Pat
             "rms_error_deg": rms}
 
 
+def rig_summary(ident: Identification) -> dict[str, Any]:
+    """The structure comparison, the verdict, the disturbance and the encoders as data."""
+    out: dict[str, Any] = {"encoder_counts_per_rev": list(ident.encoder_counts)}
+    if ident.disturbance_std_n_m is not None:
+        out["disturbance_std_n_m"] = ident.disturbance_std_n_m.tolist()
+    c = ident.comparison
+    if c is not None:
+        out["structures"] = [{
+            "structure": f.structure.value, "q": f.q, "dof": f.dof, "p_value": f.p_value,
+            "gmm_bic": f.criterion, "chosen": f is c.chosen,
+            "actuator": {n: {"value": float(v), "low95": float(lo), "high95": float(hi)}
+                         for n, v, lo, hi in zip(f.structure.free, f.eta, f.eta_low,
+                                                 f.eta_high, strict=True)},
+            "largest_moments": [{"what": w, "z": z} for w, z in f.worst[:5]]}
+            for f in c.fits]
+    if ident.verdict is not None:
+        out["verdict"] = {"explains": ident.verdict.explains,
+                          "sentence": ident.verdict.sentence()}
+    return out
+
+
 def write_report(ident: Identification, nominal: LoadedScenario, out: Path,
-                 holdout: Path | None) -> Path:
-    """Write the report files into ``out`` (created); returns ``out``."""
+                 holdout: Path | None, holdout_data: BagData | None = None) -> Path:
+    """Write the report files into ``out`` (created); returns ``out``.
+
+    ``holdout_data``: the held-out bag when read already (``read_holdout``).
+    """
     out.mkdir(parents=True, exist_ok=True)
     _estimates(ident, out / "estimates.csv")
     _correlation(ident, out)
@@ -125,8 +146,18 @@ def write_report(ident: Identification, nominal: LoadedScenario, out: Path,
                           "step1": float(s1.value[k]), "low95": float(s1.low[k]),
                           "high95": float(s1.high[k]), "identified": float(ident.theta[k]),
                           "identifiable": bool(s1.identifiable[k])}
-                      for k, n in enumerate(PHYSICAL_NAMES)}}
+                      for k, n in enumerate(PHYSICAL_NAMES)},
+        "coverage": {c.path: {"missing": list(c.missing), "mass_step_s": c.mass_step_s}
+                     for c in ident.coverage}}
+    fit = ident.fit
+    if fit is not None:  # where output error reached its box's edge, step 1's value was kept
+        summary["output_error_at_edge"] = {
+            n: {"reached": float(fit.reached[k]), "kept": float(ident.theta[k]),
+                "low95": float(s1.low[k]), "high95": float(s1.high[k])}
+            for k, n in enumerate(PHYSICAL_NAMES) if fit.at_edge[k]}
     if holdout is not None:
-        summary.update(_holdout(ident, nominal, holdout, out))
+        data = holdout_data if holdout_data is not None else read_holdout(holdout, nominal)
+        summary.update(_holdout(ident, nominal, holdout, out, data))
+    summary.update(rig_summary(ident))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return out
