@@ -18,7 +18,16 @@ from collections.abc import Callable, Sequence
 from heli_core.errors import HeliSilError
 from heli_sil.process import console_script
 from heli_sil.ros.introspect import add_parsers
-from heli_sil.tools.cli import bench, domains, evaluate, graph, identify, scenario, studies
+from heli_sil.tools.cli import (
+    bench,
+    domains,
+    evaluate,
+    graph,
+    identify,
+    scenario,
+    studies,
+    validate,
+)
 from heli_sil.tools.cli.common import domain_id, mae_line
 from heli_sil.tools.cli.scenario import params_yaml
 
@@ -29,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser with all subcommands."""
     parser = argparse.ArgumentParser(prog="heli-sil", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for group in (scenario, graph, evaluate, studies, bench, domains, identify):
+    for group in (scenario, graph, evaluate, studies, bench, domains, identify, validate):
         group.add_parsers(sub)
     add_parsers(sub, domain_id)
     return parser
