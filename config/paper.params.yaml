@@ -5,6 +5,7 @@ heli_plant:
     disturbance:
       bound_sigmas: 3.0
       meaning: variance
+      source: scenario
       value: 0.01
     duration_s: 40.0
     friction:

@@ -14,7 +14,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from heli_core.actuator import command_curve
+from heli_core.authority import tracking_remedy
 from heli_core.config import ConfigError, build, flatten, load_yaml, require, unflatten
+from heli_core.disturbance import disturbance_std
 from heli_core.excitation import ExcitationReference
 from heli_core.model import Friction, Rig, coriolis_vector, gravity, mass_matrix
 from heli_core.params import ParameterSet, load_parameter_set
@@ -23,6 +26,7 @@ from heli_core.reference import CircleReference, ReferenceStart
 from heli_core.settings import (  # the settings' shapes; re-exported from here
     DisturbanceMeaning,
     DisturbanceSettings,
+    DisturbanceSource,
     ExcitationSettings,
     GainMapping,
     LqrSettings,
@@ -33,11 +37,12 @@ from heli_core.settings import (  # the settings' shapes; re-exported from here
     ReferenceKind,
     ReferenceSettings,
 )
+from heli_core.table_lift import lift_rule
 
 Array = NDArray[np.float64]
-__all__ = ["DisturbanceMeaning", "DisturbanceSettings", "ExcitationSettings", "GainMapping",
-           "LoadedScenario", "ReferenceStart",
-           "LqrSettings", "MassStepMeaning", "MassStepSettings", "NnpdSettings", "PidSettings",
+__all__ = ["DisturbanceMeaning", "DisturbanceSettings", "DisturbanceSource", "ExcitationSettings",
+           "GainMapping", "LoadedScenario", "ReferenceStart", "LqrSettings", "MassStepMeaning",
+           "MassStepSettings", "NnpdSettings", "PidSettings",
            "ReferenceKind", "ReferenceSettings", "Scenario", "builtin_scenarios",
            "default_scenario_path", "load_scenario", "with_overrides", "with_parameter_set"]
 
@@ -121,13 +126,20 @@ class LoadedScenario:
     def plant_config(self) -> PlantConfig:
         """The plant's configuration for this scenario."""
         s = self.scenario
-        std = s.disturbance.std_n_m
+        std, weights = self.disturbance_std()
         return PlantConfig(
             params=self.parameters.params, friction=s.friction,
             saturation_volts=s.saturation_volts, sample_time_s=s.sample_time_s,
             substeps=s.substeps, disturbance_std_n_m=std,
             disturbance_bound_n_m=s.disturbance.bound_sigmas * std,
-            mass_step_time_s=s.mass_step.time_s, mass_step_added_kg=self.added_mass_kg())
+            mass_step_time_s=s.mass_step.time_s, mass_step_added_kg=self.added_mass_kg(),
+            actuator=self.parameters.actuator, disturbance_axis_weights=weights,
+            encoder_counts_per_rev=(self.parameters.encoders.counts_per_rev
+                                    if self.parameters.encoders else (0.0, 0.0, 0.0)))
+
+    def disturbance_std(self) -> tuple[float, tuple[float, float, float]]:
+        """(std in N m, each axis's share of it): heli_core.disturbance.disturbance_std."""
+        return disturbance_std(self.scenario.disturbance, self.parameters)
 
     def reference(self) -> CircleReference | ExcitationReference:
         """The reference of ``reference.kind``, starting from the initial posture."""
@@ -158,9 +170,10 @@ class LoadedScenario:
         return Rig.from_params(p), Rig.from_params(p, self.added_mass_kg())
 
     def hover_volts(self) -> tuple[float, float]:
-        """Hover voltage per motor before and after the mass step."""
+        """Hover command per motor before and after the mass step (through the actuator)."""
+        act = self.parameters.actuator
         before, after = self.rigs()
-        return before.hover_volts(), after.hover_volts()
+        return act.command_volts(before.hover_volts()), act.command_volts(after.hover_volts())
 
     def rule_times_s(self) -> Array:
         """The run's sample times the rules look at: all of them, up to the circle's repeat.
@@ -204,7 +217,10 @@ class LoadedScenario:
             need[when] = torque[when]
         kf_la = p.thrust_per_volt_n_per_v * p.arm_body_m
         lateral = -need[:, 2] / np.cos(pos[:, 0])
-        return np.hypot(need[:, 0], lateral) / (2.0 * kf_la), np.arctan2(lateral, need[:, 0])
+        thrust_volts = np.hypot(need[:, 0], lateral) / (2.0 * kf_la)
+        # the command giving that thrust (the rig's actuator: its dead band and curve)
+        return (command_curve(self.parameters.actuator, thrust_volts),
+                np.arctan2(lateral, need[:, 0]))
 
     def rest_angle_deg(self, duration_s: float = 20.0) -> tuple[float, str]:
         """Where the body comes to rest with the motors off: simulated, not assumed.
@@ -234,20 +250,17 @@ class LoadedScenario:
         # in the air, gravity pulls least at the stop farther from level (cos is concave)
         weakest = "upper" if np.cos(upper[0]) <= np.cos(lower[0]) else "lower"
         least_pull = before.gravity_moment_n_m * min(np.cos(lower[0]), np.cos(upper[0]))
-        on_table = before.gravity_moment_n_m * np.cos(lower[0])
-        bound = s.disturbance.bound_sigmas * s.disturbance.std_n_m
         if problem is None and s.friction.coulomb_n_m[0] >= least_pull:
             problem = (f"Coulomb friction on the elevation ({s.friction.coulomb_n_m[0]} N m) "
                        f"can hold the body in the air against gravity ({least_pull:.3f} N m "
                        f"at the {weakest} stop)")
-        if problem is None and bound >= on_table:
-            problem = (f"the disturbance bound ({bound:.3f} N m) can lift the resting body off "
-                       f"its table (weight torque there {on_table:.3f} N m)")
         rules.append(("rests on its table at 0 V", problem is None, problem or (
             f"body-heavy by {p.imbalance_kg_m:+.4f} kg m: at 0 V gravity pulls it down at "
             f"every elevation with at least {least_pull:.3f} N m, more than the elevation "
-            f"Coulomb friction ({s.friction.coulomb_n_m[0]} N m); on the table "
-            f"{on_table:.3f} N m, more than the disturbance bound ({bound:.3f} N m)")))
+            f"Coulomb friction ({s.friction.coulomb_n_m[0]} N m)")))
+        # 1b. the disturbance cannot lift the resting body: decided physically when it could
+        rules.append(("the disturbance cannot lift the resting body off its table",
+                      *lift_rule(self.plant_config(), s.disturbance, s.seed)))
         # 2. hover inside the saturation with margin, before and after the step
         hovers = self.hover_volts()
         ok = all(0.0 < v <= limit for v in hovers)
@@ -261,16 +274,17 @@ class LoadedScenario:
         theta_lo, theta_hi = float(pos[:, 0].min()), float(pos[:, 0].max())
         volts, roll = self.tracking_need()
         roll_limit = (1.0 - s.hover_margin_fraction) * p.roll_stop_deg
+        need = float(volts.max()), float(np.rad2deg(np.abs(roll)).max())  # V, deg
         inside = lower[0] <= theta_lo and theta_hi <= upper[0]
-        ok = inside and float(volts.max()) <= limit and float(
-            np.rad2deg(np.abs(roll)).max()) <= roll_limit
-        rules.append(("authority left to track", ok,
-                      f"the reference spans elevation {np.rad2deg(theta_lo):+.1f} to "
-                      f"{np.rad2deg(theta_hi):+.1f} deg (stops {p.elevation_rest_deg:+.1f} to "
-                      f"{p.elevation_upper_stop_deg:+.1f}); following it needs up to "
-                      f"{volts.max():.2f} V per motor (limit {limit:.2f} V) and "
-                      f"{np.rad2deg(np.abs(roll)).max():.1f} deg of roll (limit "
-                      f"{roll_limit:.1f} deg)"))
+        ok = inside and need[0] <= limit and need[1] <= roll_limit
+        found = (f"the reference spans elevation {np.rad2deg(theta_lo):+.1f} to "
+                 f"{np.rad2deg(theta_hi):+.1f} deg (stops {p.elevation_rest_deg:+.1f} to "
+                 f"{p.elevation_upper_stop_deg:+.1f}); following it needs up to "
+                 f"{need[0]:.2f} V per motor (limit {limit:.2f} V) and {need[1]:.1f} deg of "
+                 f"roll (limit {roll_limit:.1f} deg)")
+        rules.append(("authority left to track", ok, found if ok else found + "; " + (
+            tracking_remedy(s.reference.kind, p, s.saturation_volts, (theta_lo, theta_hi),
+                            need, s.hover_margin_fraction))))
         # 4. the start inside the stops
         q0 = np.deg2rad(s.initial_posture_deg)
         ok = bool(np.all(q0 >= np.asarray(lower)) and np.all(q0 <= np.asarray(upper)))
@@ -360,8 +374,12 @@ def with_parameter_set(base: LoadedScenario, name_or_path: str | Path, check: bo
     return loaded
 
 
-def with_overrides(base: LoadedScenario, values: dict[str, Any]) -> LoadedScenario:
-    """``base`` with dotted settings replaced (``{"mass_step.value": 0.0}``), fully revalidated."""
+def with_overrides(base: LoadedScenario, values: dict[str, Any], check: bool = True
+                   ) -> LoadedScenario:
+    """``base`` with dotted settings replaced (``{"mass_step.value": 0.0}``), revalidated.
+
+    ``check``: the physical rules too (``check_feasible``), as ``load_scenario``'s.
+    """
     merged = flatten(base.scenario)
     unknown = sorted(set(values) - set(merged))
     if unknown:
@@ -375,5 +393,6 @@ def with_overrides(base: LoadedScenario, values: dict[str, Any]) -> LoadedScenar
         reasons = dict(base.reasons)
     scenario = _rig_friction(scenario, parameters, reasons)
     loaded = LoadedScenario(scenario, parameters, base.path, reasons)
-    loaded.check_feasible()
+    if check:
+        loaded.check_feasible()
     return loaded

@@ -5,7 +5,7 @@ import yaml
 
 from heli_core.config import ConfigError
 from heli_core.params import MEASURED, HeliParams, builtin_parameter_sets, load_parameter_set
-from heli_core.scenario import default_scenario_path, load_scenario
+from heli_core.scenario import default_scenario_path, load_scenario, with_overrides
 
 
 def test_the_shipped_body_heavy_set_loads_with_a_source_for_every_value():
@@ -74,9 +74,14 @@ def test_a_friction_that_holds_the_body_up_is_refused_by_the_rest_rule(tmp_path)
         load_scenario(path)
 
 
-def test_a_disturbance_that_lifts_the_resting_body_is_refused_by_the_rest_rule(tmp_path):
-    path = write_variant(tmp_path, lambda d: d["disturbance"]["value"].update(value=0.1))
-    with pytest.raises(ConfigError, match="rests on its table at 0 V: the disturbance bound"):
+def test_a_disturbance_that_lifts_the_resting_body_is_refused_by_the_lift_rule(tmp_path):
+    """A variance of 1 N^2 m^2 (std 1 N m, bound 3 N m against 0.328 N m on the table) lifts
+    the body by about 5.8e-3 rad, beyond one encoder count; the refusal names the remedy."""
+    path = write_variant(tmp_path, lambda d: d["disturbance"]["value"].update(value=1.0))
+    with pytest.raises(ConfigError, match=r"refused: the disturbance cannot lift the resting "
+                       r"body off its table: draws up to the disturbance bound \(3\.000 N m\) "
+                       r".*lift the body by at most 5\.8\de-03 rad.*remedy: --param "
+                       r"disturbance\.value=0\.0119\b"):
         load_scenario(path)
 
 
@@ -88,6 +93,34 @@ def test_a_disturbance_that_lifts_the_resting_body_is_refused_by_the_rest_rule(t
 def test_a_reference_beyond_the_rig_is_refused_by_the_authority_rule(tmp_path, edit, found):
     with pytest.raises(ConfigError, match=rf"refused: authority left to track: .*{found}"):
         load_scenario(write_variant(tmp_path, edit))
+
+
+@pytest.mark.parametrize("edit,remedy", [
+    (lambda d: d["reference"]["radius_yaw_deg"].update(value=32.0),  # 26.4 deg of roll
+     r"remedy: --param hover_margin_fraction=0\.17 \(the largest margin this need fits; the "
+     r"margin is used only by these rules, it changes nothing in a run\) or a smaller "
+     r"reference \(--param reference\.radius_yaw_deg=\.\.\., or a longer reference\.period_s"),
+    (lambda d: d["reference"]["radius_pitch_deg"].update(value=40.0),
+     r"remedy: the reference leaves the elevation range past the lower stop \(-27\.5 deg\) "
+     r"and the upper stop \(\+36\.0 deg\): a smaller one \(--param "
+     r"reference\.radius_pitch_deg=\.\.\.\)"),
+    (lambda d: d["reference"]["period_s"].update(value=3.0),
+     r"remedy: a smaller reference .*: this need exceeds the saturation \(5 V\) and the roll "
+     r"stop \(32 deg\), with no margin at all"),
+])
+def test_the_authority_rule_names_its_remedy(tmp_path, edit, remedy):
+    path = write_variant(tmp_path, edit)
+    with pytest.raises(ConfigError, match=rf"authority left to track: [^;]*; [^;]*; {remedy}"):
+        load_scenario(path)
+
+
+def test_the_margin_the_authority_rule_names_is_accepted_and_the_next_is_not(tmp_path):
+    """1 - 26.4 / 32 = 0.175: the quoted 0.17 (rounded down) lets the need fit, 0.18 not."""
+    base = load_scenario(write_variant(tmp_path, lambda d: d["reference"][
+        "radius_yaw_deg"].update(value=32.0)), check=False)
+    with_overrides(base, {"hover_margin_fraction": 0.17})
+    with pytest.raises(ConfigError, match="hover_margin_fraction=0.17 "):
+        with_overrides(base, {"hover_margin_fraction": 0.18})
 
 
 def test_a_start_beyond_the_stops_is_refused(tmp_path):

@@ -3,16 +3,26 @@
 Every clause of every rule, with a value just inside and one just outside its limit, on each
 side that has one: the elevation stops (lower and upper), the roll stops (left and right),
 the friction at the stop where gravity pulls least (the upper, or the lower when that is the
-steeper one), the hover before and after the mass step, the disturbance on the table. Each
-pair fails when its clause is removed or evaluated at the wrong place.
+steeper one), the hover before and after the mass step, the disturbance on the table (its
+bound against the weight torque there, and else the simulated lift against one encoder
+count). Each pair fails when its clause is removed or evaluated at the wrong place.
 """
 
 from dataclasses import replace
+from importlib import resources
 
 import numpy as np
 import pytest
+import yaml
 
-from heli_core.scenario import DisturbanceMeaning, LoadedScenario, MassStepMeaning
+from heli_core import table_lift
+from heli_core.scenario import (
+    DisturbanceMeaning,
+    LoadedScenario,
+    MassStepMeaning,
+    load_scenario,
+    with_parameter_set,
+)
 
 EPS = 1e-6  # relative: "just" inside or outside
 
@@ -150,15 +160,85 @@ def test_friction_cannot_hold_the_body_at_the_stop_where_gravity_pulls_least(
     assert not ok and f"at the {where} stop" in text, text
 
 
-def test_the_disturbance_bound_cannot_lift_the_resting_body(paper):
-    rule = "rests on its table at 0 V"
-    d = paper.scenario.disturbance
-    on_table = paper.rigs()[0].gravity_moment_n_m * np.cos(np.deg2rad(-27.5))
-    std = on_table / d.bound_sigmas
+# rule 1b: the disturbance cannot lift the resting body off its table
+LIFT_RULE = "the disturbance cannot lift the resting body off its table"
 
-    def with_std(value):
-        return variant(paper, disturbance=replace(d, value=value,
-                                                  meaning=DisturbanceMeaning.STD))
-    assert verdict(with_std(std * (1 - EPS)), rule)[0]
-    ok, text = verdict(with_std(std * (1 + EPS)), rule)
-    assert not ok and "the disturbance bound" in text
+
+def with_std(loaded, std_n_m, meaning=DisturbanceMeaning.STD):
+    value = std_n_m**2 if meaning is DisturbanceMeaning.VARIANCE else std_n_m
+    return replace(loaded, scenario=replace(loaded.scenario, disturbance=replace(
+        loaded.scenario.disturbance, value=value, meaning=meaning)))
+
+
+def on_table_n_m(loaded):
+    return loaded.rigs()[0].gravity_moment_n_m * np.cos(np.deg2rad(-27.5))
+
+
+def test_a_bound_below_the_weight_torque_holds_without_simulation(paper, monkeypatch):
+    """Just inside, the rule holds on the numbers alone (the simulation is not run); just
+    outside, the plant decides: the nominal rig is lifted by far less than a count."""
+    std = on_table_n_m(paper) / paper.scenario.disturbance.bound_sigmas
+    with monkeypatch.context() as mp:
+        mp.setattr(table_lift, "table_lift_rad", lambda *a, **k: pytest.fail("simulated"))
+        ok, text = verdict(with_std(paper, std * (1 - EPS)), LIFT_RULE)
+    assert ok and "is below the weight torque on the table" in text, text
+    ok, text = verdict(with_std(paper, std * (1 + EPS)), LIFT_RULE)
+    assert ok and "simulated 20 s at 0 V" in text, text
+
+
+def test_the_simulated_lift_against_one_encoder_count(paper, monkeypatch):
+    """The lift of a 1.5 % lighter rig under a 0.6 N m disturbance, against a count set just
+    above and just below it: the rule compares the plant's lift, not the bound."""
+    loaded = with_std(variant(paper, params={"body_mass_kg": 1.426 * 0.985}), 0.6)
+    lift = table_lift.table_lift_rad(loaded.plant_config(), loaded.scenario.seed)
+    assert lift > table_lift.ELEVATION_COUNT_RAD  # lifted by more than a count, at the seed
+    for count, holds in ((lift * (1 + EPS), True), (lift * (1 - EPS), False)):
+        monkeypatch.setattr(table_lift, "ELEVATION_COUNT_RAD", count)
+        assert verdict(loaded, LIFT_RULE)[0] == holds, count
+
+
+def lighter_set(tmp_path, factor):
+    """A written copy of quanser_body_heavy with the body mass times ``factor``."""
+    shipped = resources.files("heli_core") / "data" / "params" / "quanser_body_heavy.yaml"
+    data = yaml.safe_load(shipped.read_text())
+    data["name"] = "lighter"
+    data["values"]["body_mass_kg"]["value"] *= factor
+    path = tmp_path / "lighter.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_a_lighter_rig_rests_on_its_table_under_the_papers_disturbance(tmp_path):
+    """Bodies lighter than 0.9967 x nominal: the paper's bound (0.3 N m) exceeds their weight
+    torque on the table, and they rest there all the same (lifted by micro-radians)."""
+    paper = load_scenario("paper")
+    one_percent = with_parameter_set(paper, lighter_set(tmp_path, 0.99))  # every rule holds
+    assert all(ok for _, ok, _ in one_percent.consistency())
+    lighter = with_parameter_set(paper, lighter_set(tmp_path, 0.985), check=False)
+    assert 3 * 0.1 > on_table_n_m(lighter)  # the old rule refused it
+    for rule in ("rests on its table at 0 V", LIFT_RULE):
+        ok, text = verdict(lighter, rule)
+        assert ok, text
+    lift = table_lift.table_lift_rad(lighter.plant_config(), lighter.scenario.seed)
+    assert 0.0 < lift < 1e-4, lift  # lifted, by micro-radians
+
+
+@pytest.mark.parametrize("meaning", [DisturbanceMeaning.STD, DisturbanceMeaning.VARIANCE])
+def test_a_disturbance_that_lifts_the_body_is_refused_with_its_remedy(tmp_path, meaning):
+    """0.6 N m on the 1.5 % lighter rig: refused; the remedy's value, applied, is accepted."""
+    lighter = with_parameter_set(load_scenario("paper"), lighter_set(tmp_path, 0.985),
+                                 check=False)
+    noisy = with_std(lighter, 0.6, meaning)
+    ok, text = verdict(noisy, LIFT_RULE)
+    std_max = on_table_n_m(lighter) / 3
+    std, value = table_lift.largest_carried(noisy.plant_config(), noisy.scenario.disturbance)
+    assert std == pytest.approx(std_max, rel=1e-12)
+    assert not ok and f"std {std_max:.4g} N m" in text, text
+    assert f"set disturbance.value to at most {value:.4g} in the scenario file" in text, text
+    exact = std_max**2 if meaning is DisturbanceMeaning.VARIANCE else std_max
+    assert 0.99 * exact < value <= exact, (value, exact)
+    assert f"as a {meaning.value}" in text
+    remedied = replace(lighter, scenario=replace(lighter.scenario, disturbance=replace(
+        lighter.scenario.disturbance, value=value, meaning=meaning)))
+    ok, text = verdict(remedied, LIFT_RULE)
+    assert ok and "is below the weight torque" in text, text

@@ -8,13 +8,16 @@ Each case runs the installed ``heli-sil`` as a user would.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 from pathlib import Path
 
 import pytest
+import yaml
 from helpers import BIN, heli_sil
 
 from heli_core.errors import HeliSilError
+from heli_core.scenario import default_scenario_path
 from heli_sil.tools.orchestrator import DomainLease
 
 
@@ -52,6 +55,13 @@ CASES = {
     "run, broken YAML": ("run", "--controller", "nnpd", "--scenario", "{d}/bad.yaml"),
     "run, bad parameter value": ("run", "--controller", "nnpd", "--param", "nnpd.f_gain=abc"),
     "run, unknown parameter": ("run", "--controller", "nnpd", "--param", "no.such=1"),
+    "simulate, unknown parameter": ("simulate", "--controller", "nnpd", "--param",
+                                    "disturbance.valeu=0.01"),
+    "simulate, a node's parameter": ("simulate", "--controller", "nnpd", "--param",
+                                     "startup_timeout_s=5"),
+    "montecarlo, unknown parameter": ("montecarlo", "--runs", "2", "--no-progress", "--out",
+                                      "{d}/mc_unknown", "--param", "no.such=1"),
+    "scenario show, unknown parameter": ("scenario", "show", "--param", "no.such=1"),
     "run, domain out of range": ("run", "--controller", "nnpd", "--domain-id", "300"),
     "run, remote controller without a domain": ("run", "--controller", "nnpd",
                                                 "--remote-controller"),
@@ -88,6 +98,62 @@ def test_bad_input_ends_in_one_clear_line(bad, case):
     errors = [line for line in (res.stderr + res.stdout).splitlines() if "error" in line]
     assert errors, res.stderr  # says what is wrong ...
     assert all(len(line) < 400 for line in errors)  # ... in a line, not a dump
+
+
+REMEDIES = {  # a scenario file that a rule refuses: (edit, the --param its refusal names)
+    "disturbance lifts the body": (lambda d: d["disturbance"]["value"].update(value=1.0),
+                                   r"remedy: --param (disturbance\.value=[\d.]+),"),
+    "roll beyond the margin": (lambda d: d["reference"]["radius_yaw_deg"].update(value=32.0),
+                               r"remedy: --param (hover_margin_fraction=0\.\d\d) \("),
+}
+
+
+@pytest.mark.parametrize("case", sorted(REMEDIES))
+def test_a_refused_scenario_runs_with_the_param_its_refusal_names(tmp_path, case):
+    """Refused naming its remedy; with that --param it runs (simulate, montecarlo, scenario
+    show); the same name misspelt is refused in one line, before the scenario's rules.
+
+    Through the graph the nodes check the file with their own settings only: `run` hands
+    them a copy of the scenario file with the --param written in."""
+    edit, remedy = REMEDIES[case]
+    data = yaml.safe_load(default_scenario_path().read_text())
+    edit(data)
+    path = tmp_path / "refused.yaml"
+    path.write_text(yaml.safe_dump(data))
+    simulate = ("simulate", "--controller", "nnpd", "--duration", "1", "--scenario", str(path))
+    res = heli_sil(*simulate)
+    assert res.returncode == 2 and f"{path}: refused: " in res.stderr, res.stderr
+    found = re.search(remedy, res.stderr)
+    assert found, res.stderr
+    res = heli_sil(*simulate, "--param", found[1])
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip().splitlines()[-1].startswith("mae_theta_deg=")
+    res = heli_sil("montecarlo", "--runs", "2", "--duration", "1", "--no-progress",
+                   "--scenario", str(path), "--out", str(tmp_path / "mc"), "--param", found[1])
+    assert res.returncode == 0, res.stderr
+    settings = json.loads((tmp_path / "mc" / "montecarlo.json").read_text())["settings"]
+    name, value = found[1].split("=")
+    assert settings["overrides"] == [[name, float(value)]]
+    res = heli_sil("scenario", "show", "--scenario", str(path), "--param", found[1])
+    assert res.returncode == 0 and "BROKEN" not in res.stdout, res.stdout
+    # through the graph: the nodes get a copy of the file with the --param in it
+    bag = tmp_path / "bag"
+    res = heli_sil("run", "--controller", "pid", "--scenario", str(path), "--param", found[1],
+                   "--duration", "1", "--bag", str(bag))
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    info = json.loads(meta["rosbag2_bagfile_information"]["custom_data"]["heli_sil_run_info"])
+    ran = yaml.safe_load(Path(info["scenario_file"]).read_text())
+    leaf = ran
+    for key in name.split("."):
+        leaf = leaf[key]
+    assert leaf["value"] == float(value) and "--param" in leaf["reason"], leaf
+    typo = name.replace(".", "_") if "." in name else name + "s"
+    res = heli_sil(*simulate, "--param", f"{typo}={value}")
+    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+    assert res.stderr.strip().splitlines() == [
+        f"heli-sil: error: unknown scenario setting(s) in --param: {typo} "
+        "(`heli-sil scenario show` lists them)"], res.stderr
 
 
 def test_broken_runs_table_is_refused_and_a_cut_off_last_line_redone(tmp_path):

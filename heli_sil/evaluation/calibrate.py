@@ -246,12 +246,13 @@ def _perturbed_variant(variant: dict[str, Any], rng: np.random.Generator) -> dic
     return out
 
 
-SHAPE_FREE_RULES = ("rests on its table at 0 V", "hover inside the saturation margin")
+SHAPE_FREE_RULES = ("rests on its table at 0 V", "hover inside the saturation margin",
+                    "the disturbance cannot lift the resting body off its table")
 
 
 def _shape_free_refusals(base: LoadedScenario, combos: list[dict[str, Any]]
                          ) -> tuple[list[dict[str, Any]], dict[str, int]]:
-    """The combinations no shape can rescue (rest and hover rules) taken out, counted by rule."""
+    """The combinations no shape can rescue (rest, lift and hover rules) out, counted by rule."""
     feasible, refused = [], {}
     for plant in combos:
         try:

@@ -31,7 +31,7 @@ from tqdm import tqdm
 from heli_core.config import ConfigError
 from heli_core.errors import HeliSilError
 from heli_core.law import law_names
-from heli_core.scenario import LoadedScenario, load_scenario
+from heli_core.scenario import LoadedScenario, load_scenario, with_overrides
 from heli_core.seeding import run_seeds
 from heli_sil.contract.run_params import run_info
 from heli_sil.contract.run_protocol import PersistentRun
@@ -203,7 +203,7 @@ def run_in_graph(graph: Any, settings: MonteCarloSettings, controller: str, run:
 
     None when ``stop`` stopped it (not a result); a failed row when it did not end well.
     """
-    loaded = loaded or load_scenario(settings.scenario_file)
+    loaded = loaded or scenario_of(settings.scenario_file, dict(settings.overrides))
     command = settings.command_of(controller)
     extra = {} if command is None else {"controller_cmd": command}
     result = graph.run(PersistentRun(
@@ -303,16 +303,27 @@ def load_results(out_dir: Path) -> tuple[MonteCarloSettings, list[dict[str, Any]
     return settings, _read_rows(out_dir / "runs.csv", settings)
 
 
+def scenario_of(scenario: str | Path | None, overrides: dict[str, Any]) -> LoadedScenario:
+    """A study's scenario: its file with its overrides, then checked (every engine's runs).
+
+    Checked after the overrides, so one can apply the remedy that the file's refusal names.
+    """
+    if not overrides:
+        return load_scenario(scenario)
+    return with_overrides(load_scenario(scenario, check=False), overrides)
+
+
 def settings_for(scenario: Path | None, runs: int, controllers: tuple[str, ...], seed: int,
                  through_graph: bool, duration_s: float | None = None,
                  overrides: dict[str, Any] | None = None,
                  external: dict[str, list[str]] | None = None) -> MonteCarloSettings:
     """Settings with the scenario file's hash (so a resume notices an edited file).
 
-    ``external`` maps a label to the argv of a user's controller node (through the graph
-    only); the labels follow ``controllers`` in the table.
+    ``overrides``: scenario settings (and ``parameter_set``) every run applies, checked with
+    the file (``scenario_of``). ``external`` maps a label to the argv of a user's controller
+    node (through the graph only); the labels follow ``controllers`` in the table.
     """
-    loaded = load_scenario(scenario)
+    loaded = scenario_of(scenario, overrides or {})
     if runs < 1:
         raise ConfigError(f"--runs must be >= 1, got {runs}")
     for c in controllers:

@@ -16,13 +16,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 from numpy.typing import NDArray
 
-from heli_core.scenario import LoadedScenario, default_scenario_path, load_scenario
+from heli_core.scenario import LoadedScenario, default_scenario_path
 from heli_sil.evaluation.analysis import read_trajectory
 from heli_sil.evaluation.calibrate_space import PAPER_TABLE1_MEANS
 from heli_sil.evaluation.montecarlo import (
     Stat,
     failed,
     load_results,
+    scenario_of,
     table,
 )
 from heli_sil.evaluation.paired import paired_markdown, paired_table, pairs
@@ -196,7 +197,7 @@ def write_comparison_report(mc_dir: Path, out: Path) -> Path:
     """
     settings, rows = load_results(mc_dir)
     controllers = settings.controllers
-    loaded = load_scenario(settings.scenario_file)
+    loaded = scenario_of(settings.scenario_file, dict(settings.overrides))
     t, failures = table(rows, controllers), failed(rows, controllers)
     mode = (f"{'through the graph' if settings.through_graph else 'in-process'}, "
             f"{settings.runs} runs")

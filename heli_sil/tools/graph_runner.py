@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import IO, Any
 
 from heli_core.errors import HeliSilError
-from heli_core.scenario import LoadedScenario, load_scenario
-from heli_sil.evaluation.montecarlo import failed_row, run_in_graph
+from heli_core.scenario import LoadedScenario
+from heli_sil.evaluation.montecarlo import failed_row, run_in_graph, scenario_of
 from heli_sil.evaluation.study import Fault, retried
 from heli_sil.tools.forkserver import ForkServerError
 from heli_sil.tools.persistent_graph import NodeDied, PersistentGraph
@@ -44,12 +44,12 @@ class GraphRunner:
         self.graph: PersistentGraph | None = None
         self.graphs_started = 0
         self.on_graph: Callable[[str, PersistentGraph], None] | None = None  # bench: RSS
-        self._loaded: tuple[str, LoadedScenario] | None = None  # (file, its scenario)
+        self._loaded: tuple[Any, LoadedScenario] | None = None  # (file, overrides), scenario
 
     def run(self, settings: Any, controller: str, run: int, seed: int, bag: Path,
             stop: Any = None, loaded: Any = None, retry: bool = True) -> dict[str, Any] | None:
         """Its row (None: ``stop`` stopped it); a failed row if it failed twice."""
-        loaded = loaded or self._scenario(settings.scenario_file)
+        loaded = loaded or self._scenario(settings)
         first: tuple[str, str] | None = None
         for _ in range(2 if retry else 1):
             if bag.exists():
@@ -78,10 +78,11 @@ class GraphRunner:
         assert first is not None  # no retry asked: the one try failed
         return failed_row(controller, run, seed, f"{first[0]} {first[1]}")
 
-    def _scenario(self, scenario_file: str) -> LoadedScenario:
-        """The runs' scenario, loaded once for all of them (a study has one)."""
-        if self._loaded is None or self._loaded[0] != str(scenario_file):
-            self._loaded = str(scenario_file), load_scenario(scenario_file)
+    def _scenario(self, settings: Any) -> LoadedScenario:
+        """The runs' scenario (its file, its overrides), loaded once for all of them."""
+        key = (str(settings.scenario_file), tuple(settings.overrides))
+        if self._loaded is None or self._loaded[0] != key:
+            self._loaded = key, scenario_of(settings.scenario_file, dict(settings.overrides))
         return self._loaded[1]
 
     def close(self) -> None:

@@ -20,7 +20,7 @@ def chunk_worker(scenario_file: str, overrides: tuple[tuple[str, Any], ...], con
                  runs: list[int], seeds: list[int], duration_s: float | None
                  ) -> list[dict[str, Any]]:
     """In a worker process: one vectorised batch of runs."""
-    loaded = load_scenario(scenario_file)
+    loaded = load_scenario(scenario_file, check=not overrides)  # with them: checked by them
     if overrides:
         loaded = with_overrides(loaded, dict(overrides))
     mae = simulate_batch(loaded, controller, seeds, duration_s=duration_s)

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from heli_core.config import ConfigError, flatten
+from heli_core.config import ConfigError
 from heli_sil.contract.graph import CONTROLLERS
 from heli_sil.tools.cli.common import (
     add_scenario_arg,
@@ -24,6 +24,7 @@ from heli_sil.tools.cli.common import (
     parameter,
     parameter_set_override,
     positive_float,
+    scenario_params,
 )
 
 
@@ -32,24 +33,23 @@ def default_bag_dir(controller: str, seed: int) -> Path:
     return Path("bags") / f"{time.strftime('%Y%m%d-%H%M%S')}_{controller}_seed{seed}"
 
 
+def node_parameter(name: str) -> bool:
+    """Whether a --param name not a scenario setting is a node's: undotted, a plant's, swap.*.
+
+    Dotted names are scenario settings (or a controller's swap.*); a typo in one would
+    otherwise be declared by no node and silently change nothing.
+    """
+    from heli_sil.contract.plant_loop import SETTINGS  # defers Numba and SciPy
+    return "." not in name or name in SETTINGS or name.startswith("swap.")
+
+
 def checked_overrides(args: argparse.Namespace, loaded: Any) -> dict[str, object]:
-    """The --param values, the scenario's among them checked with the core's messages."""
-    overrides = {**parameter_set_override(args), **dict(args.param)}
-    if overrides:
-        scenario_keys = set(flatten(loaded.scenario))
-        # dotted names are scenario settings (or a controller's swap.*); a typo in one would
-        # otherwise be declared by no node and silently change nothing
-        from heli_sil.contract.plant_loop import (
-            SETTINGS as PLANT_SETTINGS,  # defers Numba and SciPy
-        )
-        unknown = sorted(k for k in overrides if "." in k and k not in scenario_keys
-                         and k not in PLANT_SETTINGS and not k.startswith("swap."))
-        if unknown:
-            raise ConfigError(f"unknown scenario setting(s) in --param: {', '.join(unknown)} "
-                              "(`heli-sil scenario show` lists them)")
-        from heli_core.scenario import with_overrides  # defers Numba and SciPy
-        with_overrides(loaded, {k: v for k, v in overrides.items() if k in scenario_keys})
-    return overrides
+    """The --param values (a dotted name no node declares refused) and --parameter-set's.
+
+    Their scenario settings were applied and checked by ``load(args, node_parameter, ...)``.
+    """
+    scenario_params(args, loaded, node_parameter)  # refuses an unknown name
+    return {**parameter_set_override(args), **dict(args.param)}
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -57,7 +57,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     # defers Numba and SciPy
     from heli_sil.tools.orchestrator import RunRequest, run_graph, run_info
 
-    loaded = load(args)  # reject a bad scenario before starting any process
+    # reject a bad scenario before starting any process
+    loaded = load(args, node_parameter, graph=True)
     seed = loaded.scenario.seed if args.seed is None else args.seed
     if (args.controller is None) == (args.controller_cmd is None):
         raise ConfigError("give exactly one of --controller and --controller-cmd")
@@ -138,7 +139,7 @@ def cmd_controller(args: argparse.Namespace) -> int:
     from heli_sil.tools.hosts import run_controller_alone
     from heli_sil.tools.orchestrator import RunRequest
 
-    loaded = load(args)
+    loaded = load(args, node_parameter, graph=True)
     seed = loaded.scenario.seed if args.seed is None else args.seed
     req = RunRequest(controller=args.kind, mode=args.mode, seed=seed,
                      overrides=checked_overrides(args, loaded),

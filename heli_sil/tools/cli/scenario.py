@@ -14,6 +14,7 @@ from heli_core.config import flatten, unflatten
 from heli_core.law import law_names
 from heli_sil.contract.graph import node_parameter_values
 from heli_sil.tools.cli.common import (
+    add_param_arg,
     add_scenario_arg,
     load,
     mae_line,
@@ -30,10 +31,7 @@ def cmd_scenario_show(args: argparse.Namespace) -> int:
     # defers Numba and SciPy
     from heli_core.design import design
     from heli_core.lqr import STATE_NAMES
-    from heli_core.scenario import load_scenario, with_parameter_set
-    loaded = load_scenario(args.scenario, check=False)
-    if args.parameter_set is not None:
-        loaded = with_parameter_set(loaded, args.parameter_set, check=False)
+    loaded = load(args, check=False)  # the rules are shown below, a broken one BROKEN
     s, p = loaded.scenario, loaded.parameters.params
     print(f"scenario: {s.name}  ({loaded.path})")
     print(f"parameter set: {loaded.parameters.name}")
@@ -131,11 +129,13 @@ def add_parsers(sub: Any) -> None:
     scen_sub = scen.add_subparsers(dest="scenario_command", required=True, metavar="ACTION")
     show = scen_sub.add_parser("show", help="settings, reasons, hover voltages, LQR design")
     add_scenario_arg(show)
+    add_param_arg(show)
     show.set_defaults(func=cmd_scenario_show)
 
     sim = sub.add_parser("simulate", help="run the closed loop in-process (no ROS)")
     sim.add_argument("--controller", required=True, choices=law_names())
     add_scenario_arg(sim)
+    add_param_arg(sim)
     sim.add_argument("--seed", type=nonnegative_int, default=None,
                      help="seed of every random draw (default: the scenario's)")
     sim.add_argument("--duration", type=positive_float, default=None, metavar="S",

@@ -13,12 +13,14 @@ from typing import Any
 from heli_core.config import ConfigError
 from heli_sil.evaluation.study import TooManyFailures
 from heli_sil.tools.cli.common import (
+    add_param_arg,
     add_scenario_arg,
     load,
     mae_line,
     nonnegative_int,
     parameter_set_override,
     positive_float,
+    scenario_params,
 )
 
 # the calibration study's counts: (default, what), the defaults those of
@@ -55,9 +57,11 @@ def cmd_montecarlo(args: argparse.Namespace) -> int:
         external = {label: shlex.split(cmd) for label, cmd in zip(labels, commands, strict=True)}
     except ValueError as err:
         raise ConfigError(f"--controller-cmd: {err}") from None
+    # an unknown --param name is refused here; the rules are checked with the overrides
+    overrides = {**parameter_set_override(args), **scenario_params(
+        args, load(args, check=False, graph=args.through_graph))}
     settings = settings_for(args.scenario, args.runs, controllers, args.seed, args.through_graph,
-                            args.duration, external=external,
-                            overrides=parameter_set_override(args) or None)
+                            args.duration, external=external, overrides=overrides or None)
     out = args.out or Path("results") / (
         f"montecarlo_{'graph' if args.through_graph else 'inprocess'}_n{args.runs}"
         f"_seed{args.seed}")
@@ -160,6 +164,7 @@ def add_parsers(sub: Any) -> None:
                     help="the name of the --controller-cmd at the same position, in the rows "
                          "and the tables")
     add_scenario_arg(mc)
+    add_param_arg(mc)
     mc.set_defaults(func=cmd_montecarlo)
 
     cal = sub.add_parser("calibrate", help="calibration study: the readings of the open "

@@ -30,7 +30,7 @@ from heli_sil.evaluation.validation import (
     format_table,
     validate,
 )
-from heli_sil.tools.cli.common import load, nonnegative_int, positive_float
+from heli_sil.tools.cli.common import load, nonnegative_int, parameter, positive_float
 
 if TYPE_CHECKING:  # the model is imported where it is used (cli.common)
     from heli_core.scenario import LoadedScenario
@@ -249,7 +249,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
                               "controllers' design")
         from heli_core.seeding import run_seeds  # defers NumPy (cli.common)
         argv = plant_argv(args.plant_cmd)
-        loaded = load(args)  # the set loads and the scenario holds on it, before any graph
+        # the set loads and the scenario holds on it, before any graph; with --param, the
+        # graph's scenario file is a copy with it in (cli.common.derived_scenario_file)
+        loaded = load(args, graph=True)
         out = args.out or Path("results") / f"{time.strftime('%Y%m%d-%H%M%S')}_validate"
         seeds = run_seeds(args.seed, args.runs)
         runs = [MeasuredRun(c, i, s, out / MEASURED / f"{c}_{i}")
@@ -299,6 +301,9 @@ def add_parsers(sub: Any) -> None:
                         "file, e.g. `identify --out`'s, or a shipped name)")
     p.add_argument("--scenario", type=Path, default=None,
                    help="scenario YAML file or shipped name (default: paper)")
+    p.add_argument("--param", type=parameter, action="append", default=[],
+                   metavar="NAME=VALUE", help="a scenario setting for both the rig's runs and "
+                   "the prediction, e.g. the remedy a refusal names (repeatable; YAML values)")
     p.add_argument("--runs", type=positive_int, default=5, metavar="N",
                    help="runs per controller (default 5)")
     p.add_argument("--controllers", default=None, metavar="LIST",
