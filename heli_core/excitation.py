@@ -2,34 +2,77 @@
 
 A pure reference kind beside the circle (``heli_core.reference``), sampled the same way:
 ``sample(t)`` gives (q_r, q_r', q_r'') as [theta, psi], continuous in position, velocity and
-acceleration. It strings together, after a lead-in from the start posture to level hover:
+acceleration. The user runs it on a rig not yet known, with the PID designed on the nominal
+set; so every budget below holds on a family of rigs, ``BODY_MASS_FAMILY`` (body mass -2 % to
++2 %): the nominal rig is body-heavy by only 0.0376 kg m, so the lightest hovers at 1.18 V
+per motor (level) and needs twice the nominal roll for a travel acceleration, the heaviest at
+3.53 V. Budgets, on the lightest for the roll and the heaviest for the volts: inside 80 %
+of the +-32 deg roll stops and of the 5 V saturation, both in closed loop without the
+disturbance (its own answer, +-2 V per motor and 5-7 deg of roll, comes on top: on the +1.5 %
+and +2 % rigs it alone touches the saturation while they merely hover, whatever the
+excitation) and in the scenario's quasi-static rules on every rig of the family (for 32
+seeds: 24.3 deg and 3.99 V at most), so that no rig of it is refused. Hovering at
+``HOVER_THETA_DEG`` (+20 deg) rather than level lowers every rig's hover by cos 20 deg: the
+heaviest has 0.68 V of room instead of 0.47, the roll a travel acceleration needs hardly
+changes (the travel inertia and the thrust's lateral part both scale with cos^2(theta)).
+After a lead-in from the start posture to that hover, it strings together:
 
-1. **multi-sine** (``multisine_s``): a sum of sines in elevation and in travel, random phases
-   from the seed, faded in and out. Excites the inertias (A, P through the roll the travel
-   needs) and the thrust per volt against them. Frequencies and amplitudes, with reasons:
-   - elevation 0.08, 0.15, 0.25, 0.4 Hz: below the PID's elevation bandwidth (about 1 Hz)
-     so the loop tracks them; amplitudes chosen so that each asks for the same elevation
-     acceleration (``elevation_accel_rad_s2``, 0.03 rad/s^2 by default: A q'' / (2 Kf La)
-     = 0.2 V per motor each, the four together within the 1.6 V left between the hover of a
-     body-heavy rig (up to 3.2 V) and 80 % of the 5 V saturation), capped at 6 deg so the
-     arm stays well inside its stops (-27.5, +36 deg);
-   - travel 0.05, 0.08, 0.12, 0.18 Hz, each at ``travel_accel_rad_s2`` (0.02 rad/s^2): the
-     roll the travel needs is asin(J_psi psi'' / (Kf La V_s)), about 3 deg per component,
-     and with the fades (5 s) at most 23 deg, inside 80 % of the +-32 deg roll stops.
-2. **slow sweeps** (friction and gravity on their own): quintic point-to-point moves, slow
-   enough that inertia hardly matters: travel +-``travel_sweep_deg`` and back, then half a
-   turn each way in 16 s (the rates pass through every value from 0 to 0.13 and to 0.37 rad/s
-   both ways: Coulomb friction is the same at every rate, viscous grows with it), then
-   elevation from -15 deg to +20 deg and back with holds (gravity's cos(theta) over the range).
-3. **steps around hover**: elevation steps of +-``step_deg`` (3 deg, each in 2 s: 0.5 V of
-   extra thrust per motor), a voltage step the PID makes, with holds for the settled hover.
+1. **multi-sine** (``multisine_s``): sines in elevation and in travel, random phases from
+   the seed, faded in and out over ``FADE_S`` (8 s: with 5 s the fades' own accelerations
+   lifted the travel's peak over 40 seeds to 5.5 times a component's, with 8 s 4.3 times).
+   - elevation 0.08, 0.15, 0.25, 0.4 Hz, each at ``elevation_accel_rad_s2`` (0.012 rad/s^2:
+     A q'' / (2 Kf La) = 0.08 V per motor each), capped at 6 deg; the loop follows up to
+     about 0.2 Hz (|theta / theta_r| = 1.36, 0.85, 0.61, 0.53), above it answers with volts.
+     The heaviest rig then needs at most 3.88 V (16 seeds).
+   - travel 0.08, 0.11, 0.15, 0.2 Hz, each at ``travel_accel_rad_s2`` (0.012 rad/s^2). On the
+     lightest rig the nominal PID's travel loop is slow (half the thrust turns roll into
+     travel acceleration): it rolls 2.5 times the quasi-static asin(J_psi psi'' / (Kf La V_s))
+     at 0.03 Hz, 1.05 at 0.08, 0.38 at 0.2 Hz; hence nothing below 0.08 Hz (with 0.05 Hz and
+     5 s fades, 0.015 rad/s^2 rolled it 30 deg). In closed loop it rolls at most 12.6 deg (16
+     seeds); the binding budget is the rule's quasi-static roll on it, whose vertical thrust
+     the elevation sines lower: 24.3 deg at most (32 seeds).
+2. **drop and climb** (the dead band, gravity): from the hover down to -15 deg in ``DROP_S``
+   (8 s) with the rate built up in ``DROP_ONSET_S`` (1.9 s): -0.15 rad/s^2, what the lightest
+   rig's gravity allows (G cos(theta) / A = 0.165 rad/s^2 at +20 deg: beyond it the rule's
+   quasi-static thrust turns negative), then +0.05 rad/s^2 slowing (+0.31 V). Thrust is cut,
+   which every rig has room for: the nominal motors go down to 1.2 V, the lightest to 0.15 V,
+   the heaviest to 2.35 V; with the disturbance's +-1.5 V on top the nominal ones reach 0 V.
+   Hold, then a slow climb back to the hover (14 s): gravity's cos(theta), -15 to +20 deg.
+3. **travel sweeps** (friction) at the hover: +-``travel_sweep_deg`` (30 deg, in 10 s and 16
+   s: rates to 0.12 rad/s), then a full turn each way in ``TURN_S`` (40 s: the rates pass
+   through every value from 0 to 0.29 rad/s both ways; Coulomb friction is the same at every
+   rate, viscous grows with it). They sit near the lightest rig's travel resonance: 17.4 deg
+   of roll at most (8 seeds; a half turn in 16 s, 0.37 rad/s, put it on its stop).
+   **The motor lag's content** rides on them: elevation sines at ``LAG_HZ`` (0.5, 1 Hz) of
+   ``LAG_ACCEL_RAD_S2`` (0.1 rad/s^2) each, faded over 2 s. Above the loop's bandwidth the
+   body follows 0.40 and 0.31 of them and the PID's answer sets the volts: about 0.31 and
+   0.17 V per motor. A first-order lag of 20-50 ms shifts the thrust 3.6-9.0 deg at 0.5 Hz
+   and 7-17 deg at 1 Hz. 0.1, not the 0.035 that the scenario's quasi-static count of them
+   (as followed: 0.66 V each at 0.1) keeps under 4 V on the heaviest rig: at 0.035 the
+   dress rehearsal's 40 ms lag behind quantised encoders was not seen (11 ms [0, 28]), at
+   0.1 it is (34 ms [26, 42], issue 32); the rule checks the nominal set (3.71 V), and on
+   the family the simulated volts stay below the saturation (tests/test_excitation.py).
+   A component's lag signature (its volts times 2 pi f) is the same at every frequency while
+   its volts fall as 1/f, and volts that do not follow the position are what pins Kf against
+   m_h; hence 0.5 and 1 Hz, not 2 Hz (where the angles move less than an encoder count).
+4. **elevation pulses** (Kf, the dead band): ``N_PULSES`` times ``step_deg`` (14 deg) down in
+   ``PULSE_S`` (5 s) with the rate built up in ``PULSE_ONSET_S`` (1.25 s), and back up with a
+   1.25 s stop: each fast start down and fast stop up asks -0.15 rad/s^2 (a thrust cut, as
+   deep as the lightest rig's gravity allows), the slow halves +0.05 rad/s^2. Statics give
+   only the ratio of gravity to Kf; elevation volts content gives Kf, and upward room is what
+   the heaviest rig lacks (3.98 V here): six cuts of about 0.8 V with +0.3 V between. The
+   nominal motors go down to 1.4 V, the lightest to 0.3 V (a travel move with each cut, to
+   take one motor lower still, would ask the quasi-static rule for 44 deg of roll: the
+   thrust it tilts is the one cut).
 
-The seed (the scenario's) draws the multi-sine's phases: several seeds, independent bags.
+238 s in all. The seed (the scenario's) draws the multi-sine's and the lag content's phases:
+several seeds, independent bags.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,10 +82,80 @@ from heli_core.reference import _quintic_blend
 
 Array = NDArray[np.float64]
 
+# the rigs the experiment must serve, body mass relative to the nominal set's: -2 % halves the
+# nominal imbalance (so doubles the roll a travel acceleration needs; at -4 % the rig balances),
+# +2 % hovers 0.47 V under 80 % of the saturation (at +2.8 % the hover alone fills the margin)
+BODY_MASS_FAMILY = (0.98, 1.02)
+HOVER_THETA_DEG = 20.0  # the multi-sine, the travel moves and the pulses hover here
 ELEVATION_HZ = (0.08, 0.15, 0.25, 0.4)
-TRAVEL_HZ = (0.05, 0.08, 0.12, 0.18)
+TRAVEL_HZ = (0.08, 0.11, 0.15, 0.2)
 ELEVATION_CAP_RAD = float(np.deg2rad(6.0))
-FADE_S = 5.0  # the multi-sine fades in and out over this (quintic)
+FADE_S = 8.0  # the multi-sine fades in and out over this (quintic)
+LAG_HZ = (0.5, 1.0)  # the motor lag's elevation content, riding on the travel moves
+LAG_ACCEL_RAD_S2 = 0.1  # the reference's acceleration amplitude of each (docstring)
+LAG_FADE_S = 2.0
+DROP_THETA_DEG = -15.0  # the drop's goal
+DROP_S, DROP_ONSET_S = 8.0, 1.9  # the drop takes DROP_S, its rate builds up in DROP_ONSET_S
+PULSE_S, PULSE_ONSET_S, N_PULSES = 5.0, 1.25, 3  # each pulse's move down and back up
+TURN_DEG, TURN_S = 360.0, 40.0  # a full turn of travel, each way
+
+
+class Move(NamedTuple):
+    """One point-to-point move from the last goal: a quintic, or one with a sharp end."""
+
+    duration_s: float
+    theta_deg: float  # the goal, from level hover
+    psi_deg: float
+    # > 0: the rate builds up in onset_s and decays over the rest; < 0: the same backwards
+    # (a slow start, a stop in -onset_s); 0: a quintic
+    onset_s: float = 0.0
+
+
+def _onset_blend(t: Array, duration_s: float, onset_s: float) -> tuple[Array, Array, Array]:
+    """0 to 1 over ``duration_s``: the rate rises in ``onset_s`` and falls over the rest.
+
+    The rate is a quintic blend up (0 to its peak in ``onset_s``) then down (to 0 over
+    ``duration_s - onset_s``), each with zero slope at its ends: position, rate and
+    acceleration are continuous. Peak rate 2/duration_s; peak accelerations 3.75 /
+    (duration_s onset_s) speeding up and 3.75 / (duration_s (duration_s - onset_s)) slowing.
+    """
+    a, b = onset_s, duration_s - onset_s
+    t = np.clip(t, 0.0, duration_s)
+    rise = t < a
+    u = np.where(rise, t / a, (t - a) / b)
+    blend = u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+    slope = 30.0 * u**2 * (1.0 - u) ** 2
+    area = u**4 * (2.5 - 3.0 * u + u**2)  # integral of the blend over [0, u]
+    integral = np.where(rise, a * area, 0.5 * a + (t - a) - b * area)
+    rate = np.where(rise, blend, 1.0 - blend)
+    accel = np.where(rise, slope / a, -slope / b)
+    inside = (t > 0.0) & (t < duration_s)
+    half = 0.5 * duration_s
+    return (integral / half, np.where(inside, rate / half, 0.0),
+            np.where(inside, accel / half, 0.0))
+
+
+def _faded_sines(u: Array, length_s: float, fade_s: float, w: Array, amp: Array,
+                 phase: Array, axis: Array) -> tuple[Array, Array, Array]:
+    """Sum of sines over [0, length_s] of ``u``, faded in and out: (pos, vel, acc) (..., 2).
+
+    Component i is amp_i sin(w_i u + phase_i) on axis_i (0 theta, 1 psi), times a window
+    that rises and falls over ``fade_s`` (quintic), zero outside.
+    """
+    pos = np.zeros(u.shape + (2,))
+    vel, acc = np.zeros_like(pos), np.zeros_like(pos)
+    inside = (u > 0) & (u < length_s)
+    up, dup, ddup = _quintic_blend(u, fade_s)
+    down, ddown, dddown = _quintic_blend(length_s - u, fade_s)
+    win, dwin = up * down, dup * down - up * ddown
+    ddwin = ddup * down - 2 * dup * ddown + up * dddown
+    for wi, ai, pi, ax in zip(w, amp, phase, axis, strict=True):
+        arg = wi * u + pi
+        m, dm, ddm = ai * np.sin(arg), ai * wi * np.cos(arg), -ai * wi**2 * np.sin(arg)
+        pos[..., ax] += np.where(inside, win * m, 0.0)
+        vel[..., ax] += np.where(inside, dwin * m + win * dm, 0.0)
+        acc[..., ax] += np.where(inside, ddwin * m + 2 * dwin * dm + win * ddm, 0.0)
+    return pos, vel, acc
 
 
 @dataclass(frozen=True)
@@ -52,34 +165,44 @@ class ExcitationReference:
     start_theta_rad: float
     start_psi_rad: float
     seed: int
-    lead_in_s: float = 5.0
+    lead_in_s: float = 10.0
     multisine_s: float = 40.0
-    elevation_accel_rad_s2: float = 0.03
-    travel_accel_rad_s2: float = 0.02
-    travel_sweep_deg: float = 40.0
-    step_deg: float = 3.0
-    # the point-to-point part: (duration s, theta deg, psi deg) of each move from the last
-    moves: tuple[tuple[float, float, float], ...] = field(init=False, repr=False)
+    elevation_accel_rad_s2: float = 0.012
+    travel_accel_rad_s2: float = 0.012
+    travel_sweep_deg: float = 30.0
+    step_deg: float = 14.0  # the pulses' depth below the hover (0: none)
+    # the point-to-point part, each move from the last goal
+    moves: tuple[Move, ...] = field(init=False, repr=False)
+    # the travel moves, which the lag content rides on: (start after the multi-sine, length) s
+    lag_window_s: tuple[float, float] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         require(self.lead_in_s > 0 and self.multisine_s > 2 * FADE_S,
                 f"lead_in_s must be > 0 and multisine_s > {2 * FADE_S} s")
         require(self.elevation_accel_rad_s2 >= 0 and self.travel_accel_rad_s2 >= 0,
                 "excitation accelerations must be >= 0")
-        sw, st = self.travel_sweep_deg, self.step_deg
-        moves = (
-            (12.0, 0.0, sw), (4.0, 0.0, sw), (20.0, 0.0, -sw), (4.0, 0.0, -sw), (12.0, 0.0, 0.0),
-            (16.0, 0.0, 180.0), (2.0, 0.0, 180.0), (16.0, 0.0, 0.0), (2.0, 0.0, 0.0),
-            (10.0, -15.0, 0.0), (3.0, -15.0, 0.0), (14.0, 20.0, 0.0), (3.0, 20.0, 0.0),
-            (10.0, 0.0, 0.0), (3.0, 0.0, 0.0),
-            (2.0, st, 0.0), (4.0, st, 0.0), (2.0, -st, 0.0), (4.0, -st, 0.0), (2.0, 0.0, 0.0),
-            (4.0, 0.0, 0.0))
-        object.__setattr__(self, "moves", moves)
+        require(self.travel_sweep_deg >= 0 and self.step_deg >= 0,
+                "travel_sweep_deg and step_deg must be >= 0")
+        sw, st, hv = self.travel_sweep_deg, self.step_deg, HOVER_THETA_DEG
+        # from the multi-sine's hover: the drop, then gravity's sweep back up to it
+        drop = (Move(1.0, hv, 0.0), Move(DROP_S, DROP_THETA_DEG, 0.0, DROP_ONSET_S),
+                Move(3.0, DROP_THETA_DEG, 0.0))
+        climb = (Move(14.0, hv, 0.0),)
+        sweep = (Move(10.0, hv, sw), Move(2.0, hv, sw), Move(16.0, hv, -sw),
+                 Move(2.0, hv, -sw), Move(10.0, hv, 0.0)) if sw > 0 else ()
+        turns = (Move(TURN_S, hv, TURN_DEG), Move(2.0, hv, TURN_DEG), Move(TURN_S, hv, 0.0),
+                 Move(2.0, hv, 0.0))
+        pulses = (Move(PULSE_S, hv - st, 0.0, PULSE_ONSET_S), Move(1.0, hv - st, 0.0),
+                  Move(PULSE_S, hv, 0.0, -PULSE_ONSET_S), Move(1.0, hv, 0.0)) * N_PULSES
+        travel = (Move(2.0, hv, 0.0),) + sweep + turns
+        object.__setattr__(self, "moves", drop + climb + travel + pulses)
+        object.__setattr__(self, "lag_window_s", (sum(m.duration_s for m in drop + climb),
+                                                  sum(m.duration_s for m in travel)))
 
     @property
     def duration_s(self) -> float:
         """Length of the whole experiment."""
-        return self.lead_in_s + self.multisine_s + sum(m[0] for m in self.moves)
+        return self.lead_in_s + self.multisine_s + sum(m.duration_s for m in self.moves)
 
     def _multisine(self) -> tuple[Array, Array, Array, Array]:
         """Frequencies (rad/s), amplitudes (rad), phases (rad), axis (0 theta, 1 psi)."""
@@ -91,39 +214,50 @@ class ExcitationReference:
         amp = np.where(axis == 0, np.minimum(amp, ELEVATION_CAP_RAD), amp)
         return w, amp, rng.uniform(0, 2 * np.pi, len(w)), axis
 
+    def _lag_sines(self) -> tuple[Array, Array, Array]:
+        """Frequencies (rad/s), amplitudes (rad), phases (rad) of the elevation lag content."""
+        rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0x1A6]))
+        w = 2 * np.pi * np.array(LAG_HZ)
+        return w, LAG_ACCEL_RAD_S2 / w**2, rng.uniform(0, 2 * np.pi, len(w))
+
     def sample(self, time_s: float | Array) -> tuple[Array, Array, Array]:
         """(q_r, q_r', q_r'') at ``time_s``, each (..., 2) for [theta, psi]."""
         t = np.asarray(time_s, dtype=float)
         pos = np.zeros(t.shape + (2,))
         vel, acc = np.zeros_like(pos), np.zeros_like(pos)
         start = np.array([self.start_theta_rad, self.start_psi_rad])
-        # lead-in: quintic from the start to level hover at psi = start
-        hover = np.array([0.0, self.start_psi_rad])
+        # lead-in: quintic from the start to the multi-sine's hover at psi = start
+        level = np.array([0.0, self.start_psi_rad])
+        hover = level + np.deg2rad([HOVER_THETA_DEG, 0.0])
         s, ds, dds = _quintic_blend(t, self.lead_in_s)
         pos += start + s[..., None] * (hover - start)
         vel += ds[..., None] * (hover - start)
         acc += dds[..., None] * (hover - start)
         # multi-sine, faded in and out
         t0 = self.lead_in_s
-        u = t - t0
         w, amp, phase, axis = self._multisine()
-        inside = (u > 0) & (u < self.multisine_s)
-        up, dup, ddup = _quintic_blend(u, FADE_S)
-        down, ddown, dddown = _quintic_blend(self.multisine_s - u, FADE_S)
-        win, dwin = up * down, dup * down - up * ddown
-        ddwin = ddup * down - 2 * dup * ddown + up * dddown
-        for wi, ai, pi, ax in zip(w, amp, phase, axis, strict=True):
-            arg = wi * u + pi
-            m, dm, ddm = ai * np.sin(arg), ai * wi * np.cos(arg), -ai * wi**2 * np.sin(arg)
-            pos[..., ax] += np.where(inside, win * m, 0.0)
-            vel[..., ax] += np.where(inside, dwin * m + win * dm, 0.0)
-            acc[..., ax] += np.where(inside, ddwin * m + 2 * dwin * dm + win * ddm, 0.0)
-        # point-to-point moves from hover
+        for part, into in zip(_faded_sines(t - t0, self.multisine_s, FADE_S, w, amp, phase,
+                                           axis), (pos, vel, acc), strict=True):
+            into += part
+        # the lag's elevation content, riding on the travel moves
         t1 = t0 + self.multisine_s
+        w, amp, phase = self._lag_sines()
+        lag_start, lag_length = self.lag_window_s
+        lag = _faded_sines(t - t1 - lag_start, lag_length, LAG_FADE_S, w, amp, phase,
+                           np.zeros(len(w), dtype=int))
+        for part, into in zip(lag, (pos, vel, acc), strict=True):
+            into += part
+        # point-to-point moves from the multi-sine's hover, goals from level hover
         last = hover
-        for duration, th_deg, ps_deg in self.moves:
-            goal = hover + np.deg2rad([th_deg, ps_deg])
-            s, ds, dds = _quintic_blend(t - t1, duration)
+        for duration, th_deg, ps_deg, onset in self.moves:
+            goal = level + np.deg2rad([th_deg, ps_deg])
+            if onset == 0.0:
+                s, ds, dds = _quintic_blend(t - t1, duration)
+            elif onset > 0.0:
+                s, ds, dds = _onset_blend(t - t1, duration, onset)
+            else:  # the same played backwards: a slow start and a sharp stop
+                s, ds, dds = _onset_blend(t1 + duration - t, duration, -onset)
+                s, dds = 1.0 - s, -dds
             pos += s[..., None] * (goal - last)
             vel += ds[..., None] * (goal - last)
             acc += dds[..., None] * (goal - last)

@@ -52,10 +52,10 @@ class ExcitationSettings:
     """The identification experiment's knobs (heli_core.excitation gives each one's reason)."""
 
     multisine_s: float = 40.0
-    elevation_accel_rad_s2: float = 0.03
-    travel_accel_rad_s2: float = 0.02
-    travel_sweep_deg: float = 40.0
-    step_deg: float = 3.0
+    elevation_accel_rad_s2: float = 0.012
+    travel_accel_rad_s2: float = 0.012
+    travel_sweep_deg: float = 30.0
+    step_deg: float = 14.0  # depth of the elevation pulses (a step down and back up)
 
 
 @dataclass(frozen=True)

@@ -64,7 +64,7 @@ def lab(tmp_path_factory):
         results = list(pool.map(lambda args: cli("excite", *args), runs))
     for r in results:
         assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    assert "done: 19400 states (rig driver" in results[2].stdout
+    assert "done: 23800 states (rig driver" in results[2].stdout
     r = cli("identify", d / "b1", d / "b2", "--holdout", d / "drv", "--scenario", "excite",
             "--out", d / "identified.yaml", "--report", d / "report")
     assert r.returncode == 0, r.stdout + r.stderr
@@ -102,7 +102,9 @@ def test_the_identified_set_predicts_a_held_out_bag_near_the_true_rigs_noise_flo
         e = rms_error_deg(cfg, loaded.parameters.params, loaded.scenario.friction, w)
         rms[label] = float(np.sqrt((e[0] ** 2 + e[2] ** 2) / 2))  # the tracked angles
     print(rms)
-    assert rms["nominal"] >= 5.0 * rms["identified"], rms
+    # the experiment hovers at +20 deg (heli_core.excitation), where the nominal set's static
+    # mismatch shows cos 20 deg less: the nominal set is 4.7 times the true rig's floor there
+    assert rms["nominal"] >= 4.0 * rms["identified"], rms
     assert rms["identified"] <= 1.5 * rms["true"], rms
     # the report's figures are real images
     for name in ("holdout.png", "residual_spectrum.png", "correlation.png"):
@@ -208,5 +210,5 @@ def test_a_dress_rehearsal_with_a_rig_driver_in_the_plants_place(lab):
         assert e["low95"] < TRUTH[name] < e["high95"], (name, e)
         assert abs(e["identified"] / TRUTH[name] - 1) < 0.02, (name, e)
     rms = {k: np.hypot(v[0], v[2]) for k, v in summary["rms_error_deg"].items()}
-    assert rms["nominal"] >= 5.0 * rms["identified"], rms
+    assert rms["nominal"] >= 4.0 * rms["identified"], rms  # 4.0: as above
     assert "held-out" in r.stdout and "identified set, angle RMS error" in r.stdout

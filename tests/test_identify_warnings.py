@@ -121,17 +121,24 @@ def excitation(**kw):
 
 
 MULTISINE, SWEEPS, ELEVATION, STEPS = (
-    "the multi-sine", "the slow travel sweeps", "the elevation sweep", "the elevation steps")
+    "the multi-sine", "the slow travel sweeps", "the elevation sweep", "the elevation pulses")
 
 
 @pytest.mark.parametrize("pos,missing", [
     (excitation(), ()),
-    (excitation(elevation_accel_rad_s2=0.0, travel_accel_rad_s2=0.0), (MULTISINE,)),
-    (excitation(step_deg=0.0), (STEPS,)),
-    (excitation()[:6000], (SWEEPS, ELEVATION, STEPS)),  # `heli-sil excite --duration 60`
+    # the multi-sine: a bag of the experiment says so in its run info (the drop and the pulses
+    # fill the multi-sine's band too: the recorded reference alone cannot tell)
+    ((excitation(elevation_accel_rad_s2=0.0, travel_accel_rad_s2=0.0),
+      {"reference.kind": "excitation", "reference.excitation.elevation_accel_rad_s2": 0.0,
+       "reference.excitation.travel_accel_rad_s2": 0.0,
+       "reference.excitation.multisine_s": 40.0}), (MULTISINE,)),
+    (excitation()[:-int(36.5 / DT)], (STEPS,)),  # cut before its three pulses (36 s)
+    (excitation()[:6000], (SWEEPS, STEPS)),  # `excite --duration 60`: it has the drop
 ])
 def test_what_a_bag_lacks_of_the_excitation_is_named(pos, missing):
-    found = coverage(bag_of(pos), DT).missing
+    pos, settings = pos if isinstance(pos, tuple) else (pos, None)
+    info = None if settings is None else {"scenario": {"reference.lead_in_s": 10.0, **settings}}
+    found = coverage(bag_of(pos, info), DT).missing
     assert [m.split(" (")[0] for m in found] == list(missing), found
 
 

@@ -62,12 +62,12 @@ SWEEP_RATE_RAD_S = 0.2
 # the elevation sweep: an elevation range of 20 deg or more (the sweep spans -15 to +20 deg;
 # the multi-sine alone 16 deg), gravity's cos(theta) over the range
 ELEVATION_RANGE_RAD = float(np.deg2rad(20.0))
-# the steps: elevation moves of 1-10 deg (the experiment's: 3 and 6 deg in 2-3.5 s) done
-# within 5 s, between holds of 1.5 s or more (rate below 0.1 deg/s), at least one up and one
-# down; a circle never holds, the elevation sweep and drop move 15-35 deg in 6-14 s
-STEP_RANGE_RAD = (float(np.deg2rad(1.0)), float(np.deg2rad(10.0)))
-STEP_MAX_S = 5.0
-HOLD_MIN_S = 1.5
+# the pulses: elevation moves of 1-20 deg (the experiment's: 15 deg down and back in 5 s
+# each) done within 5.5 s, between holds of 0.8 s or more (rate below 0.1 deg/s), at least
+# one up and one down; a circle never holds, the elevation drop and climb move 35 deg
+STEP_RANGE_RAD = (float(np.deg2rad(1.0)), float(np.deg2rad(20.0)))
+STEP_MAX_S = 5.5
+HOLD_MIN_S = 0.8
 HOLD_RATE_RAD_S = float(np.deg2rad(0.1))
 
 
@@ -348,7 +348,7 @@ def coverage(data: BagData, dt: float) -> Coverage:
     parts = ("the multi-sine (elevation 0.08-0.4 Hz)",
              f"the slow travel sweeps (travel rates beyond +-{SWEEP_RATE_RAD_S:g} rad/s)",
              f"the elevation sweep (a {np.rad2deg(ELEVATION_RANGE_RAD):g} deg range)",
-             "the elevation steps (1-10 deg between holds, up and down)")
+             "the elevation pulses (1-20 deg between holds, down and up)")
     step_s, step = _mass_step(data)
     if fitted.sum() * dt < MULTISINE_RMS_WINDOW_S or not np.isfinite(data.reference).any():
         return Coverage(data.path, parts, step_s, step)
@@ -359,7 +359,17 @@ def coverage(data: BagData, dt: float) -> Coverage:
     rate = np.gradient(ref[:, 1], dt)[fitted]
     theta = ref[fitted, 0]
     up, down = _steps(ref[:, 0], fitted, dt)
-    found = ((rms[fitted] >= MULTISINE_MIN_RMS_RAD).sum() * dt >= MULTISINE_MIN_S,
+    settings = (data.run_info or {}).get("scenario", {})
+    if settings.get("reference.kind") == "excitation":  # the bag says what it ran: its window
+        start = lead_in
+        end = start + float(settings.get("reference.excitation.multisine_s", 0.0))
+        sines = (float(settings.get("reference.excitation.elevation_accel_rad_s2", 0.0)) > 0
+                 or float(settings.get("reference.excitation.travel_accel_rad_s2", 0.0)) > 0)
+        window = fitted & (data.time_s >= start) & (data.time_s < end)
+        multisine = sines and window.sum() * dt >= MULTISINE_MIN_S
+    else:  # a bag of another kind, or a foreign one: its elevation content in the band
+        multisine = (rms[fitted] >= MULTISINE_MIN_RMS_RAD).sum() * dt >= MULTISINE_MIN_S
+    found = (multisine,
              rate.max() >= SWEEP_RATE_RAD_S and rate.min() <= -SWEEP_RATE_RAD_S,
              theta.max() - theta.min() >= ELEVATION_RANGE_RAD, up > 0 and down > 0)
     return Coverage(data.path, tuple(p for p, ok in zip(parts, found, strict=True) if not ok),

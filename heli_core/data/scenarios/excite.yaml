@@ -15,8 +15,8 @@ substeps:
   value: 4
   reason: "open: the paper's MATLAB solver is not stated; RK4 at 2.5 ms: over the 40 s closed loop 4 and 16 sub-steps differ by < 4e-6 rad and the MAE by < 1e-5 deg (1 sub-step: 2.4e-5 rad)"
 duration_s:
-  value: 194.0
-  reason: "the whole experiment: 5 s lead-in, 40 s multi-sine, 149 s of sweeps and steps (heli_core/excitation.py); a shorter run records its first part"
+  value: 238.0
+  reason: "the whole experiment: 10 s lead-in, 40 s multi-sine, 26 s of elevation drop and sweep, 126 s of travel sweeps with the lag's content, 36 s of elevation pulses (heli_core/excitation.py); a shorter run records its first part"
 saturation_volts:
   value: 5.0
   reason: "paper §4: motor saturation voltage 5 V"
@@ -46,14 +46,30 @@ reference:
     value: 0.0
     reason: "open: centred on the start travel angle"
   lead_in_s:
-    value: 5.0
-    reason: "open: the paper starts reference and plant at q_i, off any circle about level hover; a 5 s quintic blend joins the circle with continuous velocity and acceleration"
+    value: 10.0
+    reason: "the climb from the table (-27 deg) to the excitation's hover at +20 deg: in 10 s (0.05 rad/s^2 at most) the nominal PID lifts the heaviest rig of the family (body +2 %, whose hover its trim misses by 1.2 V) off its table at 3.8 V, inside 80 % of the saturation (in 5 s: 4.1 V)"
   direction:
     value: 1
     reason: "open: counter-clockwise seen from above (travel increases first)"
   kind:
     value: excitation
-    reason: "identification: a multi-sine, slow sweeps and steps around hover instead of the circle (heli_core/excitation.py gives each amplitude and frequency with its reason)"
+    reason: "identification: a multi-sine, an elevation drop and sweep, slow travel sweeps with the lag's elevation content, and elevation pulses instead of the circle (heli_core/excitation.py gives each amplitude and frequency with its reason)"
+  excitation:
+    multisine_s:
+      value: 40.0
+      reason: "the multi-sine's length, 8 s fades included (heli_core/excitation.py)"
+    elevation_accel_rad_s2:
+      value: 0.012
+      reason: "each of the 4 elevation sines asks A q''/(2 Kf La) = 0.08 V per motor: on the heaviest rig of the family (body +2 %, hover 3.32 V at +20 deg) the closed loop needs at most 3.9 V, inside 80 % of the 5 V saturation (heli_core/excitation.py)"
+    travel_accel_rad_s2:
+      value: 0.012
+      reason: "each of the 4 travel sines: on the lightest rig of the family (body -2 %, half the nominal hover thrust) the nominal PID rolls it at most 17 deg over 16 seeds without the disturbance, 80 % of the +-32 deg stops less the disturbance's own 5-7 deg (heli_core/excitation.py)"
+    travel_sweep_deg:
+      value: 30.0
+      reason: "the travel sweep's amplitude: +-30 deg in 10 s and 16 s moves (rates to 0.12 rad/s for the friction, 16-18 deg of roll on the lightest rig)"
+    step_deg:
+      value: 14.0
+      reason: "depth of the elevation pulses below the +20 deg hover: a fast start down and a fast stop up cut the thrust, not raise it (heli_core/excitation.py)"
 mass_step:
   time_s:
     value: 15.0
