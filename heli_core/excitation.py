@@ -10,8 +10,9 @@ per motor (level) and needs twice the nominal roll for a travel acceleration, th
 of the +-32 deg roll stops and of the 5 V saturation, both in closed loop without the
 disturbance (its own answer, +-2 V per motor and 5-7 deg of roll, comes on top: on the +1.5 %
 and +2 % rigs it alone touches the saturation while they merely hover, whatever the
-excitation) and in the scenario's quasi-static rules on every rig of the family (for 32
-seeds: 24.3 deg and 3.99 V at most), so that no rig of it is refused. Hovering at
+excitation). The scenario's quasi-static rules hold on the nominal set; they count the lag's
+sines (3.) as followed, and at 0.1 rad/s^2 that count refuses the family's other rigs (at
+0.035 it would accept every rig of it: 24.3 deg and 3.99 V at most over 32 seeds). Hovering at
 ``HOVER_THETA_DEG`` (+20 deg) rather than level lowers every rig's hover by cos 20 deg: the
 heaviest has 0.68 V of room instead of 0.47, the roll a travel acceleration needs hardly
 changes (the travel inertia and the thrust's lateral part both scale with cos^2(theta)).
@@ -29,8 +30,8 @@ After a lead-in from the start posture to that hover, it strings together:
      travel acceleration): it rolls 2.5 times the quasi-static asin(J_psi psi'' / (Kf La V_s))
      at 0.03 Hz, 1.05 at 0.08, 0.38 at 0.2 Hz; hence nothing below 0.08 Hz (with 0.05 Hz and
      5 s fades, 0.015 rad/s^2 rolled it 30 deg). In closed loop it rolls at most 12.6 deg (16
-     seeds); the binding budget is the rule's quasi-static roll on it, whose vertical thrust
-     the elevation sines lower: 24.3 deg at most (32 seeds).
+     seeds); the binding budget is the rules' quasi-static roll on it during the multi-sine,
+     whose vertical thrust the elevation sines lower: 24.3 deg at most (32 seeds).
 2. **drop and climb** (the dead band, gravity): from the hover down to -15 deg in ``DROP_S``
    (8 s) with the rate built up in ``DROP_ONSET_S`` (1.9 s): -0.15 rad/s^2, what the lightest
    rig's gravity allows (G cos(theta) / A = 0.165 rad/s^2 at +20 deg: beyond it the rule's
@@ -94,6 +95,9 @@ FADE_S = 8.0  # the multi-sine fades in and out over this (quintic)
 LAG_HZ = (0.5, 1.0)  # the motor lag's elevation content, riding on the travel moves
 LAG_ACCEL_RAD_S2 = 0.1  # the reference's acceleration amplitude of each (docstring)
 LAG_FADE_S = 2.0
+# the 1 Hz sine's phase against twice the 0.5 Hz one's: their accelerations' sum then peaks at
+# 1.125 of one upward (the heavier rigs' thrust) and at 2 downward (random phases: up to 2 both)
+LAG_PHASE_RAD = float(-np.pi / 2)
 DROP_THETA_DEG = -15.0  # the drop's goal
 DROP_S, DROP_ONSET_S = 8.0, 1.9  # the drop takes DROP_S, its rate builds up in DROP_ONSET_S
 PULSE_S, PULSE_ONSET_S, N_PULSES = 5.0, 1.25, 3  # each pulse's move down and back up
@@ -215,10 +219,15 @@ class ExcitationReference:
         return w, amp, rng.uniform(0, 2 * np.pi, len(w)), axis
 
     def _lag_sines(self) -> tuple[Array, Array, Array]:
-        """Frequencies (rad/s), amplitudes (rad), phases (rad) of the elevation lag content."""
+        """Frequencies (rad/s), amplitudes (rad), phases (rad) of the elevation lag content.
+
+        The seed shifts the pair in time; the 1 Hz sine's phase is tied to the 0.5 Hz one's
+        (``LAG_PHASE_RAD``) so that their accelerations add to at most 1.125 of one upward.
+        """
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0x1A6]))
         w = 2 * np.pi * np.array(LAG_HZ)
-        return w, LAG_ACCEL_RAD_S2 / w**2, rng.uniform(0, 2 * np.pi, len(w))
+        shift = rng.uniform(0, 2 * np.pi)
+        return w, LAG_ACCEL_RAD_S2 / w**2, np.array([shift, 2 * shift + LAG_PHASE_RAD])
 
     def sample(self, time_s: float | Array) -> tuple[Array, Array, Array]:
         """(q_r, q_r', q_r'') at ``time_s``, each (..., 2) for [theta, psi]."""

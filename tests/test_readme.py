@@ -68,8 +68,11 @@ PLAN: dict[str, Plan] = {
                            "report --runs 4 --duration 5 --sensitivity --sensitivity-runs 2")),
                     needs=("make-run",), also=("40 runs in results/montecarlo_inprocess_n20",),
                     timeout_s=600.0),
-    # as written: two 194 s excitation bags in lockstep and their identification
+    # as written: two 238 s excitation bags in lockstep and their identification
     "identify": Plan(also=("held-out", "wrote ", "report: "), timeout_s=900.0),
+    "rig-table1": Plan(not_run="a rig's own driver ($MY_DRIVER) and 20 graph runs: "
+                       "examples/rig_driver/dress_rehearsal.sh runs these commands on the "
+                       "dress-rehearsal driver (docs/identify.md, its numbers)"),
     "swap-live": Plan(subs=(("--duration 60", "--duration 20"), ("--domain-id 3",
                                                                  "--domain-id {domain}")),
                       also=("pid_controller -> nnpd_controller",)),
