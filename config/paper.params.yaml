@@ -123,11 +123,11 @@ reference:
       center_yaw_deg: 0.0
       direction: 1
       excitation:
-        elevation_accel_rad_s2: 0.03
+        elevation_accel_rad_s2: 0.012
         multisine_s: 40.0
-        step_deg: 3.0
-        travel_accel_rad_s2: 0.02
-        travel_sweep_deg: 40.0
+        step_deg: 14.0
+        travel_accel_rad_s2: 0.012
+        travel_sweep_deg: 30.0
       kind: circle
       lead_in_s: 5.0
       period_s: 20.0

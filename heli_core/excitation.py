@@ -11,8 +11,8 @@ of the +-32 deg roll stops and of the 5 V saturation, both in closed loop withou
 disturbance (its own answer, +-2 V per motor and 5-7 deg of roll, comes on top: on the +1.5 %
 and +2 % rigs it alone touches the saturation while they merely hover, whatever the
 excitation). The scenario's quasi-static rules hold on the nominal set; they count the lag's
-sines (3.) as followed, and at 0.1 rad/s^2 that count refuses the family's other rigs (at
-0.035 it would accept every rig of it: 24.3 deg and 3.99 V at most over 32 seeds). Hovering at
+sines (3.) as followed, so at 0.1 rad/s^2 they accept rigs from -0.5 % to +1.3 % only (at
+0.035 they would accept every rig of the family: 24.3 deg and 3.99 V over 32 seeds). Hovering at
 ``HOVER_THETA_DEG`` (+20 deg) rather than level lowers every rig's hover by cos 20 deg: the
 heaviest has 0.68 V of room instead of 0.47, the roll a travel acceleration needs hardly
 changes (the travel inertia and the thrust's lateral part both scale with cos^2(theta)).
@@ -51,8 +51,12 @@ After a lead-in from the start posture to that hover, it strings together:
    and 7-17 deg at 1 Hz. 0.1, not the 0.035 that the scenario's quasi-static count of them
    (as followed: 0.66 V each at 0.1) keeps under 4 V on the heaviest rig: at 0.035 the
    dress rehearsal's 40 ms lag behind quantised encoders was not seen (11 ms [0, 28]), at
-   0.1 it is (34 ms [26, 42], issue 32); the rule checks the nominal set (3.71 V), and on
-   the family the simulated volts stay below the saturation (tests/test_excitation.py).
+   0.1 it is (34 ms [26, 42], issue 32). The seed shifts the pair in time only: the 1 Hz
+   sine's phase is tied to the 0.5 Hz one's (``LAG_PHASE_RAD``) so that their accelerations
+   add to 1.125 of one upward, where the heavier rigs lack room (random phases: up to 2),
+   and to 2 downward; the rule then needs 3.22 V on the nominal set and 3.90 V on the true
+   rig of tests/test_identify_graph.py for every seed (random phases: up to 4.36 V, refused).
+   On the family the simulated volts stay below the saturation (tests/test_excitation.py).
    A component's lag signature (its volts times 2 pi f) is the same at every frequency while
    its volts fall as 1/f, and volts that do not follow the position are what pins Kf against
    m_h; hence 0.5 and 1 Hz, not 2 Hz (where the angles move less than an encoder count).

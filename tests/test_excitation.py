@@ -89,9 +89,10 @@ def test_every_rig_of_the_family_stays_inside_its_budgets(nominal, run, body_mas
         assert traj.volts.max() < s.saturation_volts, traj.volts.max()
         return
     # hover 3.24 / 3.53 V: the disturbance's own answer (+-2 V on a motor) touches the
-    # saturation now and then while they merely hover (x1.02: 0.3-0.5 % of the samples)
+    # saturation now and then while they merely hover (x1.02: 0.3-0.5 % of the samples; through
+    # the experiment 0.9 %)
     saturated = np.any(traj.volts >= s.saturation_volts, axis=1).mean()
-    assert saturated < 0.01, saturated
+    assert saturated < 0.015, saturated
     if body_mass_factor == max(RIGS):  # what the excitation itself asks: inside 80 %
         calm = run(body_mass_factor, False)
         assert calm.volts.max() <= limit, calm.volts.max()
@@ -102,12 +103,23 @@ def test_the_nominal_rig_gets_the_lags_content_and_its_motors_pass_through_zero(
     traj = run(1.0)
     start, length = ref.lag_window_s
     start += ref.lead_in_s + ref.multisine_s
-    # the PID's answer to the lag's elevation sines (0.10 and 0.06 V per motor; the
+    # the PID's answer to the lag's elevation sines (0.31 and 0.17 V per motor; the
     # disturbance's broadband answer puts about 0.006 V at any one frequency there)
     amplitudes = [_peak_volts_at(traj, hz, start, length) for hz in LAG_HZ]
-    assert amplitudes[0] > 0.08 and amplitudes[1] > 0.045, amplitudes
+    assert amplitudes[0] > 0.25 and amplitudes[1] > 0.13, amplitudes
     # the drop and the pulses cut the thrust: with the disturbance's answer on top, each motor
     # passes through 0 V (a dead band there would show)
     cuts = (traj.time_s < start) | (traj.time_s >= start + length)
     cuts &= traj.time_s >= ref.lead_in_s + ref.multisine_s
     assert np.all(traj.volts[cuts].min(axis=0) < 0.0), traj.volts[cuts].min(axis=0)
+
+
+@pytest.mark.parametrize("seed", (0, 1, 2))
+def test_the_rules_accept_the_nominal_set_and_rigs_near_it_for_any_seed(nominal, seed):
+    """The lag's sines are counted as followed; tied phases keep their sum's upward peak low."""
+    at_seed = dataclasses.replace(nominal, scenario=dataclasses.replace(nominal.scenario,
+                                                                         seed=seed))
+    for body_mass_factor in (0.995, 1.0, 1.012):
+        broken = [(rule, text) for rule, ok, text in
+                  on_rig(at_seed, body_mass_factor).consistency() if not ok]
+        assert not broken, (body_mass_factor, broken)

@@ -47,7 +47,7 @@ reference:
     reason: "open: centred on the start travel angle"
   lead_in_s:
     value: 10.0
-    reason: "the climb from the table (-27 deg) to the excitation's hover at +20 deg: in 10 s (0.05 rad/s^2 at most) the nominal PID lifts the heaviest rig of the family (body +2 %, whose hover its trim misses by 1.2 V) off its table at 3.8 V, inside 80 % of the saturation (in 5 s: 4.1 V)"
+    reason: "the climb from the table (-27 deg) to the excitation's hover at +20 deg: in 10 s (0.05 rad/s^2 at most) the nominal PID lifts the heaviest rig of the family (body +2 %, whose hover its trim misses by 1.2 V) off its table at 3.8 V, inside 80 % of the saturation (in 5 s: 4.8 V)"
   direction:
     value: 1
     reason: "open: counter-clockwise seen from above (travel increases first)"
@@ -60,16 +60,16 @@ reference:
       reason: "the multi-sine's length, 8 s fades included (heli_core/excitation.py)"
     elevation_accel_rad_s2:
       value: 0.012
-      reason: "each of the 4 elevation sines asks A q''/(2 Kf La) = 0.08 V per motor: on the heaviest rig of the family (body +2 %, hover 3.32 V at +20 deg) the closed loop needs at most 3.9 V, inside 80 % of the 5 V saturation (heli_core/excitation.py)"
+      reason: "each of the 4 elevation sines asks A q''/(2 Kf La) = 0.08 V per motor: the heaviest rig of the family (body +2 %, hover 3.32 V at +20 deg) then needs at most 3.88 V in closed loop, inside 80 % of the 5 V saturation (heli_core/excitation.py)"
     travel_accel_rad_s2:
       value: 0.012
-      reason: "each of the 4 travel sines: on the lightest rig of the family (body -2 %, half the nominal hover thrust) the nominal PID rolls it at most 17 deg over 16 seeds without the disturbance, 80 % of the +-32 deg stops less the disturbance's own 5-7 deg (heli_core/excitation.py)"
+      reason: "each of the 4 travel sines: on the lightest rig of the family (body -2 %, half the nominal hover thrust) the rules' quasi-static roll during the multi-sine stays below 24.3 deg for 32 seeds, inside 80 % of the +-32 deg stops; the nominal PID rolls it 12.6 deg at most in closed loop (heli_core/excitation.py)"
     travel_sweep_deg:
       value: 30.0
-      reason: "the travel sweep's amplitude: +-30 deg in 10 s and 16 s moves (rates to 0.12 rad/s for the friction, 16-18 deg of roll on the lightest rig)"
+      reason: "the travel sweep's amplitude: +-30 deg in 10 s and 16 s moves (rates to 0.12 rad/s for the friction, about 16 deg of roll on the lightest rig)"
     step_deg:
       value: 14.0
-      reason: "depth of the elevation pulses below the +20 deg hover: a fast start down and a fast stop up cut the thrust, not raise it (heli_core/excitation.py)"
+      reason: "depth of the three elevation pulses below the +20 deg hover: a fast start down and a fast stop up cut the thrust (-0.15 rad/s^2, what the lightest rig's gravity allows); the heaviest rig has no room to raise it (heli_core/excitation.py)"
 mass_step:
   time_s:
     value: 15.0
