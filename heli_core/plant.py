@@ -159,6 +159,8 @@ class Plant:
         self._count_rad = (None if not np.any(counts > 0) else
                            np.where(counts > 0, 2.0 * np.pi / np.where(counts > 0, counts, 1.0),
                                     0.0))
+        self._count_step = (None if self._count_rad is None else
+                            np.where(self._count_rad > 0.0, self._count_rad, 1.0))
         self._draws = np.empty((0,) + self.x.shape[:-1] + (3,))
         self._next_draw = 0
         check_state(self.x, self._stops, 0.0)
@@ -180,8 +182,7 @@ class Plant:
         q = np.asarray(self.x[..., :3].copy())
         if self._count_rad is None:
             return q
-        step = np.where(self._count_rad > 0.0, self._count_rad, 1.0)
-        counted = np.round(q / step) * step
+        counted = np.round(q / self._count_step) * self._count_step
         return np.asarray(np.where(self._count_rad > 0.0, counted, q))
 
     def _disturbance(self) -> Array:

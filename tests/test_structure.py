@@ -20,7 +20,12 @@ from heli_core.params import RigActuator
 from heli_core.scenario import load_scenario
 from heli_core.simulate import simulate
 from heli_sil.evaluation.identify_data import BagData, instrument_run
-from heli_sil.evaluation.identify_rig import P_MIN, disturbance_levels, verdict_of
+from heli_sil.evaluation.identify_rig import (
+    P_MIN,
+    disturbance_levels,
+    encoder_counts,
+    verdict_of,
+)
 from heli_sil.evaluation.identify_structures import compare, problem_of
 from heli_sil.tools.cli.identify import STRUCTURES
 
@@ -97,7 +102,8 @@ def test_the_disturbance_level_is_read_off_the_equation_error(actuated):
     reg = concatenate([regression([b], nominal, pmap, est.BLOCK_S, comparison.chosen.actuator)
                        for b in bags])
     theta = comparison.chosen.theta
-    levels = disturbance_levels(reg.y - reg.x @ theta, pmap.params_of(theta), bags, 0.01)
+    levels = disturbance_levels(reg.y - reg.x @ theta, pmap.params_of(theta),
+                                encoder_counts(bags), 0.01)
     np.testing.assert_allclose(levels, nominal.scenario.disturbance.std_n_m, rtol=0.10)
 
 

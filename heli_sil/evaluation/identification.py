@@ -158,15 +158,15 @@ def identify(bag_paths: list[str], nominal: LoadedScenario, seed: int = 0,
     if bad:
         raise est.NotIdentifiable("not identifiable from these bags: " + "; ".join(
             f"{n}: {step1.why_not[n]}" for n in bad))
-    levels = None
+    levels, counts = None, encoder_counts(bags)
     if theta[0] > 0 and theta[1] > 0:  # an unphysical estimate is refused by check_rules
-        levels = disturbance_levels(reg.y - reg.x @ step1.value, pmap.params_of(theta), bags,
-                                    dt)
+        levels = disturbance_levels(reg.y - reg.x @ step1.value, pmap.params_of(theta),
+                                    counts, dt)
     base = Identification(tuple(bag_paths), step1, theta, None, nominal_theta,
                           {b.path: b.dropped for b in bags}, pmap, vs, (SCALE_NOTE,), acf,
                           lags * dt, tuple(coverage(b, dt) for b in bags), comparison, act,
                           None if comparison is None else verdict_of(comparison),
-                          levels, encoder_counts(bags))
+                          levels, counts)
     if not output_error:
         return base
     cfg = replace(nominal.plant_config(), actuator=act)

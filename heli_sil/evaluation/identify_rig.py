@@ -93,10 +93,14 @@ def encoder_counts(bags: list[BagData]) -> tuple[float, float, float]:
     return out[0], out[1], out[2]
 
 
-def disturbance_levels(residual: Array, params: HeliParams, bags: list[BagData],
-                       sample_time_s: float) -> Array:
-    """The disturbance's std per axis (3,) in N m per sample from step 1's equation error."""
-    counts = np.array(encoder_counts(bags))
+def disturbance_levels(residual: Array, params: HeliParams,
+                       counts_per_rev: tuple[float, float, float], sample_time_s: float
+                       ) -> Array:
+    """The disturbance's std per axis (3,) in N m per sample from step 1's equation error.
+
+    ``counts_per_rev``: the encoders' (``encoder_counts`` of the bags; 0 where exact).
+    """
+    counts = np.array(counts_per_rev)
     step = np.where(counts > 0, 2 * math.pi / np.where(counts > 0, counts, 1.0), 0.0)
     inertia = np.array(params.inertias_kg_m2)
     quantised = inertia * smoothing.quantisation_gain(sample_time_s) * step / math.sqrt(12.0)

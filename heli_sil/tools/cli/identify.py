@@ -85,13 +85,15 @@ def fit_warning_lines(ident: Any, rules: list[Any]) -> list[str]:
 
 def _holdout_lines(ident: Any, nominal: Any, holdout: Path, data: Any) -> list[str]:
     # defers SciPy
+    import numpy as np  # the ROS commands start without NumPy (cli.common)
+
     from heli_core.identify.output_error import PREDICT_WINDOW_S
     from heli_sil.evaluation.identification import holdout_predictions
     w, predicted = holdout_predictions(ident, nominal, data)
     lines = []
     for label, angles in predicted.items():
         err = angles[:, 1:] - w.angles[:, 1:]
-        rms = (err**2).mean(axis=(0, 1)) ** 0.5 * 57.29577951308232
+        rms = np.rad2deg(np.sqrt(np.mean(err**2, axis=(0, 1))))
         lines.append(f"held-out {holdout}: {label} set, angle RMS error [theta, phi, psi] "
                      f"{rms.round(4).tolist()} deg over {len(w.x0)} windows of "
                      f"{PREDICT_WINDOW_S:g} s")
