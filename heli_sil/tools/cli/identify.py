@@ -84,9 +84,9 @@ def fit_warning_lines(ident: Any, rules: list[Any]) -> list[str]:
 
 
 def _holdout_lines(ident: Any, nominal: Any, holdout: Path, data: Any) -> list[str]:
-    # defers SciPy
     import numpy as np  # the ROS commands start without NumPy (cli.common)
 
+    # defers Numba and SciPy
     from heli_core.identify.output_error import PREDICT_WINDOW_S
     from heli_sil.evaluation.identification import holdout_predictions
     w, predicted = holdout_predictions(ident, nominal, data)
