@@ -85,3 +85,9 @@ def pytest_terminal_summary(terminalreporter):
     terminalreporter.section(f"CPU per test: {total:.0f} s in all; the 15 largest")
     for cpu, nodeid in sorted(_CPU_BY_TEST, reverse=True)[:15]:
         terminalreporter.write_line(f"{cpu:7.1f} s  {nodeid}")
+    by_file: dict[str, float] = {}
+    for cpu, nodeid in _CPU_BY_TEST:  # --dist loadfile: a file is one worker's share
+        by_file[nodeid.split("::")[0]] = by_file.get(nodeid.split("::")[0], 0.0) + cpu
+    terminalreporter.section("CPU per test file: the 20 largest")
+    for name, cpu in sorted(by_file.items(), key=lambda item: -item[1])[:20]:
+        terminalreporter.write_line(f"{cpu:7.1f} s  {name}")
