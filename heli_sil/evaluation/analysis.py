@@ -91,11 +91,6 @@ class BagReport:
         return dict(self.__dict__)
 
 
-def mcap_file(bag: str | os.PathLike[str]) -> Path:
-    """The .mcap file of a bag directory (or the file itself)."""
-    return open_bag(bag).mcap
-
-
 @dataclass
 class _Collected:
     states: dict[int, tuple[float, ...]] = field(default_factory=dict)
@@ -287,6 +282,14 @@ def _runs(sorted_stamps: list[int], period_ns: int) -> list[tuple[int, int, int]
 
 def analyze_bag(bag: str | os.PathLike[str]) -> BagReport:
     """Read one bag and report its MAE and everything that is missing or wrong in it."""
+    return read_analysed(bag)[0]
+
+
+def read_analysed(bag: str | os.PathLike[str]) -> tuple[BagReport, BagTrajectory | None]:
+    """``analyze_bag``'s report and ``read_trajectory``'s samples from one reading of the bag.
+
+    The samples are None when the report has an error (a 238 s bag is 7 s of reading).
+    """
     bag = Path(bag)
     report = BagReport(path=str(bag))
     try:
@@ -297,7 +300,7 @@ def analyze_bag(bag: str | os.PathLike[str]) -> BagReport:
         c = _collect(files.mcap)
     except (BagError, OSError) as err:
         report.error = str(err)
-        return report
+        return report, None
     if c.truncated_after_ns is not None:
         # the samples, not the log time: /reference goes out ahead (a 40 s run's whole
         # circle at start), so the last record's log time says nothing of where the run was
@@ -319,7 +322,7 @@ def analyze_bag(bag: str | os.PathLike[str]) -> BagReport:
         traj = _pair(bag, c)
     except BagError as err:
         report.error = str(err)
-        return report
+        return report, None
     period = None
     if report.run_info is not None:
         period = int(round(report.run_info["scenario"]["sample_time_s"] * 1e9))
@@ -352,7 +355,7 @@ def analyze_bag(bag: str | os.PathLike[str]) -> BagReport:
     report.samples = len(traj.stamp_ns)
     report.duration_s = float((traj.stamp_ns[-1] - traj.stamp_ns[0]) * 1e-9)
     report.mae_theta_deg, report.mae_psi_deg = traj.mae_deg()
-    return report
+    return report, traj if files.note is None else replace(traj, notes=(files.note,))
 
 
 def segments(traj: BagTrajectory) -> list[dict[str, Any]]:

@@ -33,7 +33,7 @@ from heli_core.plant import Plant, saturate
 from heli_core.scenario import LoadedScenario
 from heli_core.seeding import rng_streams
 from heli_sil.contract.rosbag import BagError
-from heli_sil.evaluation.analysis import analyze_bag, read_trajectory
+from heli_sil.evaluation.analysis import read_analysed
 
 Array = NDArray[np.float64]
 
@@ -93,13 +93,12 @@ def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
 
 def read_bag(bag: str | Path, nominal: LoadedScenario) -> BagData:
     """The bag's samples, with the invalid ones marked and said (BagError if none usable)."""
-    report = analyze_bag(bag)
-    if report.error is not None:
-        raise BagError(report.error)
+    report, traj = read_analysed(bag)
+    if report.error is not None or traj is None:
+        raise BagError(str(report.error))
     if any(w == "lacks /voltages" for w in report.warnings):
         raise BagError(f"{bag}: lacks /voltages: identification needs the commands the rig "
                        "was driven with, not only its angles")
-    traj = read_trajectory(bag)
     s = nominal.scenario
     dt = s.sample_time_s
     k = np.round(traj.stamp_ns * 1e-9 / dt).astype(np.int64)

@@ -72,13 +72,16 @@ def _holdout(ident: Identification, nominal: LoadedScenario, bag: Path, out: Pat
     length = w.volts.shape[1]
     t = (np.arange(len(w.x0))[:, None] * length + np.arange(length + 1)[None, :]) * dt
     fig, axes = plt.subplots(3, 1, figsize=(11, 8), sharex=True)
+    # each window from its measured start: one line per set, the windows apart by a NaN (a
+    # line per window made the figure 13 s of a 60 s identification)
+    t_gap = np.concatenate([t, np.full((len(t), 1), np.nan)], axis=1).ravel()
     for a, ax in enumerate(axes):
         ax.plot(t[:, 1:].ravel(), np.rad2deg(w.angles[:, 1:, a]).ravel(), "k.", ms=1,
                 label="measured")
         for label, style in (("nominal", "r-"), ("identified", "b-")):
-            for i in range(len(w.x0)):  # each window from its measured start
-                ax.plot(t[i], np.rad2deg(predicted[label][i, :, a]), style, lw=0.7,
-                        label=label if i == 0 else None)
+            p = np.rad2deg(predicted[label][:, :, a])
+            ax.plot(t_gap, np.concatenate([p, np.full((len(p), 1), np.nan)], axis=1).ravel(),
+                    style, lw=0.7, label=label)
         ax.set_ylabel(f"{AXES[a]} (deg)")
     axes[0].legend(loc="upper right")
     axes[-1].set_xlabel(f"time in the valid windows of {bag.name} (s)")
