@@ -4,8 +4,9 @@ The "true" rig differs from the nominal one: body mass +0.7 %, Kf -4 %, viscous 
 Coulomb x3. (The issue's example, +6 % body mass, makes this rig hover at 6.1 V per motor,
 beyond the 5 V saturation: refused by the rule "hover inside the saturation margin". The
 nominal rig is body-heavy by only 0.0376 kg m, so its hover is that sensitive to m_h.)
-Four bags are recorded once for the module (lockstep, the scenario's disturbance): two of
-the true rig to fit, one of the true rig recorded with a minimal rig driver in the plant's
+Three bags are recorded once for the module (lockstep, the scenario's disturbance): one of
+the true rig to fit (a second one cost 95 s of the suite's CPU and narrowed nothing the
+tests check), one of the true rig recorded with a minimal rig driver in the plant's
 place (tests/rig_driver.py: 1 kHz, quantised encoders), held out and the dress rehearsal's,
 and 60 s of the nominal rig (mixed rigs).
 """
@@ -56,7 +57,7 @@ def lab(tmp_path_factory):
     d = tmp_path_factory.mktemp("identify")
     truth = true_rig(d / "true_rig.yaml")
     driver = f"{sys.executable} {Path(__file__).resolve().parent / 'rig_driver.py'}"
-    runs = [("--parameter-set", truth, "--seed", s, "--bag", d / f"b{s}") for s in (1, 2)]
+    runs = [("--parameter-set", truth, "--seed", s, "--bag", d / f"b{s}") for s in (1,)]
     runs.append(("--parameter-set", truth, "--seed", 5, "--bag", d / "drv", "--plant-cmd",
                  driver))
     runs.append(("--seed", 4, "--bag", d / "n4", "--duration", 60))  # m_h needs no more
@@ -64,8 +65,8 @@ def lab(tmp_path_factory):
         results = list(pool.map(lambda args: cli("excite", *args), runs))
     for r in results:
         assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    assert "done: 23800 states (rig driver" in results[2].stdout
-    r = cli("identify", d / "b1", d / "b2", "--holdout", d / "drv", "--scenario", "excite",
+    assert "done: 23800 states (rig driver" in results[1].stdout
+    r = cli("identify", d / "b1", "--holdout", d / "drv", "--scenario", "excite",
             "--out", d / "identified.yaml", "--report", d / "report")
     assert r.returncode == 0, r.stdout + r.stderr
     return {"dir": d, "truth": truth, "out": r.stdout,
@@ -114,7 +115,7 @@ def test_the_identified_set_predicts_a_held_out_bag_near_the_true_rigs_noise_flo
 def test_the_identified_set_closes_the_loop(lab):
     out = lab["dir"] / "identified.yaml"
     text = out.read_text()
-    assert "identified from b1, b2" in text
+    assert "identified from b1" in text
     r = cli("scenario", "show", "--parameter-set", out)
     assert r.returncode == 0 and "parameter set: identified" in r.stdout, r.stdout + r.stderr
     r = cli("simulate", "--controller", "pid", "--parameter-set", out, "--duration", "2")
@@ -154,7 +155,7 @@ def test_a_bag_without_voltages_is_refused(lab, tmp_path):
 
 def test_a_cut_off_bag_is_used_up_to_its_cut_and_says_so(lab, tmp_path):
     import shutil
-    shutil.copytree(lab["dir"] / "b2", tmp_path / "cut")  # read only: the others still see b2
+    shutil.copytree(lab["dir"] / "b1", tmp_path / "cut")  # read only: the others still see b1
     mcap = next((tmp_path / "cut").glob("*.mcap"))
     mcap.write_bytes(mcap.read_bytes()[: int(mcap.stat().st_size * 0.5)])
     (tmp_path / "cut" / "metadata.yaml").unlink()
