@@ -30,7 +30,12 @@ from heli_sil.contract import graph as g
 from heli_sil.contract import plant_loop as report
 from heli_sil.contract.plant_schedule import PlantSchedule, Said
 from heli_sil.contract.run_protocol import RunOrder
-from heli_sil.contract.run_summary import SUMMARY_FILE_ENV, RunSummary, write_summary_file
+from heli_sil.contract.run_summary import (
+    SUMMARY_FILE_ENV,
+    RunSummary,
+    not_started_file,
+    write_summary_file,
+)
 from heli_sil.process import console_script
 from heli_sil.ros import common as ros
 from heli_sil.ros.run_link import Tally, declare_run_link
@@ -114,6 +119,8 @@ class PlantNode(Node):
             if self.session:  # runs on the conductor's orders (heli_sil.contract.run_protocol)
                 return PlantRuns(self, self.tally, self).serve(executor)
             ros.wait_for_matches(self, executor, self.io.matches, self.p["startup_timeout_s"])
+            if path := os.environ.get(SUMMARY_FILE_ENV):  # before the first state
+                not_started_file(path).unlink(missing_ok=True)
             self.run_samples(executor, lambda: not self.context.ok())
             ros.linger(self, executor, float(self.p["linger_s"]))  # readers take the rest
             return EXIT_FAULT if self.loop.fault is not None else 0

@@ -29,6 +29,17 @@ STEADY_FROM = 100  # the first samples carry the graph's warm-up (matching, firs
 SUMMARY_FILE_ENV = "HELI_SIL_RUN_SUMMARY_FILE"
 
 
+def not_started_file(summary_path: str | os.PathLike[str]) -> Path:
+    """Beside the summary file: the run has not begun while it exists (a fact, not a log line).
+
+    The orchestrator writes it before it starts our plant; the plant removes it once the graph
+    is ready, before its first state. A node that dies while it is still there died before the
+    body moved: the run ends at once, with nothing to land (issue 38). A rig's own driver does
+    not know of it and is not given one: after a death its body is landed as before.
+    """
+    return Path(str(summary_path) + ".not_started")
+
+
 class RunSummaryError(HeliSilError, ValueError):
     """A run summary's JSON that is not one: what is wrong with it."""
 

@@ -24,26 +24,10 @@ from rclpy.parameter import Parameter
 
 from heli_core.config import ConfigError, flatten
 from heli_core.scenario import LoadedScenario, load_scenario, with_overrides
+from heli_sil.contract.parameter_types import FLOAT_RANGES, INT_RANGES, typed
 
 UNITS = (("_deg", "deg"), ("_rad_s", "rad/s"), ("_s", "s"), ("_volts", "V"),
          ("_n_m_s_per_rad", "N m s/rad"), ("_n_m", "N m"), ("_kg", "kg"))
-
-# Ranges rclpy enforces itself; everything else is checked by the core (signs, lengths, ...).
-FLOAT_RANGES = {
-    "sample_time_s": (1e-4, 1.0), "saturation_volts": (0.1, 48.0), "duration_s": (1e-3, 1e6),
-    "mass_step.time_s": (0.0, 1e6), "mass_step.value": (0.0, 100.0),
-    "disturbance.value": (0.0, 10.0), "disturbance.bound_sigmas": (0.1, 100.0),
-    "reference.radius_pitch_deg": (0.1, 60.0),
-    "reference.radius_yaw_deg": (0.1, 180.0), "reference.period_s": (0.1, 1e4),
-    "reference.lead_in_s": (0.0, 1e4), "nnpd.f_gain": (1e-9, 1e6), "nnpd.g_gain": (1e-9, 1e6),
-    "nnpd.e_modification": (0.0, 1e4), "nnpd.robust_gain": (0.0, 1e4),
-    "nnpd.weight_bound": (0.0, 1e6), "nnpd.derivative_cutoff_rad_s": (0.1, 1e4),
-    "pid.derivative_cutoff_rad_s": (0.1, 1e4), "pid.derivative_damping": (0.01, 100.0),
-    "nnpd.derivative_damping": (0.01, 100.0), "nnpd.initial_output_weight_scale": (0.0, 1e3),
-}
-INT_RANGES = {"substeps": (1, 1000), "nnpd.n_hidden": (1, 1000), "seed": (0, 2**63 - 1),
-              "reference.direction": (-1, 1)}
-
 
 def _descriptor(name: str, value: Any, reasons: dict[str, str], read_only: bool
                 ) -> ParameterDescriptor:
@@ -85,6 +69,7 @@ class ScenarioParameters:
         self.names = [n for n in defaults if any(n.startswith(p) for p in prefixes)]
         frozen = tuple(read_only)  # prefixes, like ``prefixes``
         for name in self.names:
+            _typed_override(node, name, defaults[name])
             node.declare_parameter(name, defaults[name], _descriptor(
                 name, defaults[name], base.reasons, any(name.startswith(p) for p in frozen)))
         self.loaded = self._check(base, {n: node.get_parameter(n).value for n in self.names})
@@ -124,6 +109,25 @@ class ScenarioParameters:
         if self._on_change is not None:
             self._on_change(candidate)
         return SetParametersResult(successful=True)
+
+
+def _typed_override(node: Node, name: str, default: Any) -> None:
+    """A params file's or --ros-args' value for ``name`` in its declared type, else refused.
+
+    rclpy refuses an INTEGER for a DOUBLE at declare time; the CLI converts ``--param`` values
+    (heli_sil.contract.parameter_types.typed), and a params file written by hand gets the same
+    conversion here. rclpy keeps the overrides in ``Node._parameter_overrides`` (no public
+    setter before the declaration); a value it cannot convert is refused naming the rule.
+    """
+    given = node._parameter_overrides.get(name)
+    if given is None:
+        return
+    plain = _plain(given.value)
+    value = typed(name, plain, default, source="parameter")
+    if value != plain or type(value) is not type(plain) or (
+            isinstance(value, list) and any(type(a) is not type(b)
+                                            for a, b in zip(value, plain, strict=True))):
+        node._parameter_overrides[name] = Parameter(name, value=value)
 
 
 def _plain(value: Any) -> Any:

@@ -36,7 +36,12 @@ from heli_sil.contract.run_params import (  # noqa: F401  (re-exported: callers 
     run_info,
     write_params_file,
 )
-from heli_sil.contract.run_summary import SUMMARY_FILE_ENV, RunSummary, read_summary_file
+from heli_sil.contract.run_summary import (
+    SUMMARY_FILE_ENV,
+    RunSummary,
+    not_started_file,
+    read_summary_file,
+)
 from heli_sil.ros.dds import graph_env
 from heli_sil.tools.accounting import CpuWindow
 from heli_sil.tools.hosts import controller_host_line, rtps_ports
@@ -63,6 +68,9 @@ class GraphOutcome:
     code: int
     summary: RunSummary | None
     node_cpu_us: dict[str, float] = field(default_factory=dict)
+    # a node that died before the run began: its name and last line (what it said, shown as
+    # the run's reason; nothing acts on its text)
+    refused: tuple[str, str, int] | None = None  # (node, its last line, its exit code)
 
 
 def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
@@ -90,6 +98,9 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
         params = Path(tmp) / "params.yaml"
         summary_file = Path(tmp) / "run_summary.json"  # the plant writes it (contract.run_summary)
         env[SUMMARY_FILE_ENV] = str(summary_file)
+        not_started = not_started_file(summary_file)
+        if req.plant_cmd is None:  # our plant removes it when the graph is ready
+            not_started.write_text("", encoding="utf-8")
         spec = graph_spec(req)
         values, per_node = node_parameters(req, spec)
         if req.remote_controller and "startup_timeout_s" not in req.overrides:
@@ -117,6 +128,7 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
                       f"{env.get('ROS_STATIC_PEERS') or 'none'}, UDP ports {low}-{high}; "
                       f"start it there with: {controller_host_line(req, env)}")
         failed: NodeProcess | None = None
+        refused: tuple[str, str, int] | None = None
         node_cpu: dict[str, float] = {}
         link_lost = False  # a remote controller's commands stopped coming
         summary: RunSummary | None = None
@@ -174,7 +186,14 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
                               "applied; the link to it is down, or it stopped")
                     _settle(graph, plant, watching(), req.failure_settle_timeout_s,
                             lambda: bool(interrupted["flag"]))
-                if failed is not None:
+                if failed is not None and not_started.exists():
+                    # before the plant's first state: the body never moved, nothing to land
+                    last = next((ln for ln in reversed(failed.tail) if ln.strip()), "")
+                    assert failed.process is not None
+                    refused = (failed.name, last.strip(), int(failed.process.returncode))
+                    graph.say(f"{failed.name} died before the run began "
+                              f"({failed.describe_exit()}): stopping the graph")
+                elif failed is not None:
                     graph.say(f"{failed.name} died ({failed.describe_exit()}); last output:")
                     for line in list(failed.tail)[-5:]:
                         graph.say(f"  {line}")
@@ -185,7 +204,7 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
                         for c in spec.controllers():
                             if c in here:  # a remote one lands the body when its horizon ends
                                 graph.stop(graph.find(c.name))
-                    if failed.name not in (RECORDER.name, PLANT.name):
+                    if failed.name not in (RECORDER.name, PLANT.name) and refused is None:
                         _settle(graph, plant, watching(), req.failure_settle_timeout_s,
                                 lambda: bool(interrupted["flag"]))
                 elif interrupted["flag"]:
@@ -204,7 +223,7 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
         if interrupted["flag"]:  # 130 after SIGINT, 143 after SIGTERM
             return GraphOutcome(128 + int(interrupted["signal"]), summary, node_cpu)
         return GraphOutcome(1 if failed is not None or link_lost or not ok else 0, summary,
-                            node_cpu)
+                            node_cpu, refused)
 
 
 def _pids(nodes: list[NodeProcess]) -> dict[str, int]:

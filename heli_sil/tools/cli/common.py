@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import yaml
 
 from heli_core.config import ConfigError, flatten
+from heli_sil.contract.parameter_types import typed
 
 if TYPE_CHECKING:  # the model (Numba, SciPy) is imported by the commands that use it only:
     # `heli-sil topic`, `node`, `param`, `diagnostics` and `swap` start in half the time
@@ -80,14 +81,19 @@ def add_param_arg(p: argparse.ArgumentParser) -> None:
 
 def scenario_params(args: argparse.Namespace, loaded: LoadedScenario,
                     other: Callable[[str], bool] | None = None) -> dict[str, object]:
-    """The scenario settings among --param; a name neither one nor ``other``'s is refused."""
+    """The scenario settings among --param, each in its declared type and range.
+
+    A name neither a setting nor ``other``'s is refused; so is a value of the wrong type or
+    outside the range the nodes declare (heli_sil.contract.parameter_types: an integer for
+    a double is converted, as a node would need it).
+    """
     given = dict(getattr(args, "param", None) or [])
-    keys = set(flatten(loaded.scenario))
-    unknown = sorted(k for k in given if k not in keys and not (other and other(k)))
+    defaults = flatten(loaded.scenario)
+    unknown = sorted(k for k in given if k not in defaults and not (other and other(k)))
     if unknown:
         raise ConfigError(f"unknown scenario setting(s) in --param: {', '.join(unknown)} "
                           "(`heli-sil scenario show` lists them)")
-    return {k: v for k, v in given.items() if k in keys}
+    return {k: typed(k, v, defaults[k]) for k, v in given.items() if k in defaults}
 
 
 def load(args: argparse.Namespace, other: Callable[[str], bool] | None = None,
@@ -115,10 +121,18 @@ def load(args: argparse.Namespace, other: Callable[[str], bool] | None = None,
         if getattr(args, "parameter_set", None) is not None:
             loaded = with_parameter_set(loaded, args.parameter_set, check=False)
     if values:
-        return with_overrides(loaded, values, check=check)
+        try:
+            return with_overrides(loaded, values, check=check)
+        except ConfigError as err:
+            raise ConfigError(f"{given_params(values)}: {err}") from err
     if check:
         loaded.check_feasible()
     return loaded
+
+
+def given_params(values: dict[str, object]) -> str:
+    """``--param a=1, b=2``: what a refusal of the values the user typed names first."""
+    return "--param " + ", ".join(f"{k}={v!r}" for k, v in values.items())
 
 
 DERIVED_SCENARIOS = "heli-sil-scenarios"  # under the temporary directory: --param's files

@@ -15,9 +15,11 @@ from typing import Any
 
 from heli_core.config import ConfigError
 from heli_sil.contract.graph import CONTROLLERS
+from heli_sil.contract.parameter_types import typed
 from heli_sil.tools.cli.common import (
     add_scenario_arg,
     domain_id,
+    given_params,
     load,
     mae_line,
     nonnegative_int,
@@ -46,16 +48,34 @@ def node_parameter(name: str) -> bool:
 def checked_overrides(args: argparse.Namespace, loaded: Any) -> dict[str, object]:
     """The --param values (a dotted name no node declares refused) and --parameter-set's.
 
-    Their scenario settings were applied and checked by ``load(args, node_parameter, ...)``.
+    Each in the type the nodes declare and inside their range (an integer for a double
+    converted), and the controllers' design made as their nodes make it: a value a node
+    would refuse is refused here, before any process starts (issue 38). The scenario
+    settings were applied and checked by ``load(args, node_parameter, ...)``.
     """
-    scenario_params(args, loaded, node_parameter)  # refuses an unknown name
-    return {**parameter_set_override(args), **dict(args.param)}
+    import numpy as np  # the ROS commands start without NumPy (cli.common)
+
+    # defers Numba and SciPy
+    from heli_core.design import design
+    from heli_sil.contract.plant_loop import SETTINGS
+
+    scenario = scenario_params(args, loaded, node_parameter)  # refuses an unknown name
+    node = {k: typed(k, v, SETTINGS[k][0]) if k in SETTINGS else v
+            for k, v in dict(args.param).items() if k not in scenario}
+    try:
+        design(loaded)
+    except (np.linalg.LinAlgError, ValueError) as err:
+        reason = err if isinstance(err, ConfigError) else \
+            f"the LQR design fails for these weights: {err}"
+        raise ConfigError(f"{given_params(scenario)}: {reason}" if scenario else str(reason)
+                          ) from err
+    return {**parameter_set_override(args), **node, **scenario}
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Run the scenario through the ROS 2 graph and print the MAE computed from the bag."""
     # defers Numba and SciPy
-    from heli_sil.tools.orchestrator import RunRequest, run_graph, run_info
+    from heli_sil.tools.orchestrator import RunRequest, run_graph_result, run_info
 
     # reject a bad scenario before starting any process
     loaded = load(args, node_parameter, graph=True)
@@ -109,7 +129,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.netns:
         from heli_sil.tools.hosts import run_in_namespaces  # defers Numba and SciPy
         return report_bag(bag, run_in_namespaces(req))
-    return report_bag(bag, run_graph(req))
+    outcome = run_graph_result(req)
+    if outcome.refused is not None:  # before the first state: no bag worth reading
+        node, said, code = outcome.refused
+        said = said.removeprefix("error: ")
+        print(f"heli-sil: error: {node} refused to start (exit {code}): {said}",
+              file=sys.stderr)
+        return 2 if code == 2 else 1  # 2: a configuration it refused, as the CLI's own
+    return report_bag(bag, outcome.code)
 
 
 def report_bag(bag: Path, code: int) -> int:
