@@ -62,9 +62,7 @@ def _report(loaded: LoadedScenario, out: Path, runs: int, seed: int, jobs: int,
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Table 1 from an in-process Monte Carlo, figures of one run per controller, assumptions."""
-    # defers Numba, SciPy and mcap
-    from heli_core.simulate import simulate
-    from heli_sil.evaluation.analysis import read_trajectory
+    from heli_core.simulate import simulate  # defers Numba and SciPy
     if args.montecarlo is not None:  # the report of a Monte Carlo done already (any controller)
         # defers Numba, SciPy and matplotlib
         from heli_sil.evaluation.report import write_comparison_report
@@ -78,10 +76,16 @@ def cmd_report(args: argparse.Namespace) -> int:
     series: dict[str, Any] = {}
     sources: dict[str, str] = {}
     if args.bags:
-        for name, bag in zip(("pid", "nnpd"), args.bags, strict=True):
-            series[name], sources[name] = read_trajectory(bag), f"bag {bag}"
+        from heli_sil.evaluation.bag_labels import pid_and_nnpd  # defers mcap
+        labels, notes = pid_and_nnpd(args.bags)  # by what each bag records, not its place
+        for note in notes:
+            print(f"note: {note}", file=sys.stderr)
+        for name, label in labels.items():
+            assert label.trajectory is not None
+            series[name] = label.trajectory
+            sources[name] = f"bag {label.path} ({label.describe()}; from {label.read_from})"
             for note in series[name].notes:
-                print(f"warning: {bag}: {note}", file=sys.stderr)
+                print(f"warning: {label.path}: {note}", file=sys.stderr)
     else:
         for kind in law_names():
             series[kind] = simulate(loaded, kind, duration_s=args.duration)
