@@ -72,3 +72,11 @@ def test_the_report_labels_reversed_bags_right_and_names_their_mode(bags, tmp_pa
                  "--duration", "1", "--out", str(tmp_path / "rep2"), "--no-progress")
     assert r.returncode == 2 and "a bag with a swap in it" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_analyze_of_a_directory_of_bags_lists_and_analyses_each(bags):
+    r = heli_sil("analyze", str(bags))
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert r.stderr.strip() == f"{bags}: a directory of 3 bags, each analysed: nnpd, pid, swap"
+    assert "no metadata.yaml" not in r.stdout + r.stderr
+    assert len([ln for ln in r.stdout.splitlines() if ln.startswith(str(bags))]) == 3

@@ -89,9 +89,9 @@ def test_external_controllers_run_on_the_same_seeds_and_failures_are_reported(tm
     assert rep.returncode == 0, rep.stdout + rep.stderr
     report = out / "report"
     paired = (report / "paired.md").read_text()
-    assert "| lqr_ff | pid | 2 |" in paired and "crasher 2" in paired
+    assert "| lqr_ff | PID | 2 |" in paired and "crasher 2" in paired
     md = (report / "report.md").read_text()
-    assert "| LQR_FF | 2 | 0 |" in md and "| CRASHER | 0 | 2 |" in md
+    assert "| lqr_ff | 2 | 0 |" in md and "| crasher | 0 | 2 |" in md
     assert "## Failed runs" in md and "nan_once run 1" in md
     for fig in ("fig4_path_of_point_c", "fig5_generalized_coordinates", "fig6_tracking_errors",
                 "fig7_control_inputs", "fig8_per_run_mae_vs_pid"):

@@ -55,7 +55,7 @@ def test_failed_runs_are_counted_never_paired_or_averaged():
     assert th.n_pairs == 8 and th.mean_diff_deg == -0.5
     text = paired_markdown(paired_table(rows, ("pid", "mine"), seed=0),
                            failed(rows, ("pid", "mine")))
-    assert "| mine | pid | 8 |" in text and "mine 2" in text
+    assert "| mine | PID | 8 |" in text and "mine 2" in text
 
 
 def test_the_same_rows_give_the_same_interval_and_other_controllers_do_not_move_it():

@@ -184,6 +184,7 @@ def test_a_second_run_on_a_domain_in_use_is_refused():
         lease.release()
     assert res.returncode == 2, res.stdout + res.stderr
     assert f"ROS domain {lease.domain_id} is in use by another heli-sil run" in res.stderr
+    assert "without --domain-id a run takes a free one" in res.stderr  # the way out
     assert "Traceback" not in res.stderr
 
 

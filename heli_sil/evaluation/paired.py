@@ -40,6 +40,14 @@ class PairedDifference:
     fraction_better: float  # runs with a strictly lower MAE than the baseline's
 
 
+def shown(controller: str) -> str:
+    """A controller's name in tables and figures, one label per controller everywhere.
+
+    Ours as the paper names them (PID, NNPD), a user's as they labelled it (``--label``).
+    """
+    return controller.upper() if controller in ("pid", "nnpd") else controller
+
+
 def finished_maes(rows: list[dict[str, Any]], controller: str) -> dict[int, np.ndarray]:
     """{run: [θ MAE, ψ MAE]} of ``controller``'s finished runs (failed ones are left out)."""
     return {int(r["run"]): np.array([float(r[f"mae_{a}_deg"]) for a in ANGLES])
@@ -108,15 +116,16 @@ def paired_markdown(diffs: list[PairedDifference], failed: dict[str, int]) -> st
         by_pair.setdefault((d.controller, d.baseline), {})[d.angle] = d
     for (c, b), angles in by_pair.items():
         th, ps = angles["theta"], angles["psi"]
-        lines.append(f"| {c} | {b} | {th.n_pairs} | {_cell(th)} | {th.fraction_better:.0%} | "
-                     f"{_cell(ps)} | {ps.fraction_better:.0%} |")
+        lines.append(f"| {shown(c)} | {shown(b)} | {th.n_pairs} | {_cell(th)} | "
+                     f"{th.fraction_better:.0%} | {_cell(ps)} | {ps.fraction_better:.0%} |")
     lines.append("")
     lines.append("Δ = controller − baseline, per run over the same seeds (negative: the "
                  "controller's MAE is lower); CI: percentile bootstrap over runs, "
                  f"{BOOTSTRAP_RESAMPLES} resamples, seeded.")
     if any(failed.values()):
         lines.append("Failed runs (not paired, not averaged): " + ", ".join(
-            f"{c} {n}" for c, n in failed.items() if n) + "; their reasons are in runs.csv.")
+            f"{shown(c)} {n}" for c, n in failed.items() if n)
+            + "; their reasons are in runs.csv.")
     return "\n".join(lines)
 
 

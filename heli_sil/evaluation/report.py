@@ -26,7 +26,7 @@ from heli_sil.evaluation.montecarlo import (
     scenario_of,
     table,
 )
-from heli_sil.evaluation.paired import paired_markdown, paired_table, pairs
+from heli_sil.evaluation.paired import paired_markdown, paired_table, pairs, shown
 from heli_sil.evaluation.sensitivity import sensitivity as sensitivity  # re-export
 from heli_sil.evaluation.sensitivity import sensitivity_markdown
 
@@ -75,7 +75,7 @@ def figures(runs: dict[str, Series], loaded: LoadedScenario, out: Path) -> list[
     ax.plot(ref_deg[:, 1], ref_deg[:, 0], "k--", lw=1.2, label="reference")
     for name, r in runs.items():
         q = np.rad2deg(r.angles_rad)
-        ax.plot(q[:, 2], q[:, 0], color=color_of(name, list(runs)), lw=1, label=name.upper())
+        ax.plot(q[:, 2], q[:, 0], color=color_of(name, list(runs)), lw=1, label=shown(name))
         k = int(np.searchsorted(r.time_s, t_step))
         if k < len(q):
             ax.plot(q[k, 2], q[k, 0], "o", color=color_of(name, list(runs)), ms=5)
@@ -88,13 +88,13 @@ def figures(runs: dict[str, Series], loaded: LoadedScenario, out: Path) -> list[
     paths.append(_save(fig, out / "fig4_path_of_point_c.png"))
 
     fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
-    labels = ("pitch θ (deg)", "roll φ (deg)", "yaw ψ (deg)")
+    labels = ("elevation θ (deg)", "roll φ (deg)", "travel ψ (deg)")  # as fig. 4 and the docs
     for i, ax in enumerate(axes):
         if i != 1:
             ax.plot(any_run.time_s, ref_deg[:, 0 if i == 0 else 1], "k--", lw=1, label="ref")
         for name, r in runs.items():
             ax.plot(r.time_s, np.rad2deg(r.angles_rad[:, i]), lw=1,
-                    color=color_of(name, list(runs)), label=name.upper())
+                    color=color_of(name, list(runs)), label=shown(name))
         _mark_step(ax, t_step)
         ax.set_ylabel(labels[i])
         ax.grid(alpha=0.3)
@@ -107,7 +107,7 @@ def figures(runs: dict[str, Series], loaded: LoadedScenario, out: Path) -> list[
     for i, (ax, label) in enumerate(zip(axes, ("e_θ (deg)", "e_ψ (deg)"), strict=True)):
         for name, r in runs.items():
             err = np.rad2deg(r.reference_rad[:, i] - r.angles_rad[:, 0 if i == 0 else 2])
-            ax.plot(r.time_s, err, color=color_of(name, list(runs)), lw=1, label=name.upper())
+            ax.plot(r.time_s, err, color=color_of(name, list(runs)), lw=1, label=shown(name))
         _mark_step(ax, t_step)
         ax.axhline(0, color="k", lw=0.5)
         ax.set_ylabel(label)
@@ -128,7 +128,7 @@ def figures(runs: dict[str, Series], loaded: LoadedScenario, out: Path) -> list[
         for v in (-sat, sat):
             ax.axhline(v, color="0.5", lw=0.6, ls="--")
         _mark_step(ax, t_step)
-        ax.set_ylabel(f"{name.upper()} (V)")
+        ax.set_ylabel(f"{shown(name)} (V)")
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
     axes[0, 0].set_title("Fig. 7: control inputs (dashed: saturation)")
@@ -156,7 +156,7 @@ def table1_markdown(t: dict[str, dict[str, Stat]], mode: str, seed: int,
         lines += ["| controller | N | MAE θ (deg) | MAE ψ (deg) |", "|---|---|---|---|"]
     for c, cols in t.items():
         th, ps = cols["theta"], cols["psi"]
-        lines.append(f"| {c.upper()} | {th.n} | " + (f"{failures.get(c, 0)} | " if failures
+        lines.append(f"| {shown(c)} | {th.n} | " + (f"{failures.get(c, 0)} | " if failures
                                                        else "")
                      + f"{th.mean:.4f} ± {th.std:.4f} | {ps.mean:.4f} ± {ps.std:.4f} |")
     return "\n".join(lines)
@@ -172,15 +172,15 @@ def paired_figure(rows: list[dict[str, Any]], controllers: tuple[str, ...], out:
             if c == baseline:
                 continue
             _, mine, theirs = pairs(rows, c, baseline)
-            ax.plot(theirs[:, j], mine[:, j], "o", ms=3, alpha=0.6, label=c.upper(),
+            ax.plot(theirs[:, j], mine[:, j], "o", ms=3, alpha=0.6, label=shown(c),
                     color=color_of(c, list(controllers)))
             values += [*mine[:, j], *theirs[:, j]]
         if values:
             lo, hi = min(values), max(values)
             ax.plot([lo, hi], [lo, hi], "k--", lw=1, label="equal")
-        ax.set_xlabel(f"{baseline.upper()} MAE {angle} (deg)")
+        ax.set_xlabel(f"{shown(baseline)} MAE {angle} (deg)")
         ax.set_ylabel(f"controller's MAE {angle} (deg)")
-        ax.set_title(f"MAE {angle} per run (below the line: better than {baseline.upper()})")
+        ax.set_title(f"MAE {angle} per run (below the line: better than {shown(baseline)})")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     out.mkdir(parents=True, exist_ok=True)
@@ -258,7 +258,7 @@ def table1_vs_paper_markdown(tables: dict[str, dict[str, dict[str, Stat]]], mode
         for n in names:
             th, ps = tables[n][c]["theta"], tables[n][c]["psi"]
             cells.append(f"{th.mean:.4f} ± {th.std:.4f} | {ps.mean:.4f} ± {ps.std:.4f}")
-        lines.append(f"| {c.upper()} | {paper_th:.4f} | {paper_ps:.4f} | "
+        lines.append(f"| {shown(c)} | {paper_th:.4f} | {paper_ps:.4f} | "
                      + " | ".join(cells) + " |")
     ratios = [f"`{n}` {tables[n]['pid']['theta'].mean / tables[n]['nnpd']['theta'].mean:.2f}"
               for n in names]
@@ -296,7 +296,7 @@ def write_report(out: Path, loaded: LoadedScenario, t: dict[str, dict[str, Stat]
     for name, r in runs.items():
         err = np.abs(r.reference_rad - r.angles_rad[:, [0, 2]])
         th, ps = np.rad2deg(err.mean(axis=0))
-        single.append(f"| {name.upper()} | {run_sources[name]} | {th:.4f} | {ps:.4f} |")
+        single.append(f"| {shown(name)} | {run_sources[name]} | {th:.4f} | {ps:.4f} |")
     parts = [f"# heli-sil report: scenario '{loaded.scenario.name}'", "", table_md, "",
              versus_md, "",
              "## The run behind the figures", "",

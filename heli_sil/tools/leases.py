@@ -64,7 +64,7 @@ class Holder:
     def describe(self) -> str:
         """'pid 123 (heli_recorder --ros-args ...)' (with its user if it is not ours)."""
         user = "" if self.uid == os.getuid() else f", user {self.uid}"
-        return f"pid {self.pid} ({self.command[:60]}{user})"
+        return f"pid {self.pid} ({_short(self.command)}{user})"
 
 
 @dataclass(frozen=True)
@@ -97,7 +97,7 @@ class DomainUse:
         """Its leaser and age, its holders, and what can be done."""
         rec = self.record
         who = ("leaser unknown (no record: an older heli-sil's lease)" if rec is None else
-               f"leased by pid {rec.pid} ({rec.command[:60]}) {_age(rec.leased_at)} ago"
+               f"leased by pid {rec.pid} ({_short(rec.command)}) {_age(rec.leased_at)} ago"
                + ("" if rec.alive() else ", which has exited"))
         held = ", ".join(h.describe() for h in self.holders) or "holders not visible"
         line = f"{who}; held by {held}"
@@ -134,7 +134,8 @@ class DomainLease:
         if domain_id is not None:
             use = describe_domain(domain_id) if not kind else None
             raise DomainInUse(f"ROS domain {domain_id} is in use by another heli-sil run"
-                              + (f": {use.details()}" if use is not None else ""))
+                              + (f": {use.details()}" if use is not None else "")
+                              + "; without --domain-id a run takes a free one")
         raise DomainInUse("no free ROS domain in 1..100")
 
     def release(self) -> None:
@@ -252,6 +253,14 @@ def is_leased(domain: int, kind: str = "") -> bool:
         return False
     return any(line.split()[5].rsplit(":", 1)[-1] == str(inode)
                for line in locks.splitlines() if "FLOCK" in line and len(line.split()) > 5)
+
+
+def _short(command: str, width: int = 60) -> str:
+    """A command line cut at a word's end, never mid-word, and marked when cut (issue 38)."""
+    if len(command) <= width:
+        return command
+    cut = command[:width].rsplit(" ", 1)[0]
+    return cut + " ..."
 
 
 def describe_domain(domain: int) -> DomainUse | None:

@@ -41,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     for group in (scenario, graph, evaluate, studies, bench, domains, identify, validate):
         group.add_parsers(sub)
     add_parsers(sub, domain_id)
+    _fill_help(parser)
     return parser
 
 
@@ -62,6 +63,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except HeliSilError as err:  # a user error (heli_core.errors): one line, never a traceback
         print(f"heli-sil: error: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `heli-sil scenario show | head`: the reader has all it wanted
+        _quiet_stdout()
+        return 0
     except OSError as err:  # a path the user gave that cannot be read or written
         where = f": {err.filename}" if err.filename else ""
         print(f"heli-sil: error: {err.strerror or err}{where}", file=sys.stderr)
@@ -70,6 +74,53 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"heli-sil: interrupted{' (SIGTERM)' if terminated['flag'] else ''}",
               file=sys.stderr)
         return 143 if terminated["flag"] else 130
+
+
+# The help of options many subcommands share, in one place (issue 38: --duration and --seed
+# had none); an option's own help, where it has one, says more and is kept.
+COMMON_HELP = {  # option: (what it is, what it is when not given and it has no default)
+    "--duration": ("simulated seconds of each run", "the scenario's"),
+    "--seed": ("seed of every random draw", "the scenario's"),
+    "--jobs": ("processes side by side", "the machine's cores"),
+    "--no-progress": ("no progress bar", None),
+    "--controller": ("which of our controllers", None),
+    "--domain-id": ("the ROS domain", "a free one, leased for the run"),
+    "--swap-to": ("the controller to swap to at --swap-at (both are started)", None),
+    "--to": ("the controller to make active", None),
+    "--out": ("where to write", "standard output"),
+    "--no-sensitivity": ("leave out the sensitivity study", None),
+    "--sensitivity-runs": ("runs per point of the sensitivity study", None),
+    "--show-types": ("each topic's message type too", None),
+    "--window": ("samples the rate is taken over", None),
+}
+
+
+def _fill_help(parser: argparse.ArgumentParser) -> None:
+    """Every option says what it does: COMMON_HELP where it has no help of its own."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                _fill_help(sub)
+        elif action.option_strings and not action.help:
+            known = next((COMMON_HELP[o] for o in action.option_strings if o in COMMON_HELP),
+                         None)
+            if known is None:
+                continue
+            what, unset = known
+            if action.nargs == 0:  # a flag
+                action.help = what
+            elif action.default is not None:
+                action.help = f"{what} (default: %(default)s)"
+            else:
+                action.help = what + (f" (default: {unset})" if unset else "")
+
+
+def _quiet_stdout() -> None:
+    """After EPIPE: stdout to /dev/null, so the flush at exit does not raise it again."""
+    import os
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
 
 
 console = console_script(main)  # the console script heli-sil (heli_sil.process)

@@ -182,6 +182,25 @@ def _paper_through_graph(loaded: LoadedScenario, seed: int, bag_dir: Path,
     return series, sources, lines
 
 
+def _bags_in(paths: list[Path]) -> list[Path]:
+    """The bags given, a directory of bags (``bags/``, a run's parent) opened into its bags.
+
+    A directory with neither metadata.yaml nor an .mcap of its own, but bags below it, is a
+    parent, not an unfinished bag (issue 38): each bag found is analysed, and that is said.
+    """
+    out: list[Path] = []
+    for path in paths:
+        own = path.is_dir() and ((path / "metadata.yaml").exists() or any(path.glob("*.mcap")))
+        found = [] if own or not path.is_dir() else sorted(
+            {m.parent for pattern in ("*/metadata.yaml", "*/*.mcap", "*/*/metadata.yaml",
+                                      "*/*/*.mcap") for m in path.glob(pattern)})
+        if found:
+            print(f"{path}: a directory of {len(found)} bags, each analysed: "
+                  + ", ".join(str(b.relative_to(path)) for b in found), file=sys.stderr)
+        out.extend(found or [path])
+    return out
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
     """MAE of each bag (offline, MCAP readers only).
 
@@ -191,7 +210,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     import json
 
     from heli_sil.evaluation.analysis import analyze_bag, format_table  # defers mcap
-    reports = [analyze_bag(b) for b in args.bags]
+    reports = [analyze_bag(b) for b in _bags_in(args.bags)]
     if args.json:
         print(json.dumps([r.as_dict() for r in reports], indent=2))
     else:
@@ -234,7 +253,8 @@ def add_parsers(sub: Any) -> None:
                      help="Monte Carlo runs per controller (default 500)")
     rep.add_argument("--seed", type=nonnegative_int, default=0)
     rep.add_argument("--out", type=Path, default=None, metavar="DIR",
-                     help="default results/report_n<N>_seed<S>")
+                     help="the study's directory: the report goes into DIR/report/, the Monte "
+                          "Carlo's rows beside it (default: results/report_n<N>_seed<S>)")
     rep.add_argument("--montecarlo", type=Path, default=None, metavar="DIR",
                      help="report this Monte Carlo (heli-sil montecarlo --out DIR; any "
                           "controllers, yours too): Table 1, paired differences against the "
