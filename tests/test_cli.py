@@ -37,6 +37,7 @@ def test_the_main_job_in_process_writes_its_report_and_ends_with_the_nnpd_mae_li
             "figures/"} <= set(written), written
     assert f"report written under {report} ({', '.join(written)})" in res.stdout
     assert "in-process, 4 runs" in (report / "table1.md").read_text()
+    assert "**Reading Table 1.** `paper` takes the paper's words" in res.stdout  # make run's
 
 
 def test_every_subcommand_has_help(capsys):

@@ -248,7 +248,12 @@ def test_report_files_exist_and_figures_are_real_images(tmp_path):
     versus = (report / "table1_vs_paper.md").read_text()
     assert "| PID | 2.6283 | 0.5832 |" in versus and "| NNPD | 0.7428 | 0.6149 |" in versus
     assert "`paper` θ" in versus and "`paper_calibrated` θ" in versus
-    assert "## The calibration study" in text and "What stands in the way" in text
+    assert "## The calibration study" in text and "(calibration_study.md)" in text
+    assert "What stands in the way" not in text  # the study has its own file (issue 38)
+    study = (report / "calibration_study.md").read_text()
+    assert study.startswith("# The calibration study") and "What stands in the way" in study
+    # Table 1's reading beside it: the ratios to the paper's means and the reason
+    assert "**Reading Table 1.**" in versus and "the period moves ψ more than" in versus
     sens = json.loads((report / "sensitivity.json").read_text())
     assert any("infeasible" in r for r in sens)  # 17.8 % of the body mass
     assert all("ratio_theta" in r for r in sens if "infeasible" not in r)

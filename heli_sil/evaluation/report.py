@@ -266,7 +266,28 @@ def table1_vs_paper_markdown(tables: dict[str, dict[str, dict[str, Stat]]], mode
     lines += ["", f"θ ratio PID/NNPD: paper {paper_ratio:.2f}, " + ", ".join(ratios) + "."]
     for name, text in (descriptions or {}).items():
         lines += ["", f"`{name}`: {' '.join(text.split())}"]
+    if "paper" in tables:
+        lines += ["", table1_reading(tables["paper"])]
     return "\n".join(lines)
+
+
+def table1_reading(t: dict[str, dict[str, Stat]]) -> str:
+    """What differs from the paper's Table 1 and why, beside the table (issue 38)."""
+    ratio = {(c, a): t[c][a].mean / PAPER_TABLE1_MEANS[c][i]
+             for c in ("pid", "nnpd") for i, a in enumerate(("theta", "psi"))}
+    order = "holds" if t["nnpd"]["theta"].mean < t["pid"]["theta"].mean else "does not hold"
+    return (
+        "**Reading Table 1.** `paper` takes the paper's words where it gives them and resolves "
+        "what it leaves open once each, with the reason (docs/scenario.md; the report lists "
+        "them), never by the paper's numbers. Against the paper's means it gives PID θ "
+        f"×{ratio['pid', 'theta']:.2f}, ψ ×{ratio['pid', 'psi']:.2f} and NNPD θ "
+        f"×{ratio['nnpd', 'theta']:.2f}, ψ ×{ratio['nnpd', 'psi']:.2f}. The paper states "
+        "neither the circle's size nor its period; the travel error grows with the circle's "
+        "speed, and the period moves ψ more than any other open choice (the calibration "
+        "study's one-choice table). The paper's claim, the NNPD's elevation error below the "
+        f"PID's, {order} here. `paper_calibrated` is the reading a search tuned to the "
+        "paper's means, a calibration study and labelled so: it and what stands in the way "
+        "of every reading are in calibration_study.md.")
 
 
 def _scenario_folder_file(name: str) -> Path | None:
@@ -280,7 +301,11 @@ def write_report(out: Path, loaded: LoadedScenario, t: dict[str, dict[str, Stat]
                  sensitivity_rows: list[dict[str, Any]] | None, sensitivity_runs: int,
                  tables: dict[str, dict[str, dict[str, Stat]]] | None = None,
                  descriptions: dict[str, str] | None = None) -> Path:
-    """report.md, table1.md/.json, table1_vs_paper.md, figures/, sensitivity.md/.json."""
+    """Write the report's files; returns report.md's path.
+
+    report.md, table1.md/.json, table1_vs_paper.md, figures/, sensitivity.md/.json and
+    calibration_study.md.
+    """
     out.mkdir(parents=True, exist_ok=True)
     table_md = table1_markdown(t, mode, seed)
     (out / "table1.md").write_text(table_md + "\n", encoding="utf-8")
@@ -309,9 +334,13 @@ def write_report(out: Path, loaded: LoadedScenario, t: dict[str, dict[str, Stat]
                                               encoding="utf-8")
         parts += ["## Sensitivity to the open choices", "", sens_md, ""]
     study = _scenario_folder_file("paper_calibrated.md")
-    if study is not None:
-        parts += [study.read_text(encoding="utf-8").replace("## Calibration study",
-                                                             "## The calibration study"), ""]
+    if study is not None:  # its own file: 1,700 words that are not this report's reading
+        (out / "calibration_study.md").write_text(study.read_text(encoding="utf-8").replace(
+            "## Calibration study", "# The calibration study", 1), encoding="utf-8")
+        parts += ["## The calibration study", "",
+                  "Which readings of the open choices reproduce the paper's Table 1, using its "
+                  "means (not the `paper` scenario): [calibration_study.md]"
+                  "(calibration_study.md).", ""]
     parts += ["## Assumptions (the scenario's open choices and their reasons)", "",
               *[f"- `{k}`: {v}" for k, v in loaded.reasons.items()], ""]
     report = out / "report.md"
