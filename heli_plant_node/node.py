@@ -28,6 +28,7 @@ from heli_plant_node.schedule import SampleDriver
 from heli_plant_node.writers import WriterWatch
 from heli_sil.contract import graph as g
 from heli_sil.contract import plant_loop as report
+from heli_sil.contract.graph_writers import CHECK_PERIOD_S, OWN_WRITERS, foreign_writers
 from heli_sil.contract.plant_schedule import PlantSchedule, Said
 from heli_sil.contract.run_protocol import RunOrder
 from heli_sil.contract.run_summary import (
@@ -58,6 +59,7 @@ class PlantNode(Node):
         self.cpu = ros.SampleCpu()
         self.io = PlantEndpoints(self, self.tally, p, self._on_command)
         self.create_timer(ros.DIAGNOSTICS_PERIOD_S, self.publish_diagnostics)
+        self.create_timer(CHECK_PERIOD_S, self._check_writers)
         self.publishing = not self.session  # diagnostics: only while a run is on (session)
         self._writers = WriterWatch(self, lambda writer: self.arbiter.release(writer))
 
@@ -93,6 +95,21 @@ class PlantNode(Node):
         if self.publishing:
             self.io.status(self.samples.stamp_ns(self.loop.plant.step_index), *report.status(
                 self.mode, time.monotonic() - self._run_start, self.loop))
+
+    def _check_writers(self) -> None:
+        """Writers on the graph's topics that are not its own: said at once (ERROR) if new."""
+        writers = {topic: [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                           for i in self.get_publishers_info_by_topic(topic)]
+                   for topic in OWN_WRITERS}
+        found = foreign_writers(writers)
+        if found == self.loop.foreign:
+            return
+        self.loop.foreign = found
+        for text in found:
+            if text not in self.loop.foreign_seen:
+                self.loop.foreign_seen.append(text)
+                self.get_logger().error(text)
+        self.publish_diagnostics()
 
     def _on_command(self, data: bytes) -> None:
         self.tally.received[g.VOLTAGES] += 1

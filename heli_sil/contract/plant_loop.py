@@ -157,6 +157,9 @@ def status(mode: str, wall_s: float, loop: SampleLoop) -> tuple[int, str, dict[s
     if loop.fault is not None:
         values["fault_time_s"] = f"{loop.fault.time_s:.2f}"
         return 2, f"{loop.fault}; no further states", values
+    values["foreign_writers"] = "; ".join(loop.foreign)
+    if loop.foreign:  # heli_sil.contract.graph_writers
+        return 2, "foreign writers: " + "; ".join(loop.foreign), values
     arbiter = loop.arbiter
     values["command_owner"] = writer_label(arbiter.owner) if arbiter.owner is not None else ""
     if commands.rejected[NOT_OWNER]:
@@ -211,7 +214,7 @@ def summary_of(loop: SampleLoop, wall_s: float, cpu_us_per_sample: float | None 
         steady_rate=schedule.steady_rate(), jitter=jitter,
         fault=None if fault is None else str(fault),
         fault_time_s=None if fault is None else float(fault.time_s),
-        cpu_us_per_sample=cpu_us_per_sample)
+        cpu_us_per_sample=cpu_us_per_sample, foreign_writers=list(loop.foreign_seen))
 
 
 def new_run(loaded: LoadedScenario, p: dict[str, Any]
@@ -306,6 +309,8 @@ class SampleLoop:
         self.fault_at_s, self.fault = fault_at_s, None
         self.once = Once()
         self.timed_out = False
+        self.foreign: list[str] = []  # writers on the graph's topics that are not its own, now
+        self.foreign_seen: list[str] = []  # every one this run (the summary's)
         self._resting = False  # the state the last step made rests, motors off
         self.resting_out = False
 

@@ -81,6 +81,7 @@ class RunSummary:
     fault: str | None = None
     fault_time_s: float | None = None
     cpu_us_per_sample: float | None = None
+    foreign_writers: list[str] = field(default_factory=list)  # contract.graph_writers
 
     def line(self) -> str:
         """The plant's last log line of the run (``done: N states, ...``)."""
@@ -114,6 +115,7 @@ class RunSummary:
             found.append(f"commands rejected {dict(self.rejected)}")
         if self.fault_time_s is not None:
             found.append(f"stopped by a fault at t = {self.fault_time_s:.2f} s")
+        found += [f"foreign writers: {w}" for w in self.foreign_writers]
         return "; ".join(found) or None
 
     def to_dict(self) -> dict[str, Any]:
@@ -159,6 +161,10 @@ class RunSummary:
                 isinstance(k, str) and _is(v, int) for k, v in rejected.items()):
             raise RunSummaryError(f"a run summary's rejected must map reasons to counts, got "
                                   f"{rejected!r}")
+        foreign = data.get("foreign_writers", [])
+        if not isinstance(foreign, list) or not all(isinstance(w, str) for w in foreign):
+            raise RunSummaryError(f"a run summary's foreign_writers must be a list of texts, "
+                                  f"got {foreign!r}")
         jitter = data.get("jitter")
         if jitter is not None:
             if not isinstance(jitter, dict) or set(jitter) != {f.name for f in fields(Jitter)}:
