@@ -73,6 +73,11 @@ def test_the_plant_publishes_its_run_summary_as_data_and_the_run_ends_on_it(tmp_
             deadline = time.monotonic() + 120
             while run.proc.poll() is None and time.monotonic() < deadline:
                 client.executor.spin_once(timeout_sec=0.1)
+            # what reached this reader before the plant left stays in its history: take it
+            # (on a loaded machine the run ended before this loop had taken the summary)
+            drain = time.monotonic() + 10
+            while not got and time.monotonic() < drain:
+                client.executor.spin_once(timeout_sec=0.1)
             out = run.wait(30)
     finally:
         client.close()
