@@ -68,8 +68,11 @@ PLAN: dict[str, Plan] = {
                            "report --runs 4 --duration 5 --sensitivity --sensitivity-runs 2")),
                     needs=("make-run",), also=("40 runs in results/montecarlo_inprocess_n20",),
                     timeout_s=600.0),
-    # as written: two 238 s excitation bags in lockstep and their identification
-    "identify": Plan(also=("held-out", "wrote ", "report: "), timeout_s=900.0),
+    # as written but the fitted bag's length: its first 120 s (the multi-sine, the drop and
+    # part of the sweeps) keep the suite's time; tests/test_identify_graph.py fits a whole one
+    "identify": Plan(subs=(("excite --seed 1 --bag $D/excite1",
+                            "excite --seed 1 --bag $D/excite1 --duration 120"),),
+                     also=("held-out", "wrote ", "report: "), timeout_s=900.0),
     "rig-table1": Plan(not_run="a rig's own driver ($MY_DRIVER) and 20 graph runs: "
                        "examples/rig_driver/dress_rehearsal.sh runs these commands on the "
                        "dress-rehearsal driver (docs/identify.md, its numbers)"),
