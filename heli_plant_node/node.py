@@ -1,19 +1,16 @@
 """PlantNode: owns simulated time, publishes /clock and /joint_states, applies /voltages.
 
-At the end of every run it logs its summary's line, publishes the RunSummary
-(heli_sil.contract.run_summary) on /heli_plant/run_summary and writes it to the orchestrator's
-file: the orchestrator learns from it that the run is over.
+At each run's end it logs its summary's line, publishes the RunSummary on /heli_plant/
+run_summary and writes it to the orchestrator's file, which learns that the run is over.
 
-Scheduling and I/O only (docs/graph.md): physics in heli_core.plant; command rules, steps,
-status, reports in heli_sil.contract (plant_loop), when states go out and what is said when in
-heli_sil.contract.plant_schedule; the executor's waits in heli_plant_node.schedule, the command
-writers' lifecycles in heli_plant_node.writers, a persistent graph's orders in
-heli_plant_node.runs. A PlantFault stops it: exit code 3.
+Scheduling and I/O only (docs/graph.md): physics in heli_core.plant; rules, steps, status and
+reports in heli_sil.contract (plant_loop, plant_schedule: when states go out, what is said);
+the executor's waits in .schedule, the writers' watch in .writers, a persistent graph's orders
+in .runs. A PlantFault stops it: exit code 3.
 """
 
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable
 from typing import Any
@@ -25,18 +22,13 @@ from heli_core.scenario import LoadedScenario
 from heli_plant_node.endpoints import PlantEndpoints
 from heli_plant_node.runs import PlantRuns
 from heli_plant_node.schedule import SampleDriver
-from heli_plant_node.writers import WriterWatch
+from heli_plant_node.writers import WriterWatch, check_writers
 from heli_sil.contract import graph as g
 from heli_sil.contract import plant_loop as report
-from heli_sil.contract.graph_writers import CHECK_PERIOD_S, OWN_WRITERS, foreign_writers
+from heli_sil.contract.graph_writers import CHECK_PERIOD_S
 from heli_sil.contract.plant_schedule import PlantSchedule, Said
 from heli_sil.contract.run_protocol import RunOrder
-from heli_sil.contract.run_summary import (
-    SUMMARY_FILE_ENV,
-    RunSummary,
-    not_started_file,
-    write_summary_file,
-)
+from heli_sil.contract.run_summary import RunSummary, run_started, summary_for_orchestrator
 from heli_sil.process import console_script
 from heli_sil.ros import common as ros
 from heli_sil.ros.run_link import Tally, declare_run_link
@@ -59,7 +51,8 @@ class PlantNode(Node):
         self.cpu = ros.SampleCpu()
         self.io = PlantEndpoints(self, self.tally, p, self._on_command)
         self.create_timer(ros.DIAGNOSTICS_PERIOD_S, self.publish_diagnostics)
-        self.create_timer(CHECK_PERIOD_S, self._check_writers)
+        say = self.publish_diagnostics
+        self.create_timer(CHECK_PERIOD_S, lambda: check_writers(self, self.loop, say))
         self.publishing = not self.session  # diagnostics: only while a run is on (session)
         self._writers = WriterWatch(self, lambda writer: self.arbiter.release(writer))
 
@@ -96,21 +89,6 @@ class PlantNode(Node):
             self.io.status(self.samples.stamp_ns(self.loop.plant.step_index), *report.status(
                 self.mode, time.monotonic() - self._run_start, self.loop))
 
-    def _check_writers(self) -> None:
-        """Writers on the graph's topics that are not its own: said at once (ERROR) if new."""
-        writers = {topic: [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                           for i in self.get_publishers_info_by_topic(topic)]
-                   for topic in OWN_WRITERS}
-        found = foreign_writers(writers)
-        if found == self.loop.foreign:
-            return
-        self.loop.foreign = found
-        for text in found:
-            if text not in self.loop.foreign_seen:
-                self.loop.foreign_seen.append(text)
-                self.get_logger().error(text)
-        self.publish_diagnostics()
-
     def _on_command(self, data: bytes) -> None:
         self.tally.received[g.VOLTAGES] += 1
         if (refused := report.receive_command(self.arbiter, self.samples, data)) is not None:
@@ -136,8 +114,7 @@ class PlantNode(Node):
             if self.session:  # runs on the conductor's orders (heli_sil.contract.run_protocol)
                 return PlantRuns(self, self.tally, self).serve(executor)
             ros.wait_for_matches(self, executor, self.io.matches, self.p["startup_timeout_s"])
-            if path := os.environ.get(SUMMARY_FILE_ENV):  # before the first state
-                not_started_file(path).unlink(missing_ok=True)
+            run_started()  # before the first state (contract.run_summary.not_started_file)
             self.run_samples(executor, lambda: not self.context.ok())
             ros.linger(self, executor, float(self.p["linger_s"]))  # readers take the rest
             return EXIT_FAULT if self.loop.fault is not None else 0
@@ -159,8 +136,8 @@ class PlantNode(Node):
         line = self.summary.line()
         (self.get_logger().info if self.context.ok() else print)(line)  # rosout gone
         self.io.summary(self.summary)
-        if (path := os.environ.get(SUMMARY_FILE_ENV)) and not self.session:
-            write_summary_file(self.summary, path)  # for the orchestrator that started us
+        if not self.session:
+            summary_for_orchestrator(self.summary)  # for the orchestrator that started us
         return "fault" if self.loop.fault is not None else outcome
 
 

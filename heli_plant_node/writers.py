@@ -1,4 +1,7 @@
-"""The plant's watch of /voltages writers' lifecycles: leaving active releases the interface.
+"""The plant's watch of writers: of /voltages, and foreign ones on the graph's other topics.
+
+A /voltages writer leaving active releases the interface; a writer on /reference,
+/joint_states or /clock that is not the graph's own is an error (``check_writers``).
 
 A controller names itself in header.frame_id; a lifecycle one publishes the standard
 ``<name>/transition_event``. One that is not a lifecycle node never does, and hands over by
@@ -13,7 +16,9 @@ from collections.abc import Callable
 from lifecycle_msgs.msg import State, TransitionEvent
 from rclpy.node import Node
 
+from heli_sil.contract.graph_writers import OWN_WRITERS, foreign_writers
 from heli_sil.contract.ownership import NODE_NAME
+from heli_sil.contract.plant_loop import SampleLoop
 
 
 class WriterWatch:
@@ -36,3 +41,23 @@ class WriterWatch:
                 self._release(writer)
         self._node.create_subscription(
             TransitionEvent, f"/{writer.lstrip('/')}/transition_event", on_event, 10)
+
+
+def check_writers(node: Node, loop: SampleLoop, say: Callable[[], None]) -> None:
+    """Writers on the graph's topics that are not its own, into ``loop``.
+
+    heli_sil.contract.graph_writers says which; each is logged once (ERROR), and ``say()``
+    (the plant's status) is called at once on a change.
+    """
+    writers = {topic: [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                       for i in node.get_publishers_info_by_topic(topic)]
+               for topic in OWN_WRITERS}
+    found = foreign_writers(writers)
+    if found == loop.foreign:
+        return
+    loop.foreign = found
+    for text in found:
+        if text not in loop.foreign_seen:
+            loop.foreign_seen.append(text)
+            node.get_logger().error(text)
+    say()

@@ -33,10 +33,12 @@ def test_derived_settings_follow_from_who_subscribes_what():
     assert counts["heli_plant"] == {"min_subscribers": 4, "min_clock_subscribers": 1,
                                     "min_command_publishers": 2}
     assert counts["recorder"]["topics"] == ["/diagnostics", "/joint_states",
-                                            "/nnpd/nn_voltages", "/reference", "/voltages"]
+                                            "/nnpd/nn_voltages", "/reference", "/voltages",
+                                            "/parameter_events"]
     # the writers the recorder must hear before it reads /joint_states (the plant's gate):
-    # diagnostics from the plant and both controllers, commands from both controllers
-    assert counts["recorder"]["min_publishers"] == [3, 1, 1, 1, 2]
+    # diagnostics from the plant and both controllers, commands from both controllers; the
+    # parameter events come from every node, and none is waited for
+    assert counts["recorder"]["min_publishers"] == [3, 1, 1, 1, 2, 0]
     assert counts["pid_controller"] == {"min_subscribers": 4, "min_nn_subscribers": 2}
     assert counts["reference"] == {"min_subscribers": 4}
     assert "/nnpd/nn_voltages" in spec.published()

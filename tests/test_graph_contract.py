@@ -35,6 +35,8 @@ def test_every_topic_starts_with_a_stamp_the_recorder_can_read():
         msg = cls()
         if hasattr(msg, "header"):
             msg.header.stamp = to_time(stamp)
+        elif hasattr(msg, "stamp"):  # rcl_interfaces/ParameterEvent (written at the last
+            msg.stamp = to_time(stamp)  # sample's stamp all the same: contract.recording)
         else:
             msg.clock = to_time(stamp)
         assert leading_stamp_ns(serialize_message(msg)) == stamp, topic

@@ -9,7 +9,13 @@ from mcap.reader import make_reader
 
 from heli_core.config import ConfigError
 from heli_sil.contract import cdr
-from heli_sil.contract.graph import DIAGNOSTICS, JOINT_STATES, REFERENCE, VOLTAGES
+from heli_sil.contract.graph import (
+    DIAGNOSTICS,
+    JOINT_STATES,
+    PARAMETER_EVENTS,
+    REFERENCE,
+    VOLTAGES,
+)
 from heli_sil.contract.recording import Recording, SubscriptionPlan
 
 TOPICS = [DIAGNOSTICS, JOINT_STATES, REFERENCE, VOLTAGES]
@@ -72,6 +78,18 @@ def test_messages_are_written_unchanged_at_their_own_stamps(tmp_path):
     assert rec.close() == ("bag closed: 2 messages {'/joint_states': 1, '/voltages': 1}")
     assert messages(tmp_path / "bag") == [(JOINT_STATES, 20_000_000, state),
                                           (VOLTAGES, 20_000_000, b"\x00\x01\x00")]
+
+
+def test_a_parameter_event_is_written_at_the_last_samples_stamp_not_its_wall_clock(tmp_path):
+    rec = Recording(flush_period_s=0.2, now_s=0.0)
+    rec.open(str(tmp_path / "bag"), json.dumps({"seed": 1}))
+    state = cdr.encode_joint_state(30_000_000, ["pitch", "roll", "yaw"], [0.1, 0.2, 0.3])
+    assert rec.write(JOINT_STATES, state, 0.1, qos) == []
+    wall = (1_798_000_000 * 10**9).to_bytes(8, "little")  # a node's clock: the epoch
+    event = b"\x00\x01\x00\x00" + wall  # CDR header, then the event's own stamp
+    assert rec.write(PARAMETER_EVENTS, event, 0.2, qos) == []  # not counted as stampless
+    rec.close()
+    assert messages(tmp_path / "bag")[1] == (PARAMETER_EVENTS, 30_000_000, event)
 
 
 def test_a_bag_is_never_written_over_and_its_run_info_must_be_json(tmp_path):

@@ -35,6 +35,11 @@ REFERENCE = "/reference"
 VOLTAGES = "/voltages"
 NN_VOLTAGES = "/nnpd/nn_voltages"
 DIAGNOSTICS = "/diagnostics"
+# every rclpy node's parameter changes (rcl_interfaces/ParameterEvent): recorded, so that a
+# bag says when a controller's gains changed mid-run (issue 38); their own stamp is the
+# node's wall clock, so the recorder writes them at the last sample's stamp
+PARAMETER_EVENTS = "/parameter_events"
+GAIN_PARAMETER = "lqr.gain"  # a controller's LQR gain, derived: rewritten after each redesign
 # the plant's account of each run (heli_sil.contract.run_summary.RunSummary as JSON), published
 # once at the run's end; transient local, keep-last 1: a reader that comes late gets it too
 RUN_SUMMARY = "/heli_plant/run_summary"
@@ -47,11 +52,13 @@ TOPIC_TYPES = {
     NN_VOLTAGES: "sensor_msgs/msg/JointState",
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
     RUN_SUMMARY: "std_msgs/msg/String",
+    PARAMETER_EVENTS: "rcl_interfaces/msg/ParameterEvent",
 }
 # The topics whose messages carry no stamp and come after a run's samples: the recorder and
 # the Foxglove bridge leave them out (what the run did is the bag itself)
 UNSTAMPED = frozenset({RUN_SUMMARY})
-STAMPED_TOPICS = sorted(set(TOPIC_TYPES) - UNSTAMPED)  # the recorder's and bridge's defaults
+STAMPED_TOPICS = sorted(set(TOPIC_TYPES) - UNSTAMPED - {PARAMETER_EVENTS})  # the bridge's
+RECORDED_TOPICS = [*STAMPED_TOPICS, PARAMETER_EVENTS]  # a recorder's default
 
 
 def require_known_topics(topics: Sequence[str]) -> None:
@@ -75,6 +82,7 @@ LATCHED: dict[str, int] = {REFERENCE: REFERENCE_HISTORY_DEPTH, RUN_SUMMARY: 1}
 # (/heli_plant/run_summary: any ROS tool's; `heli-sil run` reads the same summary from the
 # file the plant writes for it, contract.run_summary)
 TOOL_READERS: dict[str, str] = {RUN_SUMMARY: "any tool (`heli-sil topic echo`)"}
+TOOL_WRITERS: dict[str, str] = {PARAMETER_EVENTS: "every node (rclpy, at each declare or set)"}
 
 
 class Role(enum.Enum):
@@ -180,7 +188,8 @@ class GraphSpec:
         the summary comes after the run's last sample and has no stamp (what the run did is
         the bag itself; the orchestrator prints the summary's line).
         """
-        return [t for t in self.published() if t != CLOCK and t not in UNSTAMPED]
+        return [*(t for t in self.published() if t != CLOCK and t not in UNSTAMPED),
+                PARAMETER_EVENTS]
 
     def streamed(self) -> list[str]:
         """What the Foxglove bridge shows: every published topic but the run summary."""
@@ -244,6 +253,7 @@ def topic_table_markdown() -> str:
         durability, depth = (("transient local", LATCHED[topic]) if topic in LATCHED
                              else ("volatile", QOS_DEPTH))
         readers = ", ".join(subs) or TOOL_READERS.get(topic, "(any tool)")
+        pubs = pubs or [TOOL_WRITERS.get(topic, "")]
         lines.append(f"| `{topic}` | `{TOPIC_TYPES[topic]}` | {', '.join(pubs)} | {readers} | "
                      f"reliable, {durability}, keep-last {depth} |")
     return "\n".join(lines)

@@ -20,8 +20,9 @@ from heli_core.config import ConfigError
 from heli_sil.contract.cdr import leading_stamp_ns
 from heli_sil.contract.graph import (
     JOINT_STATES,
+    PARAMETER_EVENTS,
+    RECORDED_TOPICS,
     REFERENCE,
-    STAMPED_TOPICS,
     TOPIC_TYPES,
     require_known_topics,
 )
@@ -30,9 +31,9 @@ from heli_sil.contract.rosbag import BagWriter
 # The recorder's settings, all read-only parameters: name -> (default, description).
 SETTINGS: dict[str, tuple[object, str]] = {
     "bag_dir": ("", "bag directory to create (must not exist)"),
-    "topics": (STAMPED_TOPICS,
+    "topics": (RECORDED_TOPICS,
                "topics to record (types from the graph contract; the run summary has no "
-               "stamp: not by default)"),
+               "stamp: not by default; /parameter_events at the last sample's stamp)"),
     "run_info": ("{}", "JSON stored in the bag: seed, scenario, parameters, version"),
     "drain_s": (0.5, "after SIGINT, stop when no message came for this long [unit: s]"),
     "max_drain_s": (3.0, "bound on the drain after SIGINT [unit: s]"),
@@ -177,8 +178,8 @@ class Recording:
         if self.write_error is not None:
             return []  # recording stopped: the graph is being stopped
         notes = []
-        try:
-            t = leading_stamp_ns(data)
+        try:  # a parameter event's own stamp is its node's wall clock: at the last sample's
+            t = self.last_stamp_ns if topic == PARAMETER_EVENTS else leading_stamp_ns(data)
         except ValueError:  # not the message it should be: kept (nothing lost), at the last time
             t = self.last_stamp_ns
             self.malformed += 1

@@ -205,6 +205,18 @@ def write_summary_file(summary: RunSummary, path: str | os.PathLike[str]) -> Non
     os.replace(aside, target)
 
 
+def run_started() -> None:
+    """A plant that an orchestrator started (SUMMARY_FILE_ENV), ready: the marker goes."""
+    if path := os.environ.get(SUMMARY_FILE_ENV):
+        not_started_file(path).unlink(missing_ok=True)
+
+
+def summary_for_orchestrator(summary: RunSummary) -> None:
+    """The run's summary into the file of the orchestrator that started the plant, if any."""
+    if path := os.environ.get(SUMMARY_FILE_ENV):
+        write_summary_file(summary, path)
+
+
 def read_summary_file(path: str | os.PathLike[str]) -> RunSummary | None:
     """The RunSummary at ``path``; None while there is none (RunSummaryError if malformed)."""
     try:

@@ -32,9 +32,11 @@ from heli_sil.contract.cdr import (
 )
 from heli_sil.contract.graph import (
     DIAGNOSTICS,
+    GAIN_PARAMETER,
     JOINT_NAMES,
     JOINT_STATES,
     NN_VOLTAGES,
+    PARAMETER_EVENTS,
     REFERENCE,
     REFERENCE_JOINTS,
     VOLTAGES,
@@ -83,7 +85,9 @@ class BagReport:
     warnings: list[str] = field(default_factory=list)
     error: str | None = None
     run_info: dict[str, Any] | None = None
-    segments: list[dict[str, Any]] = field(default_factory=list)  # per active controller
+    segments: list[dict[str, Any]] = field(default_factory=list)  # per controller, parameters
+    parameter_changes: list[dict[str, Any]] = field(default_factory=list)  # controllers' and
+    # every other node's, from /parameter_events (time_s: the sample it came at)
     faults: list[dict[str, Any]] = field(default_factory=list)  # ERROR statuses in the bag
 
     def as_dict(self) -> dict[str, Any]:
@@ -105,6 +109,7 @@ class _Collected:
     undecodable: dict[str, int] = field(default_factory=dict)  # per topic
     last_log_ns: int = 0
     faults: dict[tuple[str, str], int] = field(default_factory=dict)  # first stamp of each
+    param_changes: list[tuple[int, str, tuple[str, ...]]] = field(default_factory=list)
 
 
 ERROR_LEVEL = 2  # diagnostic_msgs/DiagnosticStatus.ERROR
@@ -187,7 +192,7 @@ def _collect(path: Path, commands: bool = True) -> _Collected:
     out = _Collected()
     topics = {JOINT_STATES, REFERENCE}
     if commands:
-        topics |= {VOLTAGES, NN_VOLTAGES, DIAGNOSTICS}
+        topics |= {VOLTAGES, NN_VOLTAGES, DIAGNOSTICS, PARAMETER_EVENTS}
     decoders = _Decoders()
     with path.open("rb") as fh:
         reader = NonSeekingReader(fh)
@@ -224,6 +229,10 @@ def _collect(path: Path, commands: bool = True) -> _Collected:
                         out.sources[msg.stamp_ns] = msg.frame_id
                 elif channel.topic == NN_VOLTAGES and len(msg.effort) >= 1:
                     out.nn.setdefault(msg.stamp_ns, float(msg.effort[0]))
+                elif channel.topic == PARAMETER_EVENTS and (names := tuple(
+                        str(p.name) for p in msg.changed_parameters
+                        if p.name != GAIN_PARAMETER)):  # the gain follows the change
+                    out.param_changes.append((message.log_time, str(msg.node), names))
                 elif channel.topic == DIAGNOSTICS:
                     for status in msg.status:
                         if _level(status.level) >= ERROR_LEVEL:
@@ -351,47 +360,36 @@ def read_analysed(bag: str | os.PathLike[str]) -> tuple[BagReport, BagTrajectory
             first = traj.stamp_ns[np.isnan(traj.volts[:, 0])][0] * 1e-9
             report.warnings.append(f"{unanswered} states have no valid {VOLTAGES} command "
                                    f"(first at t = {first:.3f} s)")
-    report.segments = segments(traj)
+    report.segments = segments(traj, c.param_changes)
+    report.parameter_changes = [{"time_s": t * 1e-9, "node": n, "names": list(names)}
+                                for t, n, names in c.param_changes]
     report.samples = len(traj.stamp_ns)
     report.duration_s = float((traj.stamp_ns[-1] - traj.stamp_ns[0]) * 1e-9)
     report.mae_theta_deg, report.mae_psi_deg = traj.mae_deg()
     return report, traj if files.note is None else replace(traj, notes=(files.note,))
 
 
-def segments(traj: BagTrajectory) -> list[dict[str, Any]]:
-    """Runs of samples answered by the same controller, with their MAE (a swap splits them)."""
+def segments(traj: BagTrajectory, changes: list[tuple[int, str, tuple[str, ...]]] = ()
+             ) -> list[dict[str, Any]]:
+    """Runs of samples answered by the same controller under the same parameters, each MAE.
+
+    A swap splits them, and so does a change of a controller's parameters (``changes``:
+    (stamp, node, names) of /parameter_events, issue 38): from its first sample on.
+    """
     if not any(traj.source):
         return []
-    out, start = [], 0
+    cuts = {int(np.searchsorted(traj.stamp_ns, t)): (node, names) for t, node, names in changes
+            if node.endswith("_controller")}
+    out, start, changed = [], 0, None
     for k in range(1, len(traj.source) + 1):
-        if k == len(traj.source) or traj.source[k] != traj.source[start]:
+        if k == len(traj.source) or traj.source[k] != traj.source[start] or k in cuts:
             err = np.abs(traj.reference_rad[start:k] - traj.angles_rad[start:k][:, [0, 2]])
             th, ps = np.rad2deg(err.mean(axis=0))
             out.append({"controller": traj.source[start] or "(no command)",
                         "from_s": float(traj.stamp_ns[start] * 1e-9),
                         "to_s": float(traj.stamp_ns[k - 1] * 1e-9), "samples": k - start,
-                        "mae_theta_deg": float(th), "mae_psi_deg": float(ps)})
-            start = k
+                        "mae_theta_deg": float(th), "mae_psi_deg": float(ps),
+                        "parameters_changed": changed})
+            start, changed = k, (None if k not in cuts else
+                                 f"{cuts[k][0]}: {', '.join(cuts[k][1])}")
     return out
-
-
-def format_table(reports: list[BagReport]) -> str:
-    """A plain-text table, one row per bag, warnings below."""
-    lines = [f"{'bag':<50} {'samples':>8} {'dur s':>7} {'MAE theta deg':>14} "
-             f"{'MAE psi deg':>12}"]
-    for r in reports:
-        if r.error is not None:
-            lines.append(f"{r.path:<50} error: {r.error}")
-            continue
-        lines.append(f"{r.path:<50} {r.samples:>8d} {r.duration_s:>7.2f} "
-                     f"{r.mae_theta_deg:>14.6f} {r.mae_psi_deg:>12.6f}")
-        if len(r.segments) > 1:
-            for seg in r.segments:
-                lines.append(f"    {seg['controller']:<20} t = {seg['from_s']:7.2f} .. "
-                             f"{seg['to_s']:7.2f} s {seg['samples']:>6d} samples  MAE theta "
-                             f"{seg['mae_theta_deg']:.6f}  psi {seg['mae_psi_deg']:.6f}")
-        lines.extend(f"    warning: {w}" for w in r.warnings)
-        lines.extend(f"    FAULT: {f['node']} at t = {f['time_s']:.3f} s: {f['message']}"
-                     + (f" (the bag's last state: t = {f['last_state_s']:.3f} s)"
-                        if f["last_state_s"] is not None else "") for f in r.faults)
-    return "\n".join(lines)

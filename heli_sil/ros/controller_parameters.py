@@ -23,13 +23,12 @@ from heli_core.scenario import LoadedScenario, Scenario
 from heli_core.seeding import rng_streams
 from heli_core.signals import Array
 from heli_sil.contract.answering import SwapTimes
-from heli_sil.contract.graph import NODE_PARAMETERS, NODE_READ_ONLY
+from heli_sil.contract.graph import GAIN_PARAMETER, NODE_PARAMETERS, NODE_READ_ONLY
 from heli_sil.contract.run_protocol import RunOrder
 from heli_sil.ros.common import declare_min_subscribers, declare_settings
 from heli_sil.ros.run_link import declare_run_link
 from heli_sil.ros.scenario_parameters import ScenarioParameters
 
-GAIN_PARAMETER = "lqr.gain"
 AUTOSTART = ("active", "inactive", "unconfigured")  # lifecycle states a controller reaches
 # The node's own settings, read-only parameters: name -> (default, description).
 SETTINGS: dict[str, tuple[object, str]] = {

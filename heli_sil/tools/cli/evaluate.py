@@ -209,7 +209,9 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     """
     import json
 
-    from heli_sil.evaluation.analysis import analyze_bag, format_table  # defers mcap
+    # defers mcap
+    from heli_sil.evaluation.analysis import analyze_bag
+    from heli_sil.evaluation.bag_table import format_table
     reports = [analyze_bag(b) for b in _bags_in(args.bags)]
     if args.json:
         print(json.dumps([r.as_dict() for r in reports], indent=2))
