@@ -59,13 +59,13 @@ def lab(tmp_path_factory):
     driver = f"{sys.executable} {Path(__file__).resolve().parent / 'rig_driver.py'}"
     runs = [("--parameter-set", truth, "--seed", s, "--bag", d / f"b{s}") for s in (1,)]
     runs.append(("--parameter-set", truth, "--seed", 5, "--bag", d / "drv", "--plant-cmd",
-                 driver))
+                 driver, "--duration", 120))  # its first half: multi-sine, drop, sweeps
     runs.append(("--seed", 4, "--bag", d / "n4", "--duration", 60))  # m_h needs no more
     with ThreadPoolExecutor(2) as pool:  # 2 cores
         results = list(pool.map(lambda args: cli("excite", *args), runs))
     for r in results:
         assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    assert "done: 23800 states (rig driver" in results[1].stdout
+    assert "done: 12000 states (rig driver" in results[1].stdout
     r = cli("identify", d / "b1", "--holdout", d / "drv", "--scenario", "excite",
             "--out", d / "identified.yaml", "--report", d / "report")
     assert r.returncode == 0, r.stdout + r.stderr

@@ -14,7 +14,9 @@ def test_bad_parameter_at_start_up_is_rejected_with_its_reason(held_domain):
                           "nnpd.f_gain:=-1.0"], env=node_env(domain), capture_output=True,
                          text=True, timeout=60)
     assert res.returncode == 2
-    assert "nnpd.f_gain out of range" in res.stderr
+    # refused as the CLI refuses it (heli_sil.contract.parameter_types), naming the rule
+    assert ("parameter nnpd.f_gain=-1.0: outside the range the nodes declare for it, "
+            "[1e-09, 1e+06]") in res.stderr, res.stderr
     res = subprocess.run([str(BIN / "pid_controller_node"), "--ros-args", "-p",
                           "lqr.r_weights:=[5.0, 0.0]"], env=node_env(domain),
                          capture_output=True, text=True, timeout=60)
