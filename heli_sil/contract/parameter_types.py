@@ -32,7 +32,7 @@ INT_RANGES = {"substeps": (1, 1000), "nnpd.n_hidden": (1, 1000), "seed": (0, 2**
               "reference.direction": (-1, 1)}
 
 
-def _kind(value: Any) -> str:
+def ros_type(value: Any) -> str:
     """The ROS parameter type of a Python value, as rclpy names it."""
     if isinstance(value, bool):
         return "BOOL"
@@ -43,7 +43,7 @@ def _kind(value: Any) -> str:
     if isinstance(value, str):
         return "STRING"
     if isinstance(value, list | tuple):
-        inner = {_kind(v) for v in value} or {"DOUBLE"}
+        inner = {ros_type(v) for v in value} or {"DOUBLE"}
         return (inner.pop() if len(inner) == 1 else "MIXED") + "_ARRAY"
     return type(value).__name__.upper()
 
@@ -56,11 +56,11 @@ def _a(kind: str) -> str:
 
 def _converted(value: Any, default: Any) -> Any:
     """``value`` in ``default``'s type where ROS would only refuse it: an integer for a double."""
-    if isinstance(default, float) and _kind(value) == "INTEGER":
+    if isinstance(default, float) and ros_type(value) == "INTEGER":
         return float(value)
     if isinstance(default, list | tuple) and default and isinstance(default[0], float) \
             and isinstance(value, list | tuple):
-        return [float(v) if _kind(v) == "INTEGER" else v for v in value]
+        return [float(v) if ros_type(v) == "INTEGER" else v for v in value]
     return value
 
 
@@ -72,7 +72,7 @@ def typed(name: str, value: Any, default: Any, source: str = "--param") -> Any:
     number that is not finite.
     """
     converted = _converted(value, default)
-    want, got = _kind(default), _kind(converted)
+    want, got = ros_type(default), ros_type(converted)
     if want != got and not (want.endswith("_ARRAY") and converted == []):
         raise ConfigError(f"{source} {name}={value!r}: {_a(got)}, but {name} is {_a(want)} "
                           f"(default {default!r})")

@@ -378,8 +378,11 @@ def segments(traj: BagTrajectory, changes: list[tuple[int, str, tuple[str, ...]]
     """
     if not any(traj.source):
         return []
-    cuts = {int(np.searchsorted(traj.stamp_ns, t)): (node, names) for t, node, names in changes
-            if node.endswith("_controller")}
+    cuts: dict[int, list[str]] = {}  # sample index -> "node: names" of every change there
+    for t, node, names in changes:
+        if node.endswith("_controller"):
+            cuts.setdefault(int(np.searchsorted(traj.stamp_ns, t)), []).append(
+                f"{node}: {', '.join(names)}")
     out, start, changed = [], 0, None
     for k in range(1, len(traj.source) + 1):
         if k == len(traj.source) or traj.source[k] != traj.source[start] or k in cuts:
@@ -390,6 +393,5 @@ def segments(traj: BagTrajectory, changes: list[tuple[int, str, tuple[str, ...]]
                         "to_s": float(traj.stamp_ns[k - 1] * 1e-9), "samples": k - start,
                         "mae_theta_deg": float(th), "mae_psi_deg": float(ps),
                         "parameters_changed": changed})
-            start, changed = k, (None if k not in cuts else
-                                 f"{cuts[k][0]}: {', '.join(cuts[k][1])}")
+            start, changed = k, "; ".join(cuts[k]) if k in cuts else None
     return out

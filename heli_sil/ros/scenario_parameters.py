@@ -24,7 +24,7 @@ from rclpy.parameter import Parameter
 
 from heli_core.config import ConfigError, flatten
 from heli_core.scenario import LoadedScenario, load_scenario, with_overrides
-from heli_sil.contract.parameter_types import FLOAT_RANGES, INT_RANGES, typed
+from heli_sil.contract.parameter_types import FLOAT_RANGES, INT_RANGES, ros_type, typed
 
 UNITS = (("_deg", "deg"), ("_rad_s", "rad/s"), ("_s", "s"), ("_volts", "V"),
          ("_n_m_s_per_rad", "N m s/rad"), ("_n_m", "N m"), ("_kg", "kg"))
@@ -124,9 +124,7 @@ def _typed_override(node: Node, name: str, default: Any) -> None:
         return
     plain = _plain(given.value)
     value = typed(name, plain, default, source="parameter")
-    if value != plain or type(value) is not type(plain) or (
-            isinstance(value, list) and any(type(a) is not type(b)
-                                            for a, b in zip(value, plain, strict=True))):
+    if ros_type(value) != ros_type(plain):  # converted (an integer for a double)
         node._parameter_overrides[name] = Parameter(name, value=value)
 
 
