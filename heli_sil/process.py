@@ -21,6 +21,7 @@ from __future__ import annotations
 import ctypes
 import gc
 import os
+import resource
 import signal
 import sys
 from collections.abc import Callable
@@ -111,3 +112,108 @@ def node_setup(autogroup_nice: bytes | None = None) -> Callable[[], None]:
         bind_to_parent(parent_pid)
         set_autogroup_nice(nice)
     return setup
+
+
+# --- who goes first on a busy machine (issue 38, point 3) ---------------------------------------
+#
+# What held a real-time run up beside inspection was not CPU but shared memory (heli_sil.ros.
+# dds.inspection_env: tools now reach the graph over UDP). These settings are the rest: the
+# tools take a low priority, the graph a high one where the machine allows it. With the
+# kernel's autogroups each session is scheduled as one, whatever its processes' niceness, so a
+# tool must leave the terminal's session to yield (nicing that session would nice the user's
+# shell too); a node already has a session of its own.
+
+INSPECTION_NICE = 10  # inspection tools: a niceness any user may take (0: do not yield)
+INSPECTION_NICE_ENV = "HELI_SIL_INSPECTION_NICE"  # e.g. 0 to keep a tool at the shell's
+REALTIME_NICE = -10  # a real-time graph's nodes, where the machine allows (root, CAP_SYS_NICE)
+REALTIME_NICE_ENV = "HELI_SIL_REALTIME_NICE"  # set by the orchestrator for real-time runs
+_CAP_SYS_NICE = 23
+
+
+def may_raise_priority(nice: int = REALTIME_NICE) -> bool:
+    """Whether this process may take niceness ``nice`` < 0: CAP_SYS_NICE or RLIMIT_NICE."""
+    if resource.getrlimit(resource.RLIMIT_NICE)[0] >= 20 - nice:  # the rlimit's ceiling
+        return True
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            caps = next(line for line in status if line.startswith("CapEff:"))
+    except (OSError, StopIteration):
+        return False
+    return bool(int(caps.split()[1], 16) >> _CAP_SYS_NICE & 1)
+
+
+def ask_realtime_priority(env: dict[str, str]) -> str:
+    """For a real-time run: ask its nodes (``env``) for REALTIME_NICE where the machine allows.
+
+    Returns the orchestrator's line saying what they get. A run the user niced stays niced.
+    """
+    if os.getpriority(os.PRIO_PROCESS, 0) > 0:
+        return "real time: the run was niced, and its nodes keep that niceness"
+    if not may_raise_priority():
+        return (f"real time: the nodes stay at niceness 0 (going ahead of other work needs "
+                f"root, CAP_SYS_NICE or an RLIMIT_NICE of {20 - REALTIME_NICE}); heli-sil's "
+                f"inspection tools yield at {inspection_nice()}")
+    env[REALTIME_NICE_ENV] = str(REALTIME_NICE)
+    return (f"real time: the nodes run at niceness {REALTIME_NICE}, each session too, ahead of "
+            f"other work; heli-sil's inspection tools yield at {inspection_nice()}")
+
+
+def take_realtime_priority() -> int | None:
+    """In a node, before its threads start: the niceness REALTIME_NICE_ENV asks for, if it may.
+
+    For the process and its session (the node's own autogroup): its DDS and executor threads,
+    made later, inherit it. Returns the niceness taken (None: none asked, or not allowed).
+    """
+    wanted = os.environ.get(REALTIME_NICE_ENV, "")
+    if not wanted or not may_raise_priority(int(wanted)):
+        return None
+    os.setpriority(os.PRIO_PROCESS, 0, int(wanted))
+    set_autogroup_nice(wanted.encode())
+    return int(wanted)
+
+
+def inspection_nice() -> int:
+    """The niceness an inspection tool yields at (INSPECTION_NICE_ENV, else INSPECTION_NICE)."""
+    text = os.environ.get(INSPECTION_NICE_ENV, "")
+    try:
+        return min(19, int(text)) if text else INSPECTION_NICE
+    except ValueError:
+        raise SystemExit(f"heli-sil: error: {INSPECTION_NICE_ENV}={text!r}: not an integer "
+                         f"niceness (0: do not yield; default {INSPECTION_NICE})") from None
+
+
+def yield_to_the_graph() -> None:
+    """Run the rest of this command behind a graph: at ``inspection_nice()``, in its own session.
+
+    The process forks. The child leaves the terminal's session (setsid), takes the niceness
+    for itself and its new session, is bound to the parent (PDEATHSIG) and returns to do the
+    work. The parent never returns: it passes the signals a terminal or a supervisor sends
+    (Ctrl-C, hang-up, TERM) on to the child and exits as the child did. Output is shared.
+    Call it before any thread starts (before rclpy); only from a command's own process.
+    """
+    nice = inspection_nice()
+    if nice <= 0 or _LIBC is None:
+        return
+    sys.stdout.flush()
+    sys.stderr.flush()
+    parent = os.getpid()
+    child = os.fork()
+    if child == 0:
+        os.setsid()
+        bind_to_parent(parent)
+        os.setpriority(os.PRIO_PROCESS, 0, max(nice, os.getpriority(os.PRIO_PROCESS, 0)))
+        set_autogroup_nice(str(nice).encode())
+        return
+
+    def pass_on(signum: int, _frame: object) -> None:
+        try:
+            os.kill(child, signum)
+        except ProcessLookupError:  # it has just ended: waitpid tells how
+            pass
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, pass_on)
+    code = os.waitstatus_to_exitcode(os.waitpid(child, 0)[1])
+    if code < 0:  # killed by a signal: end the same way, as a shell expects
+        signal.signal(-code, signal.SIG_DFL)
+        os.kill(os.getpid(), -code)
+    os._exit(code if code >= 0 else 128 - code)

@@ -4,7 +4,7 @@ import os
 import threading
 import time
 
-from heli_sil.ros.plant_watch import _environment
+from heli_sil.ros.dds import participant_environment as _environment
 
 
 def test_the_graphs_dds_settings_hold_while_a_participant_is_made_and_go_after(monkeypatch):

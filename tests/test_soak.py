@@ -9,6 +9,7 @@ import re
 import pytest
 
 from heli_sil.tools.bench import bench_soak
+from heli_sil.tools.inspection_load import run_beside_load
 
 pytestmark = [pytest.mark.faults, pytest.mark.soak]
 
@@ -32,3 +33,13 @@ def test_a_two_minute_soak_loses_nothing_grossly_and_grows_no_memory():
                                     "heli_recorder"}, text
     for name, _start, _end, growth in rows:
         assert float(growth) < 30.0, (name, text)  # MB over the two minutes
+
+
+def test_a_real_time_run_beside_inspection_and_a_busy_loop_loses_no_command():
+    # issue 38: `topic echo`, `topic hz` and `diagnostics` join the run's domain 10 s into it,
+    # beside a busy loop on this 2-core machine; the plant must never time its commands out
+    run = run_beside_load("nnpd", 60.0, busy_loops=1)
+    print(run.summary.line())
+    assert not run.tools_exited, run.output  # they watched the whole run
+    assert run.summary.timeout_samples == 0, run.output
+    assert run.summary.states == 6000

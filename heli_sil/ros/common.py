@@ -24,6 +24,7 @@ from heli_core.config import ConfigError
 from heli_core.errors import HeliSilError
 from heli_sil.contract.graph import QOS_DEPTH, split_ns
 from heli_sil.contract.graph import stamp_ns as stamp_ns  # re-exported for the node shells
+from heli_sil.process import take_realtime_priority
 
 Array = NDArray[np.float64]
 
@@ -305,6 +306,7 @@ def run_node(factory: Callable[[], Node], spin: Callable[[Node], int | None] | N
     and gives exit code 2, a graph that was not ready in time (GraphNotReady) exit code 1;
     ``spin`` may return an exit code of its own (the plant's fault).
     """
+    take_realtime_priority()  # a real-time run's nodes go first where allowed (heli_sil.process)
     rclpy.init(args=sys.argv)
     node: Node | None = None
     code = 0

@@ -6,12 +6,20 @@ host all start their nodes with ``graph_env``.
 
 from __future__ import annotations
 
+import os
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 # Fast DDS reads its XML profiles from this file (Fast DDS 2.x: rmw_fastrtps in Jazzy)
 PROFILES_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
 PROFILE_FILE = Path(__file__).with_name("fastdds_profile.xml")  # why: see the file
+# an inspection tool's: UDP on loopback, no shared memory (why: see the file)
+INSPECTION_PROFILE_FILE = Path(__file__).with_name("fastdds_inspection.xml")
+RANGE_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+TRANSPORTS_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
 
 
 def graph_env(env: dict[str, str], domain_id: int, remote: bool = False) -> dict[str, str]:
@@ -31,6 +39,52 @@ def graph_env(env: dict[str, str], domain_id: int, remote: bool = False) -> dict
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.pop("ROS_STATIC_PEERS", None)
     return env
+
+
+def inspection_env(env: dict[str, str]) -> dict[str, str]:
+    """``env`` for a participant that looks at a graph without ever holding its writers up.
+
+    No shared memory (fastdds_inspection.xml says why): on this machine only (the range unset
+    or LOCALHOST), UDP on loopback with the localhost peers, under SYSTEM_DEFAULT (rmw's
+    LOCALHOST would bring shared memory back); with another range the user chose (SUBNET, to
+    look at a graph on other hosts), UDP. A profile or transports the user set decide alone.
+    """
+    env = dict(env)
+    if env.get(PROFILES_ENV, str(PROFILE_FILE)) != str(PROFILE_FILE) or TRANSPORTS_ENV in env:
+        env.setdefault(RANGE_ENV, "LOCALHOST")
+    elif env.get(RANGE_ENV, "LOCALHOST") == "LOCALHOST":
+        env.update({PROFILES_ENV: str(INSPECTION_PROFILE_FILE), RANGE_ENV: "SYSTEM_DEFAULT"})
+    else:
+        env[TRANSPORTS_ENV] = "UDPv4"
+    return env
+
+
+# the environment Fast DDS and rcl read when a participant is made (a watch's, a tool's)
+_DDS_ENV_PREFIXES = ("ROS_", "RMW_", "FASTRTPS_", "FASTDDS_")
+# rcl reads os.environ when a participant is made, so the swap is process-wide: two watches
+# made from two threads at once must not see each other's settings
+_ENVIRONMENT_LOCK = threading.Lock()
+
+
+@contextmanager
+def participant_environment(env: dict[str, str]) -> Iterator[None]:
+    """os.environ's DDS settings as ``env`` has them, while a participant is made."""
+    with _ENVIRONMENT_LOCK:
+        keys = {k for k in (*os.environ, *env) if k.startswith(_DDS_ENV_PREFIXES)}
+        saved = {k: os.environ.get(k) for k in keys}
+        for k in keys:
+            if k in env:
+                os.environ[k] = env[k]
+            else:
+                os.environ.pop(k, None)
+        try:
+            yield
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
 
 
 # Fast DDS's shared-memory ports are boost::interprocess segments in /dev/shm. Their first 4

@@ -16,7 +16,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from heli_sil.ros.dds import remove_broken_shm_ports
+from heli_sil.ros.dds import (
+    inspection_env,
+    participant_environment,
+    remove_broken_shm_ports,
+)
 
 # No new endpoint for this long: discovery has settled. Longer than Fast DDS's periods of
 # 3 s (a participant's announcement, and the heartbeat of the reliable writers that carry
@@ -62,15 +66,15 @@ class InspectionNode:
     def __init__(self, domain_id: int | None, spin_time_s: float) -> None:
         import rclpy
         from rclpy.experimental import EventsExecutor
-        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.rclpy = rclpy
         self.context = rclpy.Context()
         self.domain = domain_id if domain_id is not None else int(
             os.environ.get("ROS_DOMAIN_ID", 0))
         remove_broken_shm_ports()  # a killed node's half-made port would hang create_node
-        rclpy.init(context=self.context, domain_id=self.domain)
-        self.node = rclpy.create_node(f"heli_sil_cli_{os.getpid()}", context=self.context,
-                                      start_parameter_services=False)
+        with participant_environment(inspection_env(dict(os.environ))):  # never holds the
+            rclpy.init(context=self.context, domain_id=self.domain)  # graph up (dds)
+            self.node = rclpy.create_node(f"heli_sil_cli_{os.getpid()}", context=self.context,
+                                          start_parameter_services=False)
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.rule = SettleRule(spin_time_s)

@@ -160,8 +160,7 @@ def hz_summary(arrivals_s: list[float]) -> str:
 def cmd_topic_hz(s: InspectionNode, args: argparse.Namespace) -> int:
     """ros2 topic hz TOPIC [--window N]: rate, min/max/std of the period, once a second."""
     arrivals: deque[float] = deque(maxlen=args.window)
-    if not _subscribe(s, args.topic, lambda _m: arrivals.append(time.monotonic()),
-                      args.duration):
+    if not _subscribe(s, args.topic, lambda _: arrivals.append(time.monotonic()), args.duration):
         return 1
     end = None if args.duration is None else time.monotonic() + args.duration
     next_print = time.monotonic() + 1.0
@@ -323,6 +322,7 @@ def add_parsers(sub: Any, domain_arg: Any) -> None:
     def common(p: argparse.ArgumentParser) -> None:
         p.add_argument("--domain-id", type=domain_arg, default=None, metavar="N",
                        help="ROS domain (default: ROS_DOMAIN_ID, else 0)")
+        p.set_defaults(behind_the_graph=True)  # yields to a real-time graph (heli_sil.process)
         p.add_argument("--spin-time", type=float, default=SPIN_TIME_S, metavar="S",
                        help="at most this long to wait for discovery: until what was asked "
                             f"for is found, or nothing new comes (default {SPIN_TIME_S:.0f})")

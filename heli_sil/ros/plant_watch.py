@@ -16,10 +16,7 @@ watch follows them as closely as its log did.
 from __future__ import annotations
 
 import os
-import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -27,36 +24,9 @@ from rclpy.experimental import EventsExecutor
 
 from heli_sil.contract.graph import DIAGNOSTICS, PLANT
 from heli_sil.ros.common import graph_qos
+from heli_sil.ros.dds import inspection_env, participant_environment
 
 PLANT_STATUS = f"{PLANT.name}: plant"  # the plant's DiagnosticStatus name
-# the environment Fast DDS and rcl read when a participant is made: the graph's, for the watch
-_DDS_ENV_PREFIXES = ("ROS_", "RMW_", "FASTRTPS_", "FASTDDS_")
-# rcl reads os.environ when a participant is made, so the swap is process-wide: two watches
-# made from two threads at once must not see each other's settings
-_ENVIRONMENT_LOCK = threading.Lock()
-
-
-@contextmanager
-def _environment(env: dict[str, str]) -> Iterator[None]:
-    """os.environ's DDS settings as ``env`` has them, while a participant is made."""
-    with _ENVIRONMENT_LOCK:
-        keys = {k for k in (*os.environ, *env) if k.startswith(_DDS_ENV_PREFIXES)}
-        saved = {k: os.environ.get(k) for k in keys}
-        for k in keys:
-            if k in env:
-                os.environ[k] = env[k]
-            else:
-                os.environ.pop(k, None)
-        try:
-            yield
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
-
-
 class PlantWatch:
     """An rclpy node of its own on the graph's domain that follows the plant (see above).
 
@@ -69,7 +39,8 @@ class PlantWatch:
         self.timed_out_at_s: float | None = None
         self.states: int | None = None  # the plant's states published, by its last status
         self._context = rclpy.Context()
-        with _environment(env):
+        # a watcher reaches the graph as a tool does: it never holds the plant up (dds)
+        with participant_environment(inspection_env(env)):
             rclpy.init(context=self._context, domain_id=domain_id)
             self._node = rclpy.create_node(f"heli_sil_run_{os.getpid()}",
                                            context=self._context,

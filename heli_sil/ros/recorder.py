@@ -4,8 +4,7 @@ Raw subscriptions hand over the exact CDR bytes, which are written unchanged at 
 stamps; which topics it subscribes to when, and the bag, are heli_sil.contract.recording.
 On SIGINT it keeps spinning until no message has arrived for ``drain_s`` (at most
 ``max_drain_s``, so a publisher that never stops cannot keep it open), then finishes the file,
-so every state and command published before the stop is in the bag. On SIGTERM it finishes
-the file at once.
+so every state and command published before the stop is in the bag (SIGTERM: at once).
 """
 
 from __future__ import annotations
@@ -22,7 +21,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from heli_sil.contract.graph import JOINT_STATES, RECORDER_QOS_DEPTH, REFERENCE, TOPIC_TYPES
 from heli_sil.contract.recording import SETTINGS, Recording, SubscriptionPlan
-from heli_sil.process import console_script
+from heli_sil.process import console_script, take_realtime_priority
 from heli_sil.ros.common import (
     SampleCpu,
     declare_settings,
@@ -101,6 +100,7 @@ class RecorderNode(Node):
 
 def main() -> int:
     """Console script ``heli_recorder``: records until SIGINT/SIGTERM, then drains and closes."""
+    take_realtime_priority()  # a real-time run's recorder keeps up too (heli_sil.process)
     rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = {"requested": False, "drain": True}
 

@@ -42,6 +42,7 @@ from heli_sil.contract.run_summary import (
     not_started_file,
     read_summary_file,
 )
+from heli_sil.process import ask_realtime_priority
 from heli_sil.ros.dds import graph_env
 from heli_sil.tools.accounting import CpuWindow
 from heli_sil.tools.hosts import controller_host_line, rtps_ports
@@ -121,6 +122,8 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
         graph = Graph(nodes, env, out, lease)
         graph.say(f"domain {lease.domain_id}; bag {req.bag_dir}; controller {req.controller}; "
                   f"mode {req.mode}; seed {req.seed}")
+        if req.mode == "realtime":
+            graph.say(ask_realtime_priority(env))  # before the nodes start: they take it
         if req.remote_controller:
             low, high = rtps_ports(lease.domain_id)
             graph.say(f"the controller runs on another host; discovery "

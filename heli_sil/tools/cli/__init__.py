@@ -16,7 +16,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from heli_core.errors import HeliSilError
-from heli_sil.process import console_script
+from heli_sil.process import console_script, yield_to_the_graph
 from heli_sil.ros.introspect import add_parsers
 from heli_sil.tools.cli import (
     bench,
@@ -45,9 +45,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``heli-sil``."""
+def main(argv: Sequence[str] | None = None, own_process: bool = False) -> int:
+    """Entry point of ``heli-sil``.
+
+    ``own_process``: the command's own process (the console script), where an inspection
+    command may fork to yield to the graph it inspects.
+    """
     args = build_parser().parse_args(argv)
+    if own_process and getattr(args, "behind_the_graph", False):
+        yield_to_the_graph()  # heli_sil.process: why, and HELI_SIL_INSPECTION_NICE
     func: Callable[[argparse.Namespace], int] = args.func
     terminated = {"flag": False}
 
@@ -123,4 +129,5 @@ def _quiet_stdout() -> None:
     os.close(devnull)
 
 
-console = console_script(main)  # the console script heli-sil (heli_sil.process)
+console = console_script(  # the console script heli-sil (heli_sil.process)
+    lambda: main(own_process=True))

@@ -21,6 +21,11 @@ def cmd_bench_lockstep(args: argparse.Namespace) -> int:
 
 def cmd_bench_realtime(args: argparse.Namespace) -> int:
     """The real-time graph's CPU in steady state, in cores."""
+    if args.load:
+        from heli_sil.tools.inspection_load import bench_realtime_loaded  # defers Numba, mcap
+        text, lost = bench_realtime_loaded(args.duration, args.busy_loops)
+        print(text)
+        return 1 if lost else 0
     from heli_sil.tools.bench import bench_realtime  # defers Numba, SciPy and mcap
     print(bench_realtime(args.duration))
     return 0
@@ -64,6 +69,12 @@ def add_parsers(sub: Any) -> None:
                               "(cores, per node)")
     rt.add_argument("--duration", type=positive_float, default=20.0, metavar="S",
                     help="seconds of the real-time run (default 20)")
+    rt.add_argument("--load", action="store_true",
+                    help="beside the run, from 10 s into it: topic echo, topic hz and "
+                         "diagnostics on its domain and --busy-loops busy loops; counts the "
+                         "command timeouts (exit 1 if any sample got 0 V)")
+    rt.add_argument("--busy-loops", type=int, default=1, metavar="N",
+                    help="--load: processes that each want a whole core (default 1)")
     rt.set_defaults(func=cmd_bench_realtime)
     soak = bench_sub.add_parser("soak", help="a long real-time run: missing and late samples, "
                                 "jitter, memory (RSS) of every node")

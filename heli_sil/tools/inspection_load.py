@@ -1,0 +1,171 @@
+"""A machine busy beside a real-time run: inspection tools on its domain and busy loops.
+
+What a user runs while watching a run on a 2-core machine (issue 38): ``heli-sil topic echo
+/joint_states``, ``topic hz /joint_states`` and ``diagnostics`` on the run's domain, and
+``busy_loops`` processes that each want a whole core (someone else's work). Used by ``heli-sil
+bench realtime --load`` and by the test that a real-time run beside them loses no command.
+
+The inspection tools lower their own priority (heli_sil.ros.discovery.yield_to_the_graph); the
+busy loops do not: they stand for work that is not ours to tame.
+"""
+
+from __future__ import annotations
+
+import io
+import subprocess
+import sys
+import tempfile
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+
+import psutil
+
+from heli_core.scenario import load_scenario
+from heli_sil.contract.run_summary import RunSummary
+from heli_sil.tools.bench import cpu_table
+from heli_sil.tools.leases import DomainLease
+from heli_sil.tools.orchestrator import GraphOutcome, RunRequest, run_graph_result, run_info
+
+# what the user runs beside the run: argv after `heli-sil`, on the run's domain
+INSPECTION_COMMANDS: tuple[tuple[str, ...], ...] = (
+    ("topic", "echo", "/joint_states"),
+    ("topic", "hz", "/joint_states"),
+    ("diagnostics",),
+)
+BUSY_LOOP = "while True: pass"
+STOP_WAIT_S = 5.0  # TERM, then this long before KILL
+LOAD_FROM_S = 10.0  # the load starts this long (wall) after the run: into its steady state
+
+
+@dataclass
+class InspectionLoad:
+    """Start the inspection tools on ``domain_id`` and ``busy_loops`` busy loops; stop them.
+
+    A context manager: entering starts them all, leaving stops them (TERM, then KILL after
+    STOP_WAIT_S) and keeps their CPU time in ``cpu_s`` (psutil: user + system, by command).
+    """
+
+    domain_id: int
+    busy_loops: int = 1
+    processes: dict[str, subprocess.Popen[bytes]] = field(default_factory=dict)
+    cpu_s: dict[str, float] = field(default_factory=dict)
+
+    def __enter__(self) -> InspectionLoad:
+        cli = [sys.executable, "-m", "heli_sil.tools.cli"]
+        for argv in INSPECTION_COMMANDS:
+            self.processes[" ".join(argv)] = subprocess.Popen(
+                [*cli, *argv, "--domain-id", str(self.domain_id)],
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        for i in range(self.busy_loops):
+            self.processes[f"busy loop {i + 1}"] = subprocess.Popen(
+                [sys.executable, "-c", BUSY_LOOP], start_new_session=True)
+        return self
+
+    def cpu_now(self) -> dict[str, float]:
+        """Each load process's CPU time so far (s); a gone one keeps its last reading."""
+        for name, proc in self.processes.items():
+            try:  # a tool works in a child of its own (heli_sil.process.yield_to_the_graph)
+                top = psutil.Process(proc.pid)
+                cpu = [p.cpu_times() for p in (top, *top.children(recursive=True))]
+            except psutil.Error:  # exited (an inspection tool that found nothing)
+                continue
+            self.cpu_s[name] = sum(t.user + t.system for t in cpu)
+        return dict(self.cpu_s)
+
+    def exited(self) -> dict[str, int]:
+        """The inspection tools that have ended, with their exit codes (none should)."""
+        return {name: code for name, proc in self.processes.items()
+                if (code := proc.poll()) is not None}
+
+    def __exit__(self, kind: type[BaseException] | None, err: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.cpu_now()
+        alive = []
+        for proc in self.processes.values():
+            try:
+                alive.append(psutil.Process(proc.pid))
+                proc.terminate()
+            except (psutil.Error, ProcessLookupError):
+                pass
+        _, left = psutil.wait_procs(alive, timeout=STOP_WAIT_S)
+        for p in left:
+            p.kill()
+        for proc in self.processes.values():
+            proc.wait()
+
+
+@dataclass(frozen=True)
+class LoadedRun:
+    """A real-time run beside an InspectionLoad: how it went, and what the load used."""
+
+    outcome: GraphOutcome
+    summary: RunSummary
+    load_cpu_s: dict[str, float]  # by load process, over the run
+    tools_exited: dict[str, int]  # inspection tools that ended before the run (none should)
+    output: str  # the run's own output, for a reader
+
+
+def run_beside_load(controller: str, duration_s: float, busy_loops: int = 1,
+                    load_from_s: float = LOAD_FROM_S) -> LoadedRun:
+    """A real-time run of the paper scenario with the load started ``load_from_s`` into it.
+
+    The load joins a running graph, as a user who opens a terminal to look does (started with
+    the graph, the tools' discovery would be done before the run's first sample).
+    RuntimeError if the run failed or sent no summary.
+    """
+    loaded = load_scenario()
+    lease = DomainLease()  # the run's domain, known before it starts: the tools go there
+    domain = lease.domain_id
+    lease.release()
+    result: dict[str, GraphOutcome | BaseException] = {}
+    with tempfile.TemporaryDirectory(prefix="heli-sil-load-") as tmp:
+        out = io.StringIO()
+        req = RunRequest(controller=controller, mode="realtime", seed=0,
+                         scenario_file=loaded.path, bag_dir=Path(tmp) / "bag",
+                         duration_s=duration_s, domain_id=domain,
+                         run_info=run_info(loaded, 0, controller=controller, mode="realtime"))
+
+        def run() -> None:
+            try:
+                result["outcome"] = run_graph_result(req, out=out, measure_cpu=True)
+            except BaseException as err:  # raised below, in the caller's thread
+                result["outcome"] = err
+        thread = threading.Thread(target=run, daemon=True)
+        thread.start()
+        thread.join(timeout=load_from_s)
+        with InspectionLoad(domain, busy_loops) as load:
+            while thread.is_alive():
+                thread.join(timeout=0.5)
+                load.cpu_now()
+            exited = load.exited()
+    outcome = result["outcome"]
+    if isinstance(outcome, BaseException):
+        raise outcome
+    if outcome.code != 0 or outcome.summary is None:
+        raise RuntimeError(f"the run beside the load failed:\n{out.getvalue()}")
+    return LoadedRun(outcome, outcome.summary, dict(load.cpu_s), exited, out.getvalue())
+
+
+def bench_realtime_loaded(duration_s: float, busy_loops: int = 1,
+                          controller: str = "nnpd") -> tuple[str, bool]:
+    """A real-time run beside inspection tools and busy loops: its command timeouts.
+
+    Also its missing samples and jitter, and what the load used; True if any sample got 0 V.
+    """
+    run = run_beside_load(controller, duration_s, busy_loops)
+    s, j = run.summary, run.summary.jitter
+    said = [line.split("] ", 1)[-1] for line in run.output.splitlines() if "real time:" in line]
+    lines = [f"real time beside inspection and {busy_loops} busy loop(s), {controller.upper()}, "
+             f"{duration_s:g} s: {s.timeout_samples} samples at 0 V (command timeouts), "
+             f"{s.missing} missing, {s.late} late" + (
+                 "" if j is None else f"; loop jitter p99 {j.p99_ms:.3f} ms, max "
+                 f"{j.max_ms:.3f} ms, {j.overruns} overruns ({j.slipped_s:.3f} s slipped)"),
+             *said[:1],
+             "load CPU over the run (s): " + ", ".join(
+                 f"{name} {cpu:.1f}" for name, cpu in run.load_cpu_s.items())]
+    if run.tools_exited:
+        lines.append(f"inspection tools that ended early: {run.tools_exited}")
+    return "\n".join(lines + [cpu_table({f"realtime {controller}": run.outcome.node_cpu_us})]), \
+        s.timeout_samples > 0
