@@ -68,7 +68,7 @@ soak: env
 lock:
 	rm -rf /tmp/heli-sil-lock && $(PYTHON) -m venv /tmp/heli-sil-lock
 	/tmp/heli-sil-lock/bin/pip install --quiet -U setuptools wheel -r requirements.in
-	/tmp/heli-sil-lock/bin/pip freeze --all --exclude-editable | $(PYTHON) tools/lock.py > requirements.lock
+	/tmp/heli-sil-lock/bin/pip freeze --all --exclude-editable | $(PYTHON) packaging/lock.py > requirements.lock
 
 clean:
 	rm -rf $(VENV) $(FOXGLOVE_CLIENT)/node_modules

@@ -71,6 +71,20 @@ def design(loaded: LoadedScenario) -> Design:
     return Design(lqr=lqr, pid=pid, nnpd=nnpd_gains_from_lqr(loaded, lqr))
 
 
+def checked_design(loaded: LoadedScenario) -> Design:
+    """``design``, its failure a ConfigError that names it.
+
+    What the CLI checks before a run and a controller node before it takes new parameters
+    (one rule for both).
+    """
+    try:
+        return design(loaded)
+    except ConfigError:
+        raise
+    except (np.linalg.LinAlgError, ValueError) as err:
+        raise ConfigError(f"the LQR design fails for these weights: {err}") from err
+
+
 @dataclass(frozen=True)
 class PdGains:
     """The NNPD's PD part read off K: Lambda, Kd (torque), Kp_phi, Kd_phi, Kd_psi of eq. 14."""

@@ -41,9 +41,9 @@ class PlantEndpoints:
         commands = node.create_subscription(JointState, g.VOLTAGES, on_command, qos,
                                             raw=True)  # CDR in and out: contract.cdr
         # what the first run waits for (ros.wait_for_matches)
-        self.matches = {"/joint_states": (self._states, ros.declare_min_subscribers(node)),
-                        "/clock": (self._clock, int(p["min_clock_subscribers"])),
-                        "/voltages": (commands, int(p["min_command_publishers"]))}
+        self.matches = {g.JOINT_STATES: (self._states, ros.declare_min_subscribers(node)),
+                        g.CLOCK: (self._clock, int(p["min_clock_subscribers"])),
+                        g.VOLTAGES: (commands, int(p["min_command_publishers"]))}
 
     def state(self, stamp_ns: int, angles_rad: list[float]) -> None:
         """The state first (it is what the loop waits on), then the clock."""

@@ -19,6 +19,7 @@ was torn down in one particular order.) Measured on a 1 s graph run, three each,
 from __future__ import annotations
 
 import ctypes
+import errno
 import gc
 import os
 import resource
@@ -89,9 +90,16 @@ def set_autogroup_nice(autogroup_nice: bytes) -> None:
     if _LIBC is None or not autogroup_nice:
         return
     fd = _LIBC.open(b"/proc/self/autogroup", os.O_WRONLY)
-    if fd >= 0:  # no such file: no autogroups, and the niceness applies as it is
-        _LIBC.write(fd, autogroup_nice, len(autogroup_nice))
-        _LIBC.close(fd)
+    if fd < 0:  # no such file: no autogroups, and the niceness applies as it is
+        return
+    # Without CAP_SYS_ADMIN the kernel takes one autogroup write per 100 ms machine-wide and
+    # refuses the rest with EAGAIN (nodes forked together): try again, for up to 0.5 s
+    for _ in range(25):
+        if _LIBC.write(fd, autogroup_nice, len(autogroup_nice)) >= 0 \
+                or ctypes.get_errno() != errno.EAGAIN:
+            break
+        _LIBC.usleep(20_000)
+    _LIBC.close(fd)
 
 
 def own_autogroup_nice() -> bytes:
@@ -132,7 +140,8 @@ _CAP_SYS_NICE = 23
 
 def may_raise_priority(nice: int = REALTIME_NICE) -> bool:
     """Whether this process may take niceness ``nice`` < 0: CAP_SYS_NICE or RLIMIT_NICE."""
-    if resource.getrlimit(resource.RLIMIT_NICE)[0] >= 20 - nice:  # the rlimit's ceiling
+    limit = resource.getrlimit(resource.RLIMIT_NICE)[0]  # its ceiling: 20 - limit
+    if limit == resource.RLIM_INFINITY or limit >= 20 - nice:
         return True
     try:
         with open("/proc/self/status", encoding="ascii") as status:
@@ -167,7 +176,11 @@ def take_realtime_priority() -> int | None:
     wanted = os.environ.get(REALTIME_NICE_ENV, "")
     if not wanted or not may_raise_priority(int(wanted)):
         return None
-    os.setpriority(os.PRIO_PROCESS, 0, int(wanted))
+    for tid in os.listdir("/proc/self/task"):  # each thread: a niceness is a thread's
+        try:
+            os.setpriority(os.PRIO_PROCESS, int(tid), int(wanted))
+        except OSError:  # a thread that ended meanwhile
+            continue
     set_autogroup_nice(wanted.encode())
     return int(wanted)
 
@@ -188,21 +201,28 @@ def yield_to_the_graph() -> None:
     The process forks. The child leaves the terminal's session (setsid), takes the niceness
     for itself and its new session, is bound to the parent (PDEATHSIG) and returns to do the
     work. The parent never returns: it passes the signals a terminal or a supervisor sends
-    (Ctrl-C, hang-up, TERM) on to the child and exits as the child did. Output is shared.
-    Call it before any thread starts (before rclpy); only from a command's own process.
+    (Ctrl-C, hang-up, TERM; not Ctrl-Z: the worker goes on) on to the child and exits as the
+    child did. Output is shared. Call it before any thread starts (before rclpy); only from a
+    command's own process.
     """
     nice = inspection_nice()
     if nice <= 0 or _LIBC is None:
         return
-    sys.stdout.flush()
+    sys.stdout.flush()  # nothing buffered twice
     sys.stderr.flush()
+    passed_on = [sig for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+                 if signal.getsignal(sig) is not signal.SIG_IGN]  # nohup's stay ignored
+    # held from before the fork until each side is set up: a Ctrl-C between is not lost
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, passed_on)
     parent = os.getpid()
     child = os.fork()
     if child == 0:
         os.setsid()
         bind_to_parent(parent)
-        os.setpriority(os.PRIO_PROCESS, 0, max(nice, os.getpriority(os.PRIO_PROCESS, 0)))
+        nice = max(nice, os.getpriority(os.PRIO_PROCESS, 0))  # `nice -n 15 heli-sil …`: 15
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
         set_autogroup_nice(str(nice).encode())
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
         return
 
     def pass_on(signum: int, _frame: object) -> None:
@@ -210,10 +230,14 @@ def yield_to_the_graph() -> None:
             os.kill(child, signum)
         except ProcessLookupError:  # it has just ended: waitpid tells how
             pass
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+    for sig in passed_on:
         signal.signal(sig, pass_on)
+    signal.pthread_sigmask(signal.SIG_SETMASK, held)
     code = os.waitstatus_to_exitcode(os.waitpid(child, 0)[1])
     if code < 0:  # killed by a signal: end the same way, as a shell expects
-        signal.signal(-code, signal.SIG_DFL)
-        os.kill(os.getpid(), -code)
+        try:
+            signal.signal(-code, signal.SIG_DFL)
+            os.kill(os.getpid(), -code)
+        except OSError:  # SIGKILL and SIGSTOP take no handler: the shell's code for it
+            pass
     os._exit(code if code >= 0 else 128 - code)

@@ -14,6 +14,9 @@ def ros_env():
     (a graph's nodes get it from heli_sil.ros.dds.graph_env; this is the test side's)."""
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        # the suite's own inspection tools keep its priority: at niceness 10 beside the other
+        # worker's graphs their fixed waits would race (test_scheduling tests the yielding)
+        mp.setenv("HELI_SIL_INSPECTION_NICE", "0")
         yield
 
 

@@ -17,6 +17,9 @@ import time
 from pathlib import Path
 from typing import Any
 
+import psutil
+
+from heli_sil.contract.graph import CONTROLLERS, FOXGLOVE, PLANT, RECORDER, REFERENCE_NODE
 from heli_sil.tools.leases import start_ticks
 
 BIN = Path(sys.executable).parent  # the environment's executables: heli-sil, the nodes, fastdds
@@ -49,34 +52,46 @@ def gone(pid: int) -> bool:
 def ppid(pid: int) -> int:
     """Its parent's pid (0: it has gone)."""
     try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
+        return psutil.Process(pid).ppid()
+    except psutil.Error:
         return 0
-    return int(stat[stat.rfind(")") + 2:].split()[1])
 
 
 def cmdline(pid: int) -> str:
     """Its command line, arguments joined by spaces ("": it has gone)."""
     try:
-        raw = Path(f"/proc/{pid}/cmdline").read_bytes()
-    except OSError:
+        return " ".join(psutil.Process(pid).cmdline())
+    except psutil.Error:
         return ""
-    return " ".join(a.decode(errors="replace") for a in raw.split(b"\0") if a)
 
 
 def tagged(tag: str) -> list[int]:
     """The live (not zombie) processes whose environment holds ``TAG=tag``."""
-    mark = f"{TAG}={tag}".encode()
     found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
+    for proc in psutil.process_iter():
         try:
-            if mark in (entry / "environ").read_bytes().split(b"\0"):
-                found.append(int(entry.name))
-        except OSError:
+            if proc.environ().get(TAG) == tag:
+                found.append(proc.pid)
+        except psutil.Error:  # gone meanwhile, a zombie, or not ours to read
             continue
     return [p for p in found if not gone(p)]
+
+
+# a graph's nodes by their console script (the contract's declarations)
+_NODE_SCRIPTS = {d.executable: d.name for d in (PLANT, REFERENCE_NODE, RECORDER, FOXGLOVE,
+                                                *CONTROLLERS.values())}
+
+
+def node_pids(run_pid: int) -> dict[str, int]:
+    """The running graph's node processes by node name: those of the run's descendants
+    (psutil: exec'd, or forked by its fork server) whose command is a node's script."""
+    found = {}
+    for proc in psutil.Process(run_pid).children(recursive=True):
+        words = cmdline(proc.pid).split()
+        name = _NODE_SCRIPTS.get(Path(words[0]).name) if words else None
+        if name is not None and not gone(proc.pid):
+            found[name] = proc.pid
+    return found
 
 
 def gone_within(pid: int, within_s: float) -> bool:

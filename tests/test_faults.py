@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from graph_run import GraphRun, clean_stale_shm, free_domain, wait_until_answering
-from helpers import gone
+from helpers import gone, node_pids
 
 from heli_sil.evaluation.analysis import analyze_bag, read_trajectory
 
@@ -52,10 +52,6 @@ def _start(bag: Path, strike_at: int) -> GraphRun:
     return run
 
 
-def _pids(out: str) -> dict[str, int]:
-    return {m.group(1): int(m.group(2)) for m in re.finditer(r"started (\S+) \(pid (\d+)\)", out)}
-
-
 def _assert_nothing_lost(bag: Path) -> np.ndarray:
     """Every state from t = 0 to the bag's end is there, paired with its reference."""
     report = analyze_bag(bag)
@@ -73,7 +69,7 @@ def test_sigkill_of_a_node_is_named_the_rest_stops_and_the_bag_holds_up_to_it(tm
     bag = tmp_path / "bag"
     strike_at = _random_sample(victim)
     with _start(bag, strike_at) as run:
-        pids = _pids("".join(run.lines))
+        pids = node_pids(run.proc.pid)  # the processes themselves (psutil), not the log
         os.kill(pids[victim], signal.SIGKILL)
         out = run.wait(240)
         clean_stale_shm()  # what the killed node left, before the next graph starts

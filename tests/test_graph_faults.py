@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 from graph_run import GraphRun, RosClient, clean_stale_shm, free_domain, wait_until_answering
-from helpers import BIN, heli_sil, node_env
+from helpers import BIN, heli_sil, node_env, node_pids
 
 from heli_core.scenario import load_scenario
 from heli_core.simulate import simulate
@@ -32,7 +32,7 @@ def test_killing_the_controller_lands_the_body_on_its_table_and_reports_it(tmp_p
     domain = str(free_domain())
     run = GraphRun("--controller", "pid", "--duration", "600", "--domain-id", domain,
                    "--bag", str(tmp_path / "killed"))
-    pid = int(re.search(r"started pid_controller \(pid (\d+)\)", "".join(run.lines)).group(1))
+    pid = node_pids(run.proc.pid)["pid_controller"]
     wait_until_answering(domain, "pid_controller", 500)  # kill it once it flies the circle
     os.kill(pid, signal.SIGKILL)
     out = run.wait(180)

@@ -2,14 +2,13 @@
 and a lease passed down to a child run is taken over, not given up."""
 
 import os
-import re
 import subprocess
 import sys
 import time
 
 import pytest
 from graph_run import GraphRun, clean_stale_shm, free_domain, wait_until_answering
-from helpers import gone
+from helpers import gone, node_pids
 
 
 def test_a_killed_orchestrator_s_nodes_hold_its_domain_until_the_last_is_gone(tmp_path):
@@ -21,7 +20,7 @@ def test_a_killed_orchestrator_s_nodes_hold_its_domain_until_the_last_is_gone(tm
     domain = free_domain()
     with GraphRun("--controller", "pid", "--duration", "600", "--domain-id", str(domain),
                   "--bag", str(tmp_path / "b"), "--param", "lockstep_speed_limit=1") as run:
-        pids = [int(p) for p in re.findall(r"started \S+ \(pid (\d+)\)", "".join(run.lines))]
+        pids = list(node_pids(run.proc.pid).values())
         wait_until_answering(str(domain), "pid_controller", 20)
         run.proc.kill()
         # Wait for the lease itself: a process's main thread shows "zombie" while its other

@@ -69,12 +69,15 @@ def _shm_ports(pid: int) -> set[str]:
 
 
 def test_an_inspection_tool_maps_no_shared_memory_port_and_finds_the_graph():
-    # a graph's participant stands in for the graph: it maps its shared-memory ports
+    # a graph's participant stands in for the graph: it maps its shared-memory ports and
+    # publishes, so the tool's first message says their discovery and matching are done
     lease = DomainLease()
     try:
-        code = ("import rclpy, sys, time; rclpy.init(domain_id=int(sys.argv[1])); "
-                "n = rclpy.create_node('a_graph_node'); print('up', flush=True); "
-                "time.sleep(120)")
+        code = ("import rclpy, sys; from std_msgs.msg import String; "
+                "rclpy.init(domain_id=int(sys.argv[1])); n = rclpy.create_node('a_graph_node'); "
+                "p = n.create_publisher(String, '/chatter', 10); "
+                "n.create_timer(0.1, lambda: p.publish(String(data='hello'))); "
+                "print('up', flush=True); rclpy.spin(n)")
         graph = subprocess.Popen([sys.executable, "-c", code, str(lease.domain_id)],
                                  stdout=subprocess.PIPE, text=True,
                                  env=graph_env(dict(os.environ), lease.domain_id))
@@ -86,21 +89,16 @@ def test_an_inspection_tool_maps_no_shared_memory_port_and_finds_the_graph():
                                      str(lease.domain_id)], capture_output=True, text=True,
                                     timeout=60)
             assert listed.returncode == 0 and "/a_graph_node" in listed.stdout, listed
-            tool = subprocess.Popen([HELI_SIL, "topic", "echo", "/rosout", "--domain-id",
+            tool = subprocess.Popen([HELI_SIL, "topic", "echo", "/chatter", "--domain-id",
                                      str(lease.domain_id), "--timeout", "60"],
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            deadline = time.monotonic() + 30
-            worker = None
-            while time.monotonic() < deadline:  # the worker, once its participant is made
-                kids = psutil.Process(tool.pid).children()
-                if kids and any("libfastrtps" in m.path for m in kids[0].memory_maps()):
-                    worker = kids[0]
-                    break
-                time.sleep(0.1)
-            assert worker is not None, "the tool's worker made no participant"
-            time.sleep(2.0)  # discovery with the graph done: its ports would be open now
-            assert _shm_ports(worker.pid) == set()  # a writer would open them: what held a
-            # real-time run up
+                                    stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                    text=True, env={k: v for k, v in os.environ.items()
+                                                    if k != INSPECTION_NICE_ENV})
+            assert tool.stdout is not None and tool.stdout.readline() == "data: hello\n"
+            workers = psutil.Process(tool.pid).children()  # it got a message: matched
+            assert len(workers) == 1
+            assert _shm_ports(workers[0].pid) == set()  # a writer would open them: what held
+            # a real-time run up
         finally:
             for proc in (tool, graph):
                 if proc is not None:
@@ -127,11 +125,13 @@ def test_an_inspection_tool_works_in_a_niced_session_of_its_own_and_ends_on_ctrl
             assert len(children) == 1, "the tool did not fork its worker"
             worker = children[0]
             deadline = time.monotonic() + 10  # it takes its niceness just after the fork
-            while worker.nice() != INSPECTION_NICE and time.monotonic() < deadline:
+            own = os.getpriority(os.PRIO_PROCESS, 0)  # `nice make test`: more, not less
+            want = max(INSPECTION_NICE, own)
+            while worker.nice() != want and time.monotonic() < deadline:
                 time.sleep(0.05)
-            assert worker.nice() == INSPECTION_NICE
+            assert worker.nice() == want
             assert os.getsid(worker.pid) == worker.pid  # its own session (autogroup)
-            assert psutil.Process(proc.pid).nice() == 0
+            assert psutil.Process(proc.pid).nice() == own
             time.sleep(1.0)  # into its wait for the topic
             proc.send_signal(signal.SIGINT)  # what the terminal's Ctrl-C sends: to the parent
             _, err = proc.communicate(timeout=20)

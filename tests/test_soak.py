@@ -41,5 +41,7 @@ def test_a_real_time_run_beside_inspection_and_a_busy_loop_loses_no_command():
     run = run_beside_load("nnpd", 60.0, busy_loops=1)
     print(run.summary.line())
     assert not run.tools_exited, run.output  # they watched the whole run
+    rates = sorted(run.hz_rates_hz)  # and saw it: a tool that never matched is no load
+    assert len(rates) >= 30 and 90.0 < rates[len(rates) // 2] < 110.0, rates
     assert run.summary.timeout_samples == 0, run.output
     assert run.summary.states == 6000

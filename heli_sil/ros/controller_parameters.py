@@ -17,7 +17,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from heli_core.config import ConfigError
-from heli_core.design import Design, design
+from heli_core.design import Design, checked_design
 from heli_core.law import ControlLaw, Controller, make_law
 from heli_core.scenario import LoadedScenario, Scenario
 from heli_core.seeding import rng_streams
@@ -123,12 +123,7 @@ class ControllerParameters:
 
     def _try_design(self, loaded: LoadedScenario) -> None:
         """Validation of a candidate scenario: it must give a valid design."""
-        try:
-            self._candidate = design(loaded)
-        except (np.linalg.LinAlgError, ValueError) as err:
-            if isinstance(err, ConfigError):
-                raise
-            raise ConfigError(f"the LQR design fails for these weights: {err}") from err
+        self._candidate = checked_design(loaded)
 
     def _redesign(self, loaded: LoadedScenario) -> None:
         self.design = self._candidate

@@ -48,12 +48,16 @@ def inspection_env(env: dict[str, str]) -> dict[str, str]:
     or LOCALHOST), UDP on loopback with the localhost peers, under SYSTEM_DEFAULT (rmw's
     LOCALHOST would bring shared memory back); with another range the user chose (SUBNET, to
     look at a graph on other hosts), UDP. A profile or transports the user set decide alone.
+    Fast DDS reads a profile file once per process: for the process's first participant (an
+    inspection tool's only one), not for a watch beside other participants.
     """
     env = dict(env)
     if env.get(PROFILES_ENV, str(PROFILE_FILE)) != str(PROFILE_FILE) or TRANSPORTS_ENV in env:
         env.setdefault(RANGE_ENV, "LOCALHOST")
     elif env.get(RANGE_ENV, "LOCALHOST") == "LOCALHOST":
         env.update({PROFILES_ENV: str(INSPECTION_PROFILE_FILE), RANGE_ENV: "SYSTEM_DEFAULT"})
+        env.pop("ROS_LOCALHOST_ONLY", None)  # rcl's older switch: LOCALHOST again (the
+        # profile is loopback-only already)
     else:
         env[TRANSPORTS_ENV] = "UDPv4"
     return env

@@ -24,7 +24,7 @@ from rclpy.experimental import EventsExecutor
 
 from heli_sil.contract.graph import DIAGNOSTICS, PLANT
 from heli_sil.ros.common import graph_qos
-from heli_sil.ros.dds import inspection_env, participant_environment
+from heli_sil.ros.dds import participant_environment
 
 PLANT_STATUS = f"{PLANT.name}: plant"  # the plant's DiagnosticStatus name
 class PlantWatch:
@@ -39,8 +39,7 @@ class PlantWatch:
         self.timed_out_at_s: float | None = None
         self.states: int | None = None  # the plant's states published, by its last status
         self._context = rclpy.Context()
-        # a watcher reaches the graph as a tool does: it never holds the plant up (dds)
-        with participant_environment(inspection_env(env)):
+        with participant_environment(env):
             rclpy.init(context=self._context, domain_id=domain_id)
             self._node = rclpy.create_node(f"heli_sil_run_{os.getpid()}",
                                            context=self._context,

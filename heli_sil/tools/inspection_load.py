@@ -5,13 +5,15 @@ What a user runs while watching a run on a 2-core machine (issue 38): ``heli-sil
 ``busy_loops`` processes that each want a whole core (someone else's work). Used by ``heli-sil
 bench realtime --load`` and by the test that a real-time run beside them loses no command.
 
-The inspection tools lower their own priority (heli_sil.ros.discovery.yield_to_the_graph); the
-busy loops do not: they stand for work that is not ours to tame.
+The inspection tools lower their own priority (heli_sil.process.yield_to_the_graph), at their
+default niceness whatever the caller's environment says; the busy loops do not: they stand
+for work that is not ours to tame.
 """
 
 from __future__ import annotations
 
 import io
+import os
 import subprocess
 import sys
 import tempfile
@@ -19,11 +21,14 @@ import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
+from typing import IO
 
 import psutil
 
+from heli_core.config import ConfigError
 from heli_core.scenario import load_scenario
 from heli_sil.contract.run_summary import RunSummary
+from heli_sil.process import INSPECTION_NICE_ENV
 from heli_sil.tools.bench import cpu_table
 from heli_sil.tools.leases import DomainLease
 from heli_sil.tools.orchestrator import GraphOutcome, RunRequest, run_graph_result, run_info
@@ -51,13 +56,18 @@ class InspectionLoad:
     busy_loops: int = 1
     processes: dict[str, subprocess.Popen[bytes]] = field(default_factory=dict)
     cpu_s: dict[str, float] = field(default_factory=dict)
+    hz_rates_hz: list[float] = field(default_factory=list)  # what `topic hz` printed
+    _hz_out: IO[bytes] | None = None
 
     def __enter__(self) -> InspectionLoad:
         cli = [sys.executable, "-m", "heli_sil.tools.cli"]
+        env = {k: v for k, v in os.environ.items() if k != INSPECTION_NICE_ENV}
+        self._hz_out = tempfile.TemporaryFile()
         for argv in INSPECTION_COMMANDS:
+            out = self._hz_out if argv[:2] == ("topic", "hz") else subprocess.DEVNULL
             self.processes[" ".join(argv)] = subprocess.Popen(
-                [*cli, *argv, "--domain-id", str(self.domain_id)],
-                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+                [*cli, *argv, "--domain-id", str(self.domain_id)], env=env, stdout=out,
+                stderr=subprocess.DEVNULL, start_new_session=True)
         for i in range(self.busy_loops):
             self.processes[f"busy loop {i + 1}"] = subprocess.Popen(
                 [sys.executable, "-c", BUSY_LOOP], start_new_session=True)
@@ -94,6 +104,12 @@ class InspectionLoad:
             p.kill()
         for proc in self.processes.values():
             proc.wait()
+        if self._hz_out is not None:  # its lines "average rate: 100.012" (ros2 topic hz's)
+            self._hz_out.seek(0)
+            self.hz_rates_hz = [float(line.split(":")[1]) for line in
+                                self._hz_out.read().decode(errors="replace").splitlines()
+                                if line.startswith("average rate:")]
+            self._hz_out.close()
 
 
 @dataclass(frozen=True)
@@ -104,6 +120,7 @@ class LoadedRun:
     summary: RunSummary
     load_cpu_s: dict[str, float]  # by load process, over the run
     tools_exited: dict[str, int]  # inspection tools that ended before the run (none should)
+    hz_rates_hz: list[float]  # `topic hz /joint_states`, once a second: the tools saw the run
     output: str  # the run's own output, for a reader
 
 
@@ -113,8 +130,12 @@ def run_beside_load(controller: str, duration_s: float, busy_loops: int = 1,
 
     The load joins a running graph, as a user who opens a terminal to look does (started with
     the graph, the tools' discovery would be done before the run's first sample).
-    RuntimeError if the run failed or sent no summary.
+    RuntimeError if the run failed or sent no summary; ConfigError if the run would end
+    before the load has been beside it for 10 s.
     """
+    if duration_s < load_from_s + 10.0:
+        raise ConfigError(f"a run beside the load must last at least {load_from_s + 10:g} s (the "
+                         f"load starts {load_from_s:g} s into it), got {duration_s:g} s")
     loaded = load_scenario()
     lease = DomainLease()  # the run's domain, known before it starts: the tools go there
     domain = lease.domain_id
@@ -145,7 +166,8 @@ def run_beside_load(controller: str, duration_s: float, busy_loops: int = 1,
         raise outcome
     if outcome.code != 0 or outcome.summary is None:
         raise RuntimeError(f"the run beside the load failed:\n{out.getvalue()}")
-    return LoadedRun(outcome, outcome.summary, dict(load.cpu_s), exited, out.getvalue())
+    return LoadedRun(outcome, outcome.summary, dict(load.cpu_s), exited, load.hz_rates_hz,
+                     out.getvalue())
 
 
 def bench_realtime_loaded(duration_s: float, busy_loops: int = 1,
@@ -165,6 +187,10 @@ def bench_realtime_loaded(duration_s: float, busy_loops: int = 1,
              *said[:1],
              "load CPU over the run (s): " + ", ".join(
                  f"{name} {cpu:.1f}" for name, cpu in run.load_cpu_s.items())]
+    rates = sorted(run.hz_rates_hz)
+    lines.append(f"`topic hz` saw the run: {len(rates)} readings, median "
+                 f"{rates[len(rates) // 2]:.1f} Hz" if rates else
+                 "`topic hz` printed no rate: the tools did not see the run (no load on it)")
     if run.tools_exited:
         lines.append(f"inspection tools that ended early: {run.tools_exited}")
     return "\n".join(lines + [cpu_table({f"realtime {controller}": run.outcome.node_cpu_us})]), \

@@ -59,6 +59,19 @@ LINK_LOST_AFTER_S = 2.0
 
 
 @dataclass(frozen=True)
+class Refusal:
+    """A node that died before the run began, and why.
+
+    ``said``: its last line, shown as the run's reason (nothing acts on its text);
+    ``exit_code`` 2: a configuration it refused.
+    """
+
+    node: str
+    said: str
+    exit_code: int
+
+
+@dataclass(frozen=True)
 class GraphOutcome:
     """How a graph run ended: its exit code, the plant's RunSummary, each node's CPU.
 
@@ -69,9 +82,7 @@ class GraphOutcome:
     code: int
     summary: RunSummary | None
     node_cpu_us: dict[str, float] = field(default_factory=dict)
-    # a node that died before the run began: its name and last line (what it said, shown as
-    # the run's reason; nothing acts on its text)
-    refused: tuple[str, str, int] | None = None  # (node, its last line, its exit code)
+    refused: Refusal | None = None  # a node that died before the run began
 
 
 def run_graph(req: RunRequest, out: IO[str] = sys.stdout,
@@ -131,7 +142,7 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
                       f"{env.get('ROS_STATIC_PEERS') or 'none'}, UDP ports {low}-{high}; "
                       f"start it there with: {controller_host_line(req, env)}")
         failed: NodeProcess | None = None
-        refused: tuple[str, str, int] | None = None
+        refused: Refusal | None = None
         node_cpu: dict[str, float] = {}
         link_lost = False  # a remote controller's commands stopped coming
         summary: RunSummary | None = None
@@ -193,7 +204,7 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
                     # before the plant's first state: the body never moved, nothing to land
                     last = next((ln for ln in reversed(failed.tail) if ln.strip()), "")
                     assert failed.process is not None
-                    refused = (failed.name, last.strip(), int(failed.process.returncode))
+                    refused = Refusal(failed.name, last.strip(), int(failed.process.returncode))
                     graph.say(f"{failed.name} died before the run began "
                               f"({failed.describe_exit()}): stopping the graph")
                 elif failed is not None:
@@ -207,7 +218,7 @@ def run_graph_result(req: RunRequest, out: IO[str] = sys.stdout,
                         for c in spec.controllers():
                             if c in here:  # a remote one lands the body when its horizon ends
                                 graph.stop(graph.find(c.name))
-                    if failed.name not in (RECORDER.name, PLANT.name) and refused is None:
+                    if failed.name not in (RECORDER.name, PLANT.name):
                         _settle(graph, plant, watching(), req.failure_settle_timeout_s,
                                 lambda: bool(interrupted["flag"]))
                 elif interrupted["flag"]:

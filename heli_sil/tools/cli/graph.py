@@ -53,22 +53,17 @@ def checked_overrides(args: argparse.Namespace, loaded: Any) -> dict[str, object
     would refuse is refused here, before any process starts (issue 38). The scenario
     settings were applied and checked by ``load(args, node_parameter, ...)``.
     """
-    import numpy as np  # the ROS commands start without NumPy (cli.common)
-
     # defers Numba and SciPy
-    from heli_core.design import design
+    from heli_core.design import checked_design
     from heli_sil.contract.plant_loop import SETTINGS
 
     scenario = scenario_params(args, loaded, node_parameter)  # refuses an unknown name
     node = {k: typed(k, v, SETTINGS[k][0]) if k in SETTINGS else v
             for k, v in dict(args.param).items() if k not in scenario}
     try:
-        design(loaded)
-    except (np.linalg.LinAlgError, ValueError) as err:
-        reason = err if isinstance(err, ConfigError) else \
-            f"the LQR design fails for these weights: {err}"
-        raise ConfigError(f"{given_params(scenario)}: {reason}" if scenario else str(reason)
-                          ) from err
+        checked_design(loaded)
+    except ConfigError as err:
+        raise ConfigError(f"{given_params(scenario)}: {err}" if scenario else str(err)) from err
     return {**parameter_set_override(args), **node, **scenario}
 
 
@@ -131,7 +126,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         return report_bag(bag, run_in_namespaces(req))
     outcome = run_graph_result(req)
     if outcome.refused is not None:  # before the first state: no bag worth reading
-        node, said, code = outcome.refused
+        node, said, code = outcome.refused.node, outcome.refused.said, outcome.refused.exit_code
         said = said.removeprefix("error: ")
         print(f"heli-sil: error: {node} refused to start (exit {code}): {said}",
               file=sys.stderr)
@@ -175,7 +170,7 @@ def cmd_controller(args: argparse.Namespace) -> int:
     return run_controller_alone(req)
 
 
-def _add_run_settings(p: argparse.ArgumentParser) -> None:
+def add_run_settings(p: argparse.ArgumentParser) -> None:
     """What a run and its controller on another host must agree on."""
     p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
                    help="lockstep: deterministic, as fast as the graph allows (default); "
@@ -213,7 +208,7 @@ def add_parsers(sub: Any) -> None:
     run.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None,
                      metavar="PORT", help="stream the topics live to Foxglove "
                      "(ws://127.0.0.1:PORT, default 8765)")
-    _add_run_settings(run)
+    add_run_settings(run)
     add_plant_cmd_arg(run)
     run.add_argument("--bag", type=Path, default=None, metavar="DIR",
                      help="bag directory to create (default: bags/<time>_<controller>_seed<N>)")
@@ -232,6 +227,6 @@ def add_parsers(sub: Any) -> None:
     ctl.add_argument("kind", choices=list(CONTROLLERS))
     ctl.add_argument("--domain-id", type=domain_id, required=True, metavar="N",
                      help="ROS_DOMAIN_ID: the plant host's")
-    _add_run_settings(ctl)
+    add_run_settings(ctl)
     ctl.set_defaults(func=cmd_controller)
 

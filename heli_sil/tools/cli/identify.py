@@ -13,9 +13,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from heli_sil.tools.cli import graph
-from heli_sil.tools.cli.common import add_scenario_arg, load, nonnegative_int
-from heli_sil.tools.cli.graph import cmd_run
+from heli_sil.tools.cli.common import add_scenario_arg, domain_id, load, nonnegative_int
+from heli_sil.tools.cli.graph import add_plant_cmd_arg, add_run_settings, cmd_run
 
 # heli_core.identify.structure.Structure's values (importing it here would load SciPy for
 # every command; tests/test_structure.py checks they agree)
@@ -183,11 +182,11 @@ def add_parsers(sub: Any) -> None:
     """Register excite and identify."""
     exc = sub.add_parser("excite", help="record the identification experiment through the "
                          "graph (the PID tracking heli_core/excitation.py)")
-    graph._add_run_settings(exc)
+    add_run_settings(exc)
     exc.add_argument("--bag", type=Path, default=None, metavar="DIR",
                      help="bag directory to create (default: bags/<time>_excite_seed<N>)")
-    exc.add_argument("--domain-id", type=graph.domain_id, default=None, metavar="N")
-    graph.add_plant_cmd_arg(exc)
+    exc.add_argument("--domain-id", type=domain_id, default=None, metavar="N")
+    add_plant_cmd_arg(exc)
     exc.set_defaults(func=cmd_excite, controller="pid", controller_cmd=None, swap_at=None,
                      swap_to=None, standby=None, foxglove=None, netns=False,
                      remote_controller=False)

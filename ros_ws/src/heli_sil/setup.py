@@ -3,7 +3,7 @@
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "tools"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "packaging"))
 from ament_setup import setup_library_package  # noqa: E402
 
 setup_library_package(__file__, [])
