@@ -150,7 +150,8 @@ def free_domain() -> int:
     return domain
 
 
-def graph_run(controller: str, mode: str, duration_s: float) -> tuple[str, GraphOutcome]:
+def graph_run(controller: str, mode: str, duration_s: float, domain_id: int | None = None
+              ) -> tuple[str, GraphOutcome]:
     """One graph run of the paper scenario: its output, and how it went (GraphOutcome).
 
     The outcome is data: the plant's RunSummary, each node's CPU per sample.
@@ -161,7 +162,7 @@ def graph_run(controller: str, mode: str, duration_s: float) -> tuple[str, Graph
     with tempfile.TemporaryDirectory(prefix="heli-sil-bench-") as tmp:
         out = io.StringIO()
         req = RunRequest(controller=controller, mode=mode, seed=0, scenario_file=loaded.path,
-                         bag_dir=Path(tmp) / "bag", duration_s=duration_s, domain_id=None,
+                         bag_dir=Path(tmp) / "bag", duration_s=duration_s, domain_id=domain_id,
                          run_info=run_info(loaded, 0, controller=controller, mode=mode))
         result = run_graph_result(req, out=out, measure_cpu=True)
         text = out.getvalue()

@@ -12,26 +12,22 @@ for work that is not ours to tame.
 
 from __future__ import annotations
 
-import io
 import os
 import subprocess
 import sys
 import tempfile
 import threading
 from dataclasses import dataclass, field
-from pathlib import Path
 from types import TracebackType
 from typing import IO
 
 import psutil
 
 from heli_core.config import ConfigError
-from heli_core.scenario import load_scenario
 from heli_sil.contract.run_summary import RunSummary
 from heli_sil.process import INSPECTION_NICE_ENV
-from heli_sil.tools.bench import cpu_table
-from heli_sil.tools.leases import DomainLease
-from heli_sil.tools.orchestrator import GraphOutcome, RunRequest, run_graph_result, run_info
+from heli_sil.tools.bench import cpu_table, free_domain, graph_run
+from heli_sil.tools.orchestrator import GraphOutcome
 
 # what the user runs beside the run: argv after `heli-sil`, on the run's domain
 INSPECTION_COMMANDS: tuple[tuple[str, ...], ...] = (
@@ -136,38 +132,28 @@ def run_beside_load(controller: str, duration_s: float, busy_loops: int = 1,
     if duration_s < load_from_s + 10.0:
         raise ConfigError(f"a run beside the load must last at least {load_from_s + 10:g} s (the "
                          f"load starts {load_from_s:g} s into it), got {duration_s:g} s")
-    loaded = load_scenario()
-    lease = DomainLease()  # the run's domain, known before it starts: the tools go there
-    domain = lease.domain_id
-    lease.release()
-    result: dict[str, GraphOutcome | BaseException] = {}
-    with tempfile.TemporaryDirectory(prefix="heli-sil-load-") as tmp:
-        out = io.StringIO()
-        req = RunRequest(controller=controller, mode="realtime", seed=0,
-                         scenario_file=loaded.path, bag_dir=Path(tmp) / "bag",
-                         duration_s=duration_s, domain_id=domain,
-                         run_info=run_info(loaded, 0, controller=controller, mode="realtime"))
+    domain = free_domain()  # the run's, known before it starts: the tools go there
+    result: dict[str, tuple[str, GraphOutcome] | BaseException] = {}
 
-        def run() -> None:
-            try:
-                result["outcome"] = run_graph_result(req, out=out, measure_cpu=True)
-            except BaseException as err:  # raised below, in the caller's thread
-                result["outcome"] = err
-        thread = threading.Thread(target=run, daemon=True)
-        thread.start()
-        thread.join(timeout=load_from_s)
-        with InspectionLoad(domain, busy_loops) as load:
-            while thread.is_alive():
-                thread.join(timeout=0.5)
-                load.cpu_now()
-            exited = load.exited()
-    outcome = result["outcome"]
-    if isinstance(outcome, BaseException):
-        raise outcome
-    if outcome.code != 0 or outcome.summary is None:
-        raise RuntimeError(f"the run beside the load failed:\n{out.getvalue()}")
+    def run() -> None:
+        try:
+            result["run"] = graph_run(controller, "realtime", duration_s, domain)
+        except BaseException as err:  # raised below, in the caller's thread
+            result["run"] = err
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    thread.join(timeout=load_from_s)
+    with InspectionLoad(domain, busy_loops) as load:
+        while thread.is_alive():
+            thread.join(timeout=0.5)
+            load.cpu_now()  # a tool that ends early keeps its last reading
+        exited = load.exited()
+    if isinstance(result["run"], BaseException):
+        raise result["run"]  # graph_run's RuntimeError: the run failed, or sent no summary
+    text, outcome = result["run"]
+    assert outcome.summary is not None  # graph_run said so
     return LoadedRun(outcome, outcome.summary, dict(load.cpu_s), exited, load.hz_rates_hz,
-                     out.getvalue())
+                     text)
 
 
 def bench_realtime_loaded(duration_s: float, busy_loops: int = 1,
