@@ -1,21 +1,31 @@
 """Rates and accelerations of recorded angles, offline: a Savitzky-Golay smoother.
 
-Why Savitzky-Golay (``scipy.signal.savgol_filter``): the encoders give angles on a uniform
+Why Savitzky-Golay (``scipy.signal.savgol_coeffs``): the encoders give angles on a uniform
 100 Hz grid, and offline nothing forces causality, so a local least-squares polynomial over a
-centred window gives q, q' and q'' at each sample with no phase lag (a causal filter's delay
-would look like extra inertia). A cubic over ``WINDOW_S`` = 0.25 s passes the experiment's
-content (below 1 Hz, and the closed loop's few Hz) unchanged and averages the encoder's
-quantisation (2 pi / 4096 rad, white to first order) and the per-sample disturbance over 25
-samples. The regression's columns are smoothed again with the same window (``lowpass``), so
-every term of eq. (1) sees the same filter and the zero-order hold's steps in the volts line
-up with the accelerations they cause.
+centred window gives q'' at each sample with no phase lag (a causal filter's delay would look
+like extra inertia). A cubic over ``WINDOW_S`` = 0.25 s averages the encoder's quantisation
+(2 pi / 4096 rad, white to first order) and the per-sample disturbance over 25 samples.
+
+Every term of eq. (1) must see the same filter, or the fit reads the filters' difference as
+physics. The cubic's q'' is not its q differentiated twice: per unit of the true q'' it passes
+0.96 at 1 Hz and 0.84 at 2 Hz, where its q passes 0.999 and 0.98. Left so (as it was until
+issue 32's 1-2 Hz lag content), the thrust column saw more of the motors' fast content than
+the accelerations it causes, and the motor lag came out 2-4 ms long. So the q'' kernel is
+written as the second difference of a smoothing kernel G (``_common_kernel``: G = the q''
+kernel summed twice, exact), and q, q' and the volts are all smoothed by G: q'' is the
+second central difference of G q (the cubic's q'' itself, inside a segment), q' its central
+difference (0.997 of the true rate at 2 Hz), the volts G-smoothed (``smooth``) before they
+enter a column. The regression's columns are smoothed again by the cubic (``lowpass``): all
+alike, so the zero-order hold's steps in the volts line up with the accelerations they cause.
+A segment's ends are continued by the cubic fitted to their last window, as
+``savgol_filter``'s mode "interp" does.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import savgol_filter
+from scipy.signal import savgol_coeffs, savgol_filter
 
 Array = NDArray[np.float64]
 
@@ -29,12 +39,51 @@ def window_samples(sample_time_s: float) -> int:
     return n + 1 - n % 2
 
 
+def _common_kernel(sample_time_s: float) -> Array:
+    """G (odd length, centred): the cubic's q'' kernel is its second difference, exactly.
+
+    The q'' kernel c annihilates constants and ramps, so its double cumulative sum ends at
+    zero and d2 * G = c with d2 = [1, -2, 1] / T^2.
+    """
+    c = savgol_coeffs(window_samples(sample_time_s), POLYORDER, deriv=2, delta=sample_time_s,
+                      use="conv")
+    g = np.cumsum(np.cumsum(c)) * sample_time_s**2
+    return np.asarray(g[:-2])  # its last two entries are the zero sums
+
+
+def _extended(x: Array, n: int, window: int) -> Array:
+    """``x`` with ``n`` samples added at each end along axis 0.
+
+    The cubic fitted to the ``window`` samples at each end, continued (what
+    ``savgol_filter``'s mode "interp" assumes).
+    """
+    window = min(window, len(x))
+    k = np.arange(window, dtype=float)
+    flat = x.reshape(len(x), -1)
+    head = np.polyfit(k, flat[:window], POLYORDER)  # (4, columns), highest power first
+    tail = np.polyfit(k, flat[-window:], POLYORDER)
+    before = np.arange(-n, 0, dtype=float)
+    after = np.arange(window, window + n, dtype=float)
+    ext = [np.vander(before, POLYORDER + 1) @ head, flat, np.vander(after, POLYORDER + 1) @ tail]
+    return np.concatenate(ext).reshape((len(x) + 2 * n,) + x.shape[1:])
+
+
+def smooth(x: Array, sample_time_s: float) -> Array:
+    """G along axis 0 (the filter every term of eq. (1) sees; module docstring)."""
+    g = _common_kernel(sample_time_s)
+    half = len(g) // 2
+    padded = _extended(np.asarray(x, dtype=float), half, window_samples(sample_time_s))
+    return np.asarray(np.apply_along_axis(np.convolve, 0, padded, g, "valid"))
+
+
 def derivatives(angles_rad: Array, sample_time_s: float) -> tuple[Array, Array, Array]:
-    """(q, q', q'') (N, 3) each of the angles (N, 3) of one gap-free segment."""
-    w = window_samples(sample_time_s)
-    out = tuple(savgol_filter(angles_rad, w, POLYORDER, deriv=d, delta=sample_time_s, axis=0,
-                              mode="interp") for d in (0, 1, 2))
-    return out[0], out[1], out[2]
+    """(q, q', q'') (N, 3) each of the angles (N, 3) of one gap-free segment, all through G."""
+    g = _common_kernel(sample_time_s)
+    half, dt = len(g) // 2, sample_time_s
+    padded = _extended(np.asarray(angles_rad, dtype=float), half + 1, window_samples(dt))
+    q = np.apply_along_axis(np.convolve, 0, padded, g, "valid")  # one extra sample each end
+    return (q[1:-1], (q[2:] - q[:-2]) / (2.0 * dt),
+            (q[2:] - 2.0 * q[1:-1] + q[:-2]) / (dt * dt))
 
 
 def held_volts(volts: Array) -> Array:
@@ -68,8 +117,7 @@ def _impulse_norm(response_of: str, sample_time_s: float) -> float:
         q = np.where(k > 0, dt * dt * (k - 0.5), 0.0)  # v = T after the sample, q = T^2/2 then
     else:
         q[mid] = 1.0
-    acc = savgol_filter(q, window_samples(dt), POLYORDER, deriv=2, delta=dt, mode="interp")
-    e = lowpass(acc, dt)
+    e = lowpass(derivatives(q[:, None], dt)[2][:, 0], dt)
     return float(np.sqrt(np.sum(e[50:-50] ** 2)))
 
 

@@ -212,7 +212,8 @@ class Regression:
 
 def _columns(angles: Array, volts: Array, dt: float, vs: float) -> Array:
     q, dq, ddq = smoothing.derivatives(angles, dt)
-    return smoothing.lowpass(regressor(q, dq, ddq, smoothing.held_volts(volts), vs), dt)
+    held = smoothing.smooth(smoothing.held_volts(volts), dt)  # as q'' is (smoothing)
+    return smoothing.lowpass(regressor(q, dq, ddq, held, vs), dt)
 
 
 def held_commands(volts: Array) -> Array:
