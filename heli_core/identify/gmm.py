@@ -50,8 +50,7 @@ class Moment:
         what = {"lag_time_constant_s": "the thrust's rate of change (a lag)",
                 "dead_band_volts": "a thrust offset at small commands (a dead band)",
                 "thrust_curvature_per_v": "the thrust's growth with the command (a curve)"}
-        what.update({"lagged: " + s: f"the {s.replace('its', 'the commands')} "
-                     "0.5 s before" for s in LAGGED_SIGNALS})
+        what.update({"lagged: " + s: f"the {s} 0.5 s before" for s in LAGGED_SIGNALS})
         return f"{AXIS_NAMES[self.axis]} row: {what[self.option]}"
 
 
@@ -60,7 +59,8 @@ class Moment:
 # angles' and the columns'), samples k - 2w .. k + 2w; a command is a function of the
 # disturbances before it, so commands from k - 2w - 1 and earlier are independent of it
 # (a white disturbance; a coloured one fails the over-identification test instead).
-LAGGED_SIGNALS = ("sum command", "its rate", "difference command", "its rate")
+LAGGED_SIGNALS = ("sum command", "sum command's rate", "difference command",
+                  "difference command's rate")
 
 MOMENTS = tuple([Moment(o, a) for o in ACTUATOR_FIELDS for a in range(3)]
                 + [Moment("lagged: " + sig, a) for a in range(3) for sig in LAGGED_SIGNALS])
