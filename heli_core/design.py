@@ -39,8 +39,7 @@ from numpy.typing import NDArray
 from heli_core.config import ConfigError
 from heli_core.controller_settings import GainMapping
 from heli_core.filters import DerivativeFilter
-from heli_core.lqr import LqrDesign, design_lqr
-from heli_core.model import NO_FRICTION, Rig
+from heli_core.lqr import LqrDesign
 from heli_core.nnpd import NnpdGains
 from heli_core.pid import PidGains
 from heli_core.scenario import LoadedScenario
@@ -59,16 +58,8 @@ class Design:
 
 def design(loaded: LoadedScenario) -> Design:
     """Design the LQR on the nominal model (no disturbance mass) and derive both controllers."""
-    s, p = loaded.scenario, loaded.parameters.params
-    rig = Rig.from_params(p)
-    friction = s.friction if s.lqr.design_with_friction else NO_FRICTION
-    lqr = design_lqr(rig, friction, s.lqr.q_weights, s.lqr.q_state_order, s.lqr.r_weights)
-    pid = PidGains(
-        k=lqr.k, trim_volts=lqr.trim_volts,
-        derivative=DerivativeFilter(s.pid.derivative_cutoff_rad_s, s.sample_time_s,
-                                    s.pid.rate_estimate, s.pid.derivative_damping),
-        saturation_volts=s.saturation_volts, feed_reference_rates=s.pid.feed_reference_rates)
-    return Design(lqr=lqr, pid=pid, nnpd=nnpd_gains_from_lqr(loaded, lqr))
+    lqr = loaded.lqr_design()
+    return Design(lqr=lqr, pid=loaded.pid_gains(lqr), nnpd=nnpd_gains_from_lqr(loaded, lqr))
 
 
 def checked_design(loaded: LoadedScenario) -> Design:

@@ -10,9 +10,11 @@ per motor (level) and needs twice the nominal roll for a travel acceleration, th
 of the +-32 deg roll stops and of the 5 V saturation, both in closed loop without the
 disturbance (its own answer, +-2 V per motor and 5-7 deg of roll, comes on top: on the +1.5 %
 and +2 % rigs it alone touches the saturation while they merely hover, whatever the
-excitation). The scenario's quasi-static rules hold on the nominal set; they count the lag's
-sines (3.) as followed, so at 0.1 rad/s^2 they accept rigs from -0.5 % to +1.3 % only (at
-0.035 they would accept every rig of the family: 24.3 deg and 3.99 V over 32 seeds). Hovering at
+excitation). The scenario's rules hold on the nominal set; they read what the loop follows
+quasi-statically and the lag's sines (3.) as the linear closed loop answers them
+(heli_core.closed_loop), and accept every rig of the family but the heaviest, whose 4.16 V
+takes the remedy they name (hover_margin_fraction 0.16); counted as followed, the sines would
+need 4.72 V on the nominal set itself. Hovering at
 ``HOVER_THETA_DEG`` (+20 deg) rather than level lowers every rig's hover by cos 20 deg: the
 heaviest has 0.68 V of room instead of 0.47, the roll a travel acceleration needs hardly
 changes (the travel inertia and the thrust's lateral part both scale with cos^2(theta)).
@@ -44,22 +46,26 @@ After a lead-in from the start posture to that hover, it strings together:
    through every value from 0 to 0.29 rad/s both ways; Coulomb friction is the same at every
    rate, viscous grows with it). They sit near the lightest rig's travel resonance: 17.4 deg
    of roll at most (8 seeds; a half turn in 16 s, 0.37 rad/s, put it on its stop).
-   **The motor lag's content** rides on them: elevation sines at ``LAG_HZ`` (0.5, 1 Hz) of
-   ``LAG_ACCEL_RAD_S2`` (0.1 rad/s^2) each, faded over 2 s. Above the loop's bandwidth the
-   body follows 0.40 and 0.31 of them and the PID's answer sets the volts: about 0.31 and
-   0.17 V per motor. A first-order lag of 20-50 ms shifts the thrust 3.6-9.0 deg at 0.5 Hz
-   and 7-17 deg at 1 Hz. 0.1, not the 0.035 that the scenario's quasi-static count of them
-   (as followed: 0.66 V each at 0.1) keeps under 4 V on the heaviest rig: at 0.035 the
-   dress rehearsal's 40 ms lag behind quantised encoders was not seen (11 ms [0, 28]), at
-   0.1 it is (34 ms [26, 42], issue 32). The seed shifts the pair in time only: the 1 Hz
-   sine's phase is tied to the 0.5 Hz one's (``LAG_PHASE_RAD``) so that their accelerations
-   add to 1.125 of one upward, where the heavier rigs lack room (random phases: up to 2),
-   and to 2 downward; the rule then needs 3.22 V on the nominal set and 3.90 V on the true
-   rig of tests/test_identify_graph.py for every seed (random phases: up to 4.36 V, refused).
-   On the family the simulated volts stay below the saturation (tests/test_excitation.py).
-   A component's lag signature (its volts times 2 pi f) is the same at every frequency while
-   its volts fall as 1/f, and volts that do not follow the position are what pins Kf against
-   m_h; hence 0.5 and 1 Hz, not 2 Hz (where the angles move less than an encoder count).
+   **The motor lag's content** rides on them: elevation sines at ``LAG_HZ`` (1, 2 Hz) of
+   ``LAG_ACCEL_RAD_S2`` (0.3 rad/s^2) each, faded over 2 s. Above the loop's bandwidth the
+   body follows a fraction of them and the PID's answer sets the volts: 0.51 and 0.26 V per
+   motor (the linear loop of heli_core.closed_loop says 0.52 and 0.26). A first-order lag of
+   20-50 ms shifts the thrust 7-17 deg at 1 Hz and 14-32 deg at 2 Hz. What the choice rests
+   on (issue 32): the NNPD's elevation error moves about 3 % per ms of lag, so the lag must be
+   known to a few ms, and the lag's signature is the thrust's rate (volts times 2 pi f): at a
+   given volts budget a higher frequency carries more of it, until the angles' answer sinks
+   into the encoders' counts. In process on the lighter dress-rehearsal truth (40 ms,
+   4096-count encoders, two bags, the half-width of the 95 % interval): 7.4 ms at 0.5 and
+   1 Hz with 0.1 rad/s^2 (the former content); at the same volts 5.7 ms at 0.75/1.5 Hz and
+   4.8 ms at 1/2 Hz; 4.9 ms at 1.5/3 Hz, where Hansen's test starts to fail (p 0.001: the
+   quantisation is not white there); 3.6 ms at 1/2 Hz with 0.3 rad/s^2, chosen. Its cost:
+   the heaviest rig's lag-content peaks reach 4.18 V in closed loop (84 % of the
+   saturation; 80 % everywhere else) and with the disturbance it saturates on 1.5 % of its
+   samples (the identification uses the applied, saturated volts). The seed shifts the pair
+   in time only: the 2 Hz sine's phase is tied to the 1 Hz one's (``LAG_PHASE_RAD``) so that
+   their accelerations add to 1.125 of one upward, where the heavier rigs lack room (random
+   phases: up to 2), and to 2 downward. On the family the simulated volts stay below the
+   saturation without the disturbance (tests/test_excitation.py).
 4. **elevation pulses** (Kf, the dead band): ``N_PULSES`` times ``step_deg`` (14 deg) down in
    ``PULSE_S`` (5 s) with the rate built up in ``PULSE_ONSET_S`` (1.25 s), and back up with a
    1.25 s stop: each fast start down and fast stop up asks -0.15 rad/s^2 (a thrust cut, as
@@ -96,10 +102,10 @@ ELEVATION_HZ = (0.08, 0.15, 0.25, 0.4)
 TRAVEL_HZ = (0.08, 0.11, 0.15, 0.2)
 ELEVATION_CAP_RAD = float(np.deg2rad(6.0))
 FADE_S = 8.0  # the multi-sine fades in and out over this (quintic)
-LAG_HZ = (0.5, 1.0)  # the motor lag's elevation content, riding on the travel moves
-LAG_ACCEL_RAD_S2 = 0.1  # the reference's acceleration amplitude of each (docstring)
+LAG_HZ = (1.0, 2.0)  # the motor lag's elevation content, riding on the travel moves
+LAG_ACCEL_RAD_S2 = 0.3  # the reference's acceleration amplitude of each (docstring)
 LAG_FADE_S = 2.0
-# the 1 Hz sine's phase against twice the 0.5 Hz one's: their accelerations' sum then peaks at
+# the 2 Hz sine's phase against twice the 1 Hz one's: their accelerations' sum then peaks at
 # 1.125 of one upward (the heavier rigs' thrust) and at 2 downward (random phases: up to 2 both)
 LAG_PHASE_RAD = float(-np.pi / 2)
 DROP_THETA_DEG = -15.0  # the drop's goal
@@ -222,10 +228,10 @@ class ExcitationReference:
         amp = np.where(axis == 0, np.minimum(amp, ELEVATION_CAP_RAD), amp)
         return w, amp, rng.uniform(0, 2 * np.pi, len(w)), axis
 
-    def _lag_sines(self) -> tuple[Array, Array, Array]:
+    def lag_sines(self) -> tuple[Array, Array, Array]:
         """Frequencies (rad/s), amplitudes (rad), phases (rad) of the elevation lag content.
 
-        The seed shifts the pair in time; the 1 Hz sine's phase is tied to the 0.5 Hz one's
+        The seed shifts the pair in time; the 2 Hz sine's phase is tied to the 1 Hz one's
         (``LAG_PHASE_RAD``) so that their accelerations add to at most 1.125 of one upward.
         """
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0x1A6]))
@@ -233,8 +239,27 @@ class ExcitationReference:
         shift = rng.uniform(0, 2 * np.pi)
         return w, LAG_ACCEL_RAD_S2 / w**2, np.array([shift, 2 * shift + LAG_PHASE_RAD])
 
-    def sample(self, time_s: float | Array) -> tuple[Array, Array, Array]:
-        """(q_r, q_r', q_r'') at ``time_s``, each (..., 2) for [theta, psi]."""
+    def lag_answer(self, time_s: float | Array, gain: NDArray[np.complex128]) -> Array:
+        """What a linear system with ``gain`` (complex, per lag sine) puts out for the lag content.
+
+        Each sine's amplitude times |gain|, its phase moved by arg(gain), in the same window
+        (the window's slow fades are taken as steady state): the loop's answer to content it
+        does not follow (heli_core.closed_loop).
+        """
+        t = np.asarray(time_s, dtype=float)
+        w, amp, phase = self.lag_sines()
+        lag_start, lag_length = self.lag_window_s
+        u = t - self.lead_in_s - self.multisine_s - lag_start
+        pos, _, _ = _faded_sines(u, lag_length, LAG_FADE_S, w, amp * np.abs(gain),
+                                 phase + np.angle(gain), np.zeros(len(w), dtype=int))
+        return pos[..., 0]
+
+    def sample(self, time_s: float | Array, lag: bool = True) -> tuple[Array, Array, Array]:
+        """(q_r, q_r', q_r'') at ``time_s``, each (..., 2) for [theta, psi].
+
+        ``lag=False`` leaves the lag content out (what the loop follows: the rules read it
+        quasi-statically and add the loop's answer to the lag content, ``lag_answer``).
+        """
         t = np.asarray(time_s, dtype=float)
         pos = np.zeros(t.shape + (2,))
         vel, acc = np.zeros_like(pos), np.zeros_like(pos)
@@ -254,11 +279,11 @@ class ExcitationReference:
             into += part
         # the lag's elevation content, riding on the travel moves
         t1 = t0 + self.multisine_s
-        w, amp, phase = self._lag_sines()
+        w, amp, phase = self.lag_sines()
         lag_start, lag_length = self.lag_window_s
-        lag = _faded_sines(t - t1 - lag_start, lag_length, LAG_FADE_S, w, amp, phase,
-                           np.zeros(len(w), dtype=int))
-        for part, into in zip(lag, (pos, vel, acc), strict=True):
+        content = _faded_sines(t - t1 - lag_start, lag_length, LAG_FADE_S, w,
+                               amp if lag else 0.0 * amp, phase, np.zeros(len(w), dtype=int))
+        for part, into in zip(content, (pos, vel, acc), strict=True):
             into += part
         # point-to-point moves from the multi-sine's hover, goals from level hover
         last = hover

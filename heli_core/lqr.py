@@ -15,7 +15,8 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from heli_core.config import ConfigError, require
-from heli_core.model import Friction, Rig, accelerations, input_map, mass_matrix
+from heli_core.model import NO_FRICTION, Friction, Rig, accelerations, input_map, mass_matrix
+from heli_core.settings import LqrSettings
 
 Array = NDArray[np.float64]
 
@@ -111,3 +112,9 @@ def design_lqr(rig: Rig, friction: Friction, q_weights: tuple[float, ...],
     q = weights_in_internal_order(q_weights, q_state_order)
     r = np.diag(r_weights)
     return LqrDesign(a=a, b=b, q=q, r=r, k=lqr_gain(a, b, q, r), trim_volts=u0)
+
+
+def design_lqr_with(rig: Rig, friction: Friction, settings: LqrSettings) -> LqrDesign:
+    """``design_lqr`` with a scenario's settings: friction in the model only when asked."""
+    return design_lqr(rig, friction if settings.design_with_friction else NO_FRICTION,
+                      settings.q_weights, settings.q_state_order, settings.r_weights)

@@ -17,6 +17,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from heli_core.config import require
+from heli_core.controller_settings import PidSettings
 from heli_core.filters import DerivativeFilter, DerivativeState, derivative_step, filter_sample
 from heli_core.signals import LawOutput, Reference
 
@@ -49,6 +50,15 @@ class PidGains:
 
     kernel_parameters: Array = field(init=False, repr=False, compare=False)  # for _step
     _limit: Array = field(init=False, repr=False, compare=False)
+
+    @classmethod
+    def of_design(cls, k: Array, trim_volts: Array, settings: PidSettings, sample_time_s: float,
+                  saturation_volts: float) -> PidGains:
+        """The PID of an LQR gain with a scenario's rate estimate (heli_core.design)."""
+        return cls(k=k, trim_volts=trim_volts, derivative=DerivativeFilter(
+            settings.derivative_cutoff_rad_s, sample_time_s, settings.rate_estimate,
+            settings.derivative_damping), saturation_volts=saturation_volts,
+            feed_reference_rates=settings.feed_reference_rates)
 
     @property
     def integrator_limit_rad_s(self) -> Array:

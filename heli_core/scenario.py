@@ -16,12 +16,15 @@ from numpy.typing import NDArray
 
 from heli_core.actuator import command_curve
 from heli_core.authority import tracking_remedy
+from heli_core.closed_loop import elevation_answer
 from heli_core.config import ConfigError, build, flatten, load_yaml, require, unflatten
 from heli_core.disturbance import disturbance_std
-from heli_core.excitation import ExcitationReference
-from heli_core.model import Friction, Rig, coriolis_vector, gravity, mass_matrix
+from heli_core.excitation import HOVER_THETA_DEG, ExcitationReference
+from heli_core.lqr import LqrDesign, design_lqr_with
+from heli_core.model import Friction, Rig
 from heli_core.params import ParameterSet, load_parameter_set
-from heli_core.plant import Plant, PlantConfig
+from heli_core.pid import PidGains
+from heli_core.plant import PlantConfig
 from heli_core.reference import CircleReference, ReferenceStart
 from heli_core.settings import (  # the settings' shapes; re-exported from here
     DisturbanceMeaning,
@@ -38,6 +41,7 @@ from heli_core.settings import (  # the settings' shapes; re-exported from here
     ReferenceSettings,
 )
 from heli_core.table_lift import lift_rule
+from heli_core.tracking import followed_thrust
 
 Array = NDArray[np.float64]
 __all__ = ["DisturbanceMeaning", "DisturbanceSettings", "DisturbanceSource", "ExcitationSettings",
@@ -193,50 +197,41 @@ class LoadedScenario:
             keep |= (times >= start) & (times < end) & (times < covered)
         return times[keep]
 
+    def lqr_design(self) -> LqrDesign:
+        """The LQR a run designs on this set (paper §4; heli_core.design.design)."""
+        s = self.scenario
+        return design_lqr_with(Rig.from_params(self.parameters.params), s.friction, s.lqr)
+
+    def pid_gains(self, lqr: LqrDesign) -> PidGains:
+        """The LQR-based PID of ``lqr`` with the scenario's rate estimate and saturation."""
+        s = self.scenario
+        return PidGains.of_design(lqr.k, lqr.trim_volts, s.pid, s.sample_time_s,
+                                  s.saturation_volts)
+
     def tracking_need(self, times: Array | None = None) -> tuple[Array, Array]:
-        """(volts per motor, roll in rad) the reference needs at each sample, quasi-static.
+        """(volts per motor, roll in rad) the reference needs at each sample.
 
-        Eq. (1) along q_r = [theta_r, 0, psi_r] (mass step included from its time on) gives
-        the generalised torque Q the motion needs; the sum voltage must supply its elevation
-        row through Kf La cos(phi) and its travel row through -Kf La sin(phi) cos(theta), so
-        V_s = |(Q_theta, -Q_psi / cos(theta_r))| / (Kf La) and phi = atan2(-Q_psi / cos, Q_th).
-        The roll's own dynamics and V_d are left out (slow circles: a few degrees of roll).
+        What the loop follows, quasi-statically (heli_core.tracking.followed_thrust); the
+        excitation's motor-lag sines, far above its bandwidth, as the loop answers them: the
+        PID designed on this set in the linear closed loop of heli_core.closed_loop.
         """
-        s, p = self.scenario, self.parameters.params
+        s, act = self.scenario, self.parameters.actuator
         times = self.rule_times_s() if times is None else times
-        pos, vel, acc = self.reference().sample(times)
-        zero = np.zeros_like(times)
-        q = np.stack([pos[:, 0], zero, pos[:, 1]], axis=-1)
-        dq = np.stack([vel[:, 0], zero, vel[:, 1]], axis=-1)
-        ddq = np.stack([acc[:, 0], zero, acc[:, 1]], axis=-1)
-        need = np.empty((len(times), 3))
-        for rig, when in zip(self.rigs(), (times < s.mass_step.time_s,
-                                           times >= s.mass_step.time_s), strict=True):
-            torque = (np.einsum("nij,nj->ni", mass_matrix(rig, q), ddq)
-                      + coriolis_vector(rig, q, dq) + gravity(rig, q) + s.friction.torque(dq))
-            need[when] = torque[when]
-        kf_la = p.thrust_per_volt_n_per_v * p.arm_body_m
-        lateral = -need[:, 2] / np.cos(pos[:, 0])
-        thrust_volts = np.hypot(need[:, 0], lateral) / (2.0 * kf_la)
-        # the command giving that thrust (the rig's actuator: its dead band and curve)
-        return (command_curve(self.parameters.actuator, thrust_volts),
-                np.arctan2(lateral, need[:, 0]))
-
-    def rest_angle_deg(self, duration_s: float = 20.0) -> tuple[float, str]:
-        """Where the body comes to rest with the motors off: simulated, not assumed.
-
-        The plant (no disturbance) at 0 V from the initial posture for ``duration_s``;
-        returns the final elevation in degrees and how it was found.
-        """
-        cfg = replace(self.plant_config(), disturbance_std_n_m=0.0, disturbance_bound_n_m=0.0)
-        plant = Plant(cfg, np.deg2rad(self.scenario.initial_posture_deg),
-                      np.random.default_rng(0))
-        for _ in range(self.scenario.samples_in(duration_s)):
-            plant.step(np.zeros(2))
-        moving = float(np.abs(plant.x[3]))
-        return (float(np.rad2deg(plant.x[0])),
-                f"simulated: {duration_s:g} s at 0 V from q_i, elevation rate then "
-                f"{moving:.1e} rad/s")
+        ref = self.reference()
+        motion = (ref.sample(times, lag=False) if isinstance(ref, ExcitationReference)
+                  else ref.sample(times))
+        upward, lateral = followed_thrust(self.rigs(), s.mass_step.time_s, s.friction, times,
+                                          *motion)
+        answer_volts = np.zeros_like(times)
+        if isinstance(ref, ExcitationReference):
+            answer_volts = ref.lag_answer(times, elevation_answer(
+                self.rigs()[0], s.friction, act, self.pid_gains(self.lqr_design()),
+                float(np.deg2rad(HOVER_THETA_DEG)), s.sample_time_s, ref.lag_sines()[0]))
+        # the command giving the followed thrust (the rig's actuator: its dead band and
+        # curve), plus the loop's answer to what it does not follow; the roll (a slower loop)
+        # sees the followed thrust only
+        return (command_curve(act, np.hypot(upward, lateral)) + answer_volts,
+                np.arctan2(lateral, upward))
 
     def consistency(self) -> list[tuple[str, bool, str]]:
         """The physical rules a scenario must meet: (rule, holds, what was found)."""

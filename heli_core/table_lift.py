@@ -16,6 +16,7 @@ largest disturbance this rig carries with no draw beyond the weight torque, as t
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -106,3 +107,20 @@ def lift_rule(cfg: PlantConfig, disturbance: DisturbanceSettings, seed: int
         + ("--param disturbance.source=scenario " if rig else "")
         + f"--param disturbance.value={value:.4g}, or set disturbance.value to at most "
         f"{value:.4g} in the scenario file" + (" with source scenario" if rig else ""))
+
+
+def rest_angle_deg(cfg: PlantConfig, initial_posture_deg: tuple[float, float, float],
+                   duration_s: float = 20.0) -> tuple[float, str]:
+    """Where the body comes to rest with the motors off: simulated, not assumed.
+
+    The plant ``cfg`` without its disturbance at 0 V from the initial posture for
+    ``duration_s``; returns the final elevation in degrees and how it was found.
+    """
+    calm = replace(cfg, disturbance_std_n_m=0.0, disturbance_bound_n_m=0.0)
+    plant = Plant(calm, np.deg2rad(initial_posture_deg), np.random.default_rng(0))
+    for _ in range(int(round(duration_s / cfg.sample_time_s))):
+        plant.step(np.zeros(2))
+    moving = float(np.abs(plant.x[3]))
+    return (float(np.rad2deg(plant.x[0])),
+            f"simulated: {duration_s:g} s at 0 V from q_i, elevation rate then "
+            f"{moving:.1e} rad/s")

@@ -12,6 +12,7 @@ import yaml
 
 from heli_core.config import flatten, unflatten
 from heli_core.law import law_names
+from heli_core.table_lift import rest_angle_deg
 from heli_sil.contract.graph import node_parameter_values
 from heli_sil.tools.cli.common import (
     add_param_arg,
@@ -42,7 +43,7 @@ def cmd_scenario_show(args: argparse.Namespace) -> int:
     print("\nderived:")
     print(f"  imbalance m_h La - m_w Lw: {p.imbalance_kg_m:+.5f} kg m "
           f"({'body' if p.imbalance_kg_m > 0 else 'counterweight'}-heavy)")
-    rest_deg, rest_note = loaded.rest_angle_deg()
+    rest_deg, rest_note = rest_angle_deg(loaded.plant_config(), s.initial_posture_deg)
     print(f"  rest angle at 0 V: {rest_deg:+.2f} deg ({rest_note}; lower stop "
           f"{p.elevation_rest_deg:+.2f} deg)")
     print(f"  stops: elevation {p.elevation_rest_deg:+.1f} to {p.elevation_upper_stop_deg:+.1f} "
