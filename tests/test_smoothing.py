@@ -2,54 +2,55 @@
 
 The fit compares the accelerations with the thrust that causes them; a filter that passes
 less of one than of the other at the experiment's frequencies reads as physics (issue 32: the
-cubic's q'' against its q made a 40 ms motor lag 42-44 ms long).
+cubic's q'' against the volts' smoothing made a 40 ms motor lag 42-44 ms long).
 """
 
 import numpy as np
 import pytest
-from scipy.signal import savgol_filter
+from scipy.signal import savgol_coeffs, savgol_filter
 
 from heli_core.identify import smoothing
 
 DT = 0.01
 
 
-@pytest.mark.parametrize("hz", (0.5, 1.0, 2.0, 3.0))
-def test_the_acceleration_rate_and_volts_see_the_same_filter(hz):
-    """A sine's q'' and q' are the G-smoothed sine's, differentiated.
+def test_the_cubics_acceleration_kernel_is_the_second_difference_of_g():
+    g = smoothing._common_kernel(DT)
+    c2 = savgol_coeffs(smoothing.window_samples(DT), smoothing.POLYORDER, deriv=2, delta=DT,
+                       use="conv")
+    d2 = np.array([1.0, -2.0, 1.0]) / DT**2
+    np.testing.assert_allclose(np.convolve(d2, g), c2, atol=1e-9 * np.abs(c2).max())
+    assert g.sum() == pytest.approx(1.0)  # a smoother: constants pass
+    np.testing.assert_allclose(g, g[::-1], atol=1e-12)  # centred: no phase
 
-    Up to the central differences' own error: (w T)^2 / 12 and / 6 (0.13 % and 0.26 % at 2 Hz).
-    """
+
+@pytest.mark.parametrize("hz", (0.5, 1.0, 2.0, 3.0))
+def test_the_acceleration_is_the_true_one_through_g_as_every_other_term(hz):
+    """q'' of a sine is G applied to the true q'', up to the second difference's (w T)^2/12."""
     t = np.arange(2000) * DT
     w = 2 * np.pi * hz
-    angle = np.sin(w * t)[:, None]
-    q, dq, ddq = smoothing.derivatives(angle, DT)
-    volts_like = smoothing.smooth(np.sin(w * t)[:, None], DT)  # a column of volts
+    _, dq, ddq = smoothing.derivatives(np.sin(w * t)[:, None], DT)
+    true_acc_through_g = smoothing.smooth(-w**2 * np.sin(w * t)[:, None], DT)
     inner = slice(100, -100)
-    np.testing.assert_allclose(q[inner], volts_like[inner], atol=1e-12)
-    gain = np.max(np.abs(volts_like[inner]))  # G's gain at this frequency
-    np.testing.assert_allclose(ddq[inner], -w**2 * volts_like[inner], atol=(w * DT) ** 2 / 10 * w**2 * gain)
-    expected_rate = w * smoothing.smooth(np.cos(w * t)[:, None], DT)
-    np.testing.assert_allclose(dq[inner], expected_rate[inner], atol=(w * DT) ** 2 / 5 * w * gain)
+    gain = np.abs(true_acc_through_g[inner]).max()
+    np.testing.assert_allclose(ddq[inner], true_acc_through_g[inner],
+                               atol=(w * DT) ** 2 / 10 * gain)
+    # the rate the nonlinear terms are computed from is the motion itself to 1.2 % at 2 Hz
+    np.testing.assert_allclose(dq[inner, 0], w * np.cos(w * t[inner]),
+                               atol=(0.006 if hz < 1.5 else 0.012 if hz < 2.5 else 0.06) * w)
 
 
-def test_the_acceleration_is_the_cubics_own_inside_a_segment_and_exact_for_cubics_at_its_ends():
-    t = np.arange(400) * DT
-    rng = np.random.default_rng(3)
-    x = np.stack([np.sin(2 * np.pi * 0.7 * t) + 0.01 * rng.standard_normal(len(t)),
-                  0.3 * t**3 - t**2 + 2.0 * t], axis=1)
-    _, dq, ddq = smoothing.derivatives(x, DT)
-    savgol = savgol_filter(x, smoothing.window_samples(DT), smoothing.POLYORDER, deriv=2,
-                           delta=DT, axis=0, mode="interp")
-    half = smoothing.window_samples(DT) // 2
-    np.testing.assert_allclose(ddq[half:-half], savgol[half:-half], atol=1e-7)
-    np.testing.assert_allclose(ddq[:, 1], 1.8 * t - 2.0, atol=1e-8)  # a cubic, ends included
-    # q' is G's (not exact for a cubic: G's second moment shifts its quadratic by 0.1 %)
-    np.testing.assert_allclose(dq[:, 1], 0.9 * t**2 - 2.0 * t + 2.0, atol=3e-3)
+def test_the_smoother_continues_a_segment_by_the_cubic_at_its_ends():
+    """At a segment's end G sees the cubic fitted there: a cubic is smoothed as in mid-record."""
+    t = np.arange(-100, 300) * DT
+    x = (0.3 * t**3 - t**2 + 2.0 * t)[:, None]
+    whole = smoothing.smooth(x, DT)
+    part = smoothing.smooth(x[100:], DT)  # the record from t = 0 on
+    np.testing.assert_allclose(part[:, 0], whole[100:, 0], atol=1e-9)
 
 
 def test_the_old_reading_would_not_have_passed():
-    """The former q'' against the cubic's own smoothing: 0.84 at 2 Hz (the bias's cause)."""
+    """The cubic's q'' against its own smoothing of the volts: 0.85 at 2 Hz (the bias)."""
     t = np.arange(2000) * DT
     w = 2 * np.pi * 2.0
     angle = np.sin(w * t)

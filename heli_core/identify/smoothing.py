@@ -8,17 +8,18 @@ like extra inertia). A cubic over ``WINDOW_S`` = 0.25 s averages the encoder's q
 
 Every term of eq. (1) must see the same filter, or the fit reads the filters' difference as
 physics. The cubic's q'' is not its q differentiated twice: per unit of the true q'' it passes
-0.96 at 1 Hz and 0.84 at 2 Hz, where its q passes 0.999 and 0.98. Left so (as it was until
-issue 32's 1-2 Hz lag content), the thrust column saw more of the motors' fast content than
-the accelerations it causes, and the motor lag came out 2-4 ms long. So the q'' kernel is
-written as the second difference of a smoothing kernel G (``_common_kernel``: G = the q''
-kernel summed twice, exact), and q, q' and the volts are all smoothed by G: q'' is the
-second central difference of G q (the cubic's q'' itself, inside a segment), q' its central
-difference (0.997 of the true rate at 2 Hz), the volts G-smoothed (``smooth``) before they
-enter a column. The regression's columns are smoothed again by the cubic (``lowpass``): all
-alike, so the zero-order hold's steps in the volts line up with the accelerations they cause.
-A segment's ends are continued by the cubic fitted to their last window, as
-``savgol_filter``'s mode "interp" does.
+0.96 at 1 Hz and 0.84 at 2 Hz, where its q and q' pass 0.999 and 0.98-0.99. Left so (as it
+was until issue 32's 1-2 Hz lag content), the thrust column saw more of the motors' fast
+content than the accelerations it causes, and the motor lag came out 2-4 ms long. The q''
+kernel is the second difference of a smoothing kernel G (``_common_kernel``: the q'' kernel
+summed twice, exactly), so the cubic's q'' is the true q'' smoothed by G. Every other term
+of eq. (1) is computed from the cubic's q and q' (nearly unfiltered below 2 Hz: the
+nonlinear ones, gravity's sines and the Coulomb friction's tanh(q'/v_s), must see the motion
+itself, not a smoothed one) and then smoothed by G (``smooth``), the volts included. A
+segment's ends are continued by the cubic fitted to their last window, as
+``savgol_filter``'s mode "interp" does. The regression's columns are smoothed again by the
+cubic (``lowpass``): all alike, so the zero-order hold's steps in the volts line up with the
+accelerations they cause.
 """
 
 from __future__ import annotations
@@ -77,13 +78,11 @@ def smooth(x: Array, sample_time_s: float) -> Array:
 
 
 def derivatives(angles_rad: Array, sample_time_s: float) -> tuple[Array, Array, Array]:
-    """(q, q', q'') (N, 3) each of the angles (N, 3) of one gap-free segment, all through G."""
-    g = _common_kernel(sample_time_s)
-    half, dt = len(g) // 2, sample_time_s
-    padded = _extended(np.asarray(angles_rad, dtype=float), half + 1, window_samples(dt))
-    q = np.apply_along_axis(np.convolve, 0, padded, g, "valid")  # one extra sample each end
-    return (q[1:-1], (q[2:] - q[:-2]) / (2.0 * dt),
-            (q[2:] - 2.0 * q[1:-1] + q[:-2]) / (dt * dt))
+    """(q, q', q'') (N, 3) each of the angles (N, 3) of one gap-free segment (the cubic's)."""
+    w = window_samples(sample_time_s)
+    out = tuple(savgol_filter(angles_rad, w, POLYORDER, deriv=d, delta=sample_time_s, axis=0,
+                              mode="interp") for d in (0, 1, 2))
+    return out[0], out[1], out[2]
 
 
 def held_volts(volts: Array) -> Array:
@@ -117,7 +116,8 @@ def _impulse_norm(response_of: str, sample_time_s: float) -> float:
         q = np.where(k > 0, dt * dt * (k - 0.5), 0.0)  # v = T after the sample, q = T^2/2 then
     else:
         q[mid] = 1.0
-    e = lowpass(derivatives(q[:, None], dt)[2][:, 0], dt)
+    acc = savgol_filter(q, window_samples(dt), POLYORDER, deriv=2, delta=dt, mode="interp")
+    e = lowpass(acc, dt)
     return float(np.sqrt(np.sum(e[50:-50] ** 2)))
 
 

@@ -117,11 +117,11 @@ def kf_column(trig: Array, held: Array, la: float, lh: float, dt: float) -> Arra
     Rows theta, phi, psi of -T(q) V / Kf (heli_core.identify.regressor, columns 3 and 4
     through the physical map: La Y[..., 3] + Lh Y[..., 4]).
     """
-    held = smoothing.smooth(held, dt)  # the filter q'' sees (heli_core.identify.smoothing)
     v_sum, v_diff = held[:, 0] + held[:, 1], held[:, 0] - held[:, 1]
     col = np.stack([-la * trig[:, 0] * v_sum, -lh * v_diff,
                     la * trig[:, 1] * v_sum - lh * trig[:, 2] * v_diff], axis=1)
-    return smoothing.lowpass(col, dt)
+    # G: the filter the true q'' sees in the cubic's (heli_core.identify.smoothing)
+    return smoothing.lowpass(smoothing.smooth(col, dt), dt)
 
 
 def kf_columns(problem: Problem, act: RigActuator) -> tuple[Array, Array]:

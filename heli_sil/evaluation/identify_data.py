@@ -211,9 +211,16 @@ class Regression:
 
 
 def _columns(angles: Array, volts: Array, dt: float, vs: float) -> Array:
+    """The regression's columns of one segment: each term of eq. (1) through one filter.
+
+    The cubic's q'' is the true q'' through G (heli_core.identify.smoothing); Y is linear in
+    q'', so its q'' part is taken as it is and every other term is G-smoothed.
+    """
     q, dq, ddq = smoothing.derivatives(angles, dt)
-    held = smoothing.smooth(smoothing.held_volts(volts), dt)  # as q'' is (smoothing)
-    return smoothing.lowpass(regressor(q, dq, ddq, held, vs), dt)
+    held, still, off = smoothing.held_volts(volts), np.zeros_like(ddq), np.zeros_like(volts)
+    inertia = regressor(q, dq, ddq, off, vs) - regressor(q, dq, still, off, vs)
+    rest = smoothing.smooth(regressor(q, dq, still, held, vs), dt)
+    return smoothing.lowpass(inertia + rest, dt)
 
 
 def held_commands(volts: Array) -> Array:
