@@ -9,6 +9,9 @@ zero and Hansen's Q = G^T S^-1 G is chi^2 with (moments - options fitted) degree
 (S: the moments' spread over 2 s blocks); eta minimises Q (the few options by an optimiser,
 theta in closed form at every trial). A structure that misses a term leaves a moment far from
 zero: the verdict names it. Candidates are compared by Andrews' (1999) GMM-BIC, Q + k ln B.
+Q is scaled by (B - L) / (B - 1) (L moments, B blocks): S is estimated from the blocks whose
+sum G is, and unscaled the test rejected the right structure of one 238 s bag (B = 119) at
+p 0.005 and the GMM-BIC then chose a motor curve for a rig without one (issue 32).
 """
 
 from __future__ import annotations
@@ -200,7 +203,7 @@ class Fit:
     eta_low: Array  # 95 % (the GMM's asymptotic covariance), clipped to the bounds
     eta_high: Array
     theta: Array  # (8,) the plain IV estimate at eta (step 1's)
-    q: float  # Hansen's J statistic: chi^2 of the test moments left unexplained
+    q: float  # Hansen's J statistic (finite-sample scaled): the test moments left unexplained
     dof: int  # its degrees of freedom: test moments less the options fitted
     p_value: float
     criterion: float  # Andrews' GMM-BIC: q + k ln(blocks), the least is chosen
@@ -243,7 +246,11 @@ def fit_structure(prep: Prepared, structure: Structure) -> Fit:
                        bounds=[(0.0, 1.0)] * len(names), options={"eps": 1e-4, "maxiter": 80})
         eta = lo + np.clip(sol.x, 0.0, 1.0) * (hi - lo)
     mom, theta_iv = at(eta)
-    _, q, g = gmm(mom, spread_inv)
+    _, q_raw, g = gmm(mom, spread_inv)
+    # S is estimated from the same B blocks that make G: with L moments Q runs large by about
+    # (B - 1) / (B - L) (Hotelling's finite-sample factor), which made the test oversized on
+    # one bag (B about 120, L = 29: the paper's structure of a paper rig at p 0.005)
+    q = q_raw * max(n_blocks - len(g), 1) / max(n_blocks - 1, 1)
     spread = block_spread(mom, theta_iv)
     m = len(MOMENTS)
     z = g[-m:] / np.sqrt(np.maximum(np.diag(spread)[-m:], 1e-300))
