@@ -69,6 +69,7 @@ def lab(tmp_path_factory):
     r = cli("identify", d / "b1", "--holdout", d / "drv", "--scenario", "excite",
             "--out", d / "identified.yaml", "--report", d / "report")
     assert r.returncode == 0, r.stdout + r.stderr
+    print(r.stdout)  # the lab's figures (docs/identify.md's table), shown with -rP
     return {"dir": d, "truth": truth, "out": r.stdout,
             "summary": json.loads((d / "report" / "summary.json").read_text())}
 
@@ -82,7 +83,9 @@ def test_a_known_rig_is_recovered_within_its_intervals(lab):
             assert name.startswith(("viscous", "coulomb_phi")), name  # the weak friction only
             continue
         assert e["low95"] < truth < e["high95"], (name, e, truth)
-        bound = 0.15 if name.startswith(("viscous", "coulomb")) else 0.02
+        # Kf: its 95 % interval on one bag is +-2.6 % (m_h's +-0.13 %)
+        bound = (0.15 if name.startswith(("viscous", "coulomb"))
+                 else 0.03 if name == "thrust_per_volt_n_per_v" else 0.02)
         assert abs(e["identified"] / truth - 1) < bound, (name, e, truth)
     assert est["body_mass_kg"]["identifiable"] and est["thrust_per_volt_n_per_v"]["identifiable"]
     assert est["coulomb_theta"]["identifiable"] and est["coulomb_psi"]["identifiable"]
@@ -209,7 +212,9 @@ def test_a_dress_rehearsal_with_a_rig_driver_in_the_plants_place(lab):
     for name in ("body_mass_kg", "thrust_per_volt_n_per_v"):
         e = summary["estimates"][name]
         assert e["low95"] < TRUTH[name] < e["high95"], (name, e)
-        assert abs(e["identified"] / TRUTH[name] - 1) < 0.02, (name, e)
+        # 120 s behind quantised encoders: Kf's 95 % interval is +-5.6 % (m_h's +-0.25 %)
+        bound = 0.06 if name == "thrust_per_volt_n_per_v" else 0.02
+        assert abs(e["identified"] / TRUTH[name] - 1) < bound, (name, e)
     rms = {k: np.hypot(v[0], v[2]) for k, v in summary["rms_error_deg"].items()}
     assert rms["nominal"] >= 4.0 * rms["identified"], rms  # 4.0: as above
     assert "held-out" in r.stdout and "identified set, angle RMS error" in r.stdout

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from heli_core.design import design
-from heli_core.identify.regressor import PhysicalMap
+from heli_core.identify.regressor import PHYSICAL_NAMES, PhysicalMap
 from heli_core.identify.structure import Structure
 from heli_core.params import RigActuator
 from heli_core.scenario import load_scenario
@@ -107,7 +107,13 @@ def test_the_disturbance_level_is_read_off_the_equation_error(actuated):
     pmap = PhysicalMap(nominal.parameters.params)
     reg = concatenate([regression([b], nominal, pmap, est.BLOCK_S, comparison.chosen.actuator)
                        for b in bags])
-    theta = comparison.chosen.theta
+    # the roll's friction is named not identifiable on these bags and written nominal: its
+    # free IV estimate is weak-instrument noise (viscous_phi 5.6 N m s/rad once) that the
+    # roll's equation error would carry
+    theta = comparison.chosen.theta.copy()
+    nominal_theta = pmap.theta_of(nominal.parameters.params, nominal.scenario.friction)
+    weak = [PHYSICAL_NAMES.index(n) for n in ("viscous_phi", "coulomb_phi")]
+    theta[weak] = nominal_theta[weak]
     levels = disturbance_levels(reg.y - reg.x @ theta, pmap.params_of(theta),
                                 encoder_counts(bags), 0.01)
     np.testing.assert_allclose(levels, nominal.scenario.disturbance.std_n_m, rtol=0.10)

@@ -12,7 +12,6 @@ import yaml
 
 from heli_core.config import flatten, unflatten
 from heli_core.law import law_names
-from heli_core.table_lift import rest_angle_deg
 from heli_sil.contract.graph import node_parameter_values
 from heli_sil.tools.cli.common import (
     add_param_arg,
@@ -32,6 +31,7 @@ def cmd_scenario_show(args: argparse.Namespace) -> int:
     # defers Numba and SciPy
     from heli_core.design import design
     from heli_core.lqr import STATE_NAMES
+    from heli_core.table_lift import rest_angle_deg
     loaded = load(args, check=False)  # the rules are shown below, a broken one BROKEN
     s, p = loaded.scenario, loaded.parameters.params
     print(f"scenario: {s.name}  ({loaded.path})")
