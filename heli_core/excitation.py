@@ -58,7 +58,8 @@ After a lead-in from the start posture to that hover, it strings together:
    4096-count encoders, two bags, the half-width of the 95 % interval): 7.4 ms at 0.5 and
    1 Hz with 0.1 rad/s^2 (the former content); at the same volts 5.7 ms at 0.75/1.5 Hz and
    4.8 ms at 1/2 Hz; 4.9 ms at 1.5/3 Hz, where Hansen's test starts to fail (p 0.001: the
-   quantisation is not white there); 3.6 ms at 1/2 Hz with 0.3 rad/s^2, chosen. Its cost:
+   quantisation is not white there); 3.6 ms at 1/2 Hz with 0.3 rad/s^2, chosen (these
+   before heli_core.identify.smoothing's fix; after it 3.7 ms, 38.8 [35.1, 42.4]). Its cost:
    the heaviest rig's lag-content peaks reach 4.18 V in closed loop (84 % of the
    saturation; 80 % everywhere else) and with the disturbance it saturates on 1.5 % of its
    samples (the identification uses the applied, saturated volts). The seed shifts the pair
