@@ -35,12 +35,6 @@ Array = NDArray[np.float64]
 Complex = NDArray[np.complex128]
 
 
-def thrust_slope(actuator: RigActuator, command_volts: float) -> float:
-    """d(thrust volts)/d(command) of the static curve at a positive command (RigActuator)."""
-    v = command_volts - actuator.dead_band_volts
-    return 0.0 if v <= 0.0 else 1.0 + 2.0 * actuator.thrust_curvature_per_v * v
-
-
 def _sampled_plant(rig: Rig, friction: Friction, actuator: RigActuator, elevation_rad: float,
                    sample_time_s: float) -> tuple[Array, Array]:
     """(Ad, Bd) of the plant with its motors, the command held over a sample.
@@ -50,7 +44,7 @@ def _sampled_plant(rig: Rig, friction: Friction, actuator: RigActuator, elevatio
     """
     a6, b6, hover = linearize(rig, friction, elevation_rad)
     command = actuator.command_volts(float(hover[0]))  # the command that gives the hover
-    slope = thrust_slope(actuator, command)
+    slope = actuator.slope(command)
     tau = actuator.lag_time_constant_s
     if tau > 0.0:  # tau a' = slope u - a; the body sees a
         a = np.block([[a6, b6], [np.zeros((2, 6)), -np.eye(2) / tau]])

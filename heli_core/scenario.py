@@ -200,7 +200,10 @@ class LoadedScenario:
     def lqr_design(self) -> LqrDesign:
         """The LQR a run designs on this set (paper §4; heli_core.design.design)."""
         s = self.scenario
-        return design_lqr_with(Rig.from_params(self.parameters.params), s.friction, s.lqr)
+        try:
+            return design_lqr_with(Rig.from_params(self.parameters.params), s.friction, s.lqr)
+        except (np.linalg.LinAlgError, ValueError) as err:  # a rule needs it: name it
+            raise ConfigError(f"the LQR design fails for these weights: {err}") from err
 
     def pid_gains(self, lqr: LqrDesign) -> PidGains:
         """The LQR-based PID of ``lqr`` with the scenario's rate estimate and saturation."""

@@ -13,11 +13,12 @@ import numpy as np
 import pytest
 
 from heli_core.closed_loop import elevation_answer
+from heli_core.config import ConfigError
 from heli_core.design import design
 from heli_core.excitation import BODY_MASS_FAMILY, HOVER_THETA_DEG, LAG_HZ
 from heli_core.model import Rig
 from heli_core.params import RigActuator
-from heli_core.scenario import LoadedScenario, load_scenario
+from heli_core.scenario import LoadedScenario, load_scenario, with_overrides
 from heli_core.simulate import Trajectory, simulate
 from heli_core.tracking import followed_thrust
 
@@ -192,3 +193,10 @@ def test_counted_as_followed_the_lag_sines_would_break_the_rule_the_answer_keeps
     assert np.hypot(upward, lateral).max() > limit + 0.5  # 4.72 V
     volts, _ = nominal.tracking_need()
     assert volts.max() < limit
+
+
+def test_weights_the_lqr_cannot_design_with_are_refused_by_the_rule_with_the_reason(nominal):
+    """The rule designs the PID to read the lag content's answer: a failing design is a
+    ConfigError naming it (not a LinAlgError from inside the Riccati solver)."""
+    with pytest.raises(ConfigError, match="the LQR design fails for these weights"):
+        with_overrides(nominal, {"lqr.r_weights": (1e-300, 1e-300)})

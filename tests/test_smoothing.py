@@ -45,8 +45,14 @@ def test_the_smoother_continues_a_segment_by_the_cubic_at_its_ends():
     t = np.arange(-100, 300) * DT
     x = (0.3 * t**3 - t**2 + 2.0 * t)[:, None]
     whole = smoothing.smooth(x, DT)
-    part = smoothing.smooth(x[100:], DT)  # the record from t = 0 on
-    np.testing.assert_allclose(part[:, 0], whole[100:, 0], atol=1e-9)
+    head = smoothing.smooth(x[100:], DT)  # the record from t = 0 on: its start is an end
+    np.testing.assert_allclose(head[:, 0], whole[100:, 0], atol=1e-9)
+    tail = smoothing.smooth(x[:-100], DT)  # the record up to t = 2 s: its end is an end
+    np.testing.assert_allclose(tail[:, 0], whole[:-100, 0], atol=1e-9)
+    # a regression's columns (N, 3, 11) are smoothed along their first axis alike
+    cols = np.broadcast_to(x[:, :, None], (len(x), 3, 11)) * np.arange(1, 12)
+    np.testing.assert_allclose(smoothing.smooth(cols, DT)[:, 2, 4], 5 * whole[:, 0],
+                               atol=1e-9)
 
 
 def test_the_old_reading_would_not_have_passed():

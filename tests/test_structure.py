@@ -107,9 +107,9 @@ def test_the_disturbance_level_is_read_off_the_equation_error(actuated):
     pmap = PhysicalMap(nominal.parameters.params)
     reg = concatenate([regression([b], nominal, pmap, est.BLOCK_S, comparison.chosen.actuator)
                        for b in bags])
-    # the roll's friction is named not identifiable on these bags and written nominal: its
-    # free IV estimate is weak-instrument noise (viscous_phi 5.6 N m s/rad once) that the
-    # roll's equation error would carry
+    # as identify reads it, off the written set: the roll's friction is named not
+    # identifiable on these bags and written nominal (its free IV estimate is weak-instrument
+    # noise, viscous_phi 5.6 N m s/rad once, that the roll's equation error would carry)
     theta = comparison.chosen.theta.copy()
     nominal_theta = pmap.theta_of(nominal.parameters.params, nominal.scenario.friction)
     weak = [PHYSICAL_NAMES.index(n) for n in ("viscous_phi", "coulomb_phi")]
@@ -121,3 +121,13 @@ def test_the_disturbance_level_is_read_off_the_equation_error(actuated):
 
 def test_the_cli_knows_every_structure():
     assert STRUCTURES == tuple(s.value for s in Structure)
+
+
+def test_a_test_from_few_blocks_says_it_is_weak(ideal):
+    """S is L x L from B blocks: under 2 L blocks the verdict says the test is weak."""
+    _, _, comparison = ideal
+    chosen = comparison.chosen
+    assert chosen.moments == 29 and chosen.blocks >= 2 * chosen.moments  # two 238 s bags
+    assert "weak test" not in verdict_of(comparison).sentence()
+    few = dataclasses.replace(comparison, chosen=dataclasses.replace(chosen, blocks=57))
+    assert "from only 57 blocks for its 29 moments: a weak test" in verdict_of(few).sentence()

@@ -59,7 +59,8 @@ class Moment:
 
 # The data's own commands are instruments too once they are older than every disturbance the
 # equation error at k contains: the error is the disturbance through the smoother twice (the
-# angles' and the columns'), samples k - 2w .. k + 2w; a command is a function of the
+# angles' and the columns'; the columns' G, 2 samples shorter, keeps it inside), samples
+# k - 2w .. k + 2w; a command is a function of the
 # disturbances before it, so commands from k - 2w - 1 and earlier are independent of it
 # (a white disturbance; a coloured one fails the over-identification test instead).
 LAGGED_SIGNALS = ("sum command", "sum command's rate", "difference command",
@@ -208,6 +209,13 @@ class Fit:
     p_value: float
     criterion: float  # Andrews' GMM-BIC: q + k ln(blocks), the least is chosen
     worst: tuple[tuple[str, float], ...]  # the test moments by |z|, largest first
+    blocks: int = 0  # B: S is estimated from these
+    moments: int = 0  # L: the moment vector's length (S is L x L)
+
+    @property
+    def weak_test(self) -> bool:
+        """Fewer than 2 L blocks: S (L x L) is estimated from too few, the test says little."""
+        return self.blocks < 2 * self.moments
 
     @property
     def actuator(self) -> RigActuator:
@@ -259,7 +267,7 @@ def fit_structure(prep: Prepared, structure: Structure) -> Fit:
     low, high = _intervals(at, eta, lo, hi, spread_inv) if names else (eta, eta)
     dof = m - len(names)
     return Fit(structure, eta, low, high, theta_iv, q, dof, float(chi2.sf(q, dof)),
-               q + len(names) * math.log(n_blocks), worst)
+               q + len(names) * math.log(n_blocks), worst, n_blocks, len(g))
 
 
 def _intervals(at: Callable[[Array], tuple[Moments, Array]], eta: Array, lo: Array,

@@ -160,7 +160,8 @@ def identify(bag_paths: list[str], nominal: LoadedScenario, seed: int = 0,
             f"{n}: {step1.why_not[n]}" for n in bad))
     levels, counts = None, encoder_counts(bags)
     if theta[0] > 0 and theta[1] > 0:  # an unphysical estimate is refused by check_rules
-        levels = disturbance_levels(reg.y - reg.x @ step1.value, pmap.params_of(theta),
+        # what the written set leaves: a weak term's free estimate is the instruments' noise
+        levels = disturbance_levels(reg.y - reg.x @ theta, pmap.params_of(theta),
                                     counts, dt)
     base = Identification(tuple(bag_paths), step1, theta, None, nominal_theta,
                           {b.path: b.dropped for b in bags}, pmap, vs, (SCALE_NOTE,), acf,

@@ -214,7 +214,8 @@ def _columns(angles: Array, volts: Array, dt: float, vs: float) -> Array:
     """The regression's columns of one segment: each term of eq. (1) through one filter.
 
     The cubic's q'' is the true q'' through G (heli_core.identify.smoothing); Y is linear in
-    q'', so its q'' part is taken as it is and every other term is G-smoothed.
+    q'', so its q'' part is taken as it is and every other term is G-smoothed (alike up to
+    M(q)'s change within the 0.25 s window, and the cubic's q' passing 0.99 at 2 Hz).
     """
     q, dq, ddq = smoothing.derivatives(angles, dt)
     held, still, off = smoothing.held_volts(volts), np.zeros_like(ddq), np.zeros_like(volts)

@@ -54,6 +54,9 @@ class Verdict:
         test = (f"Hansen's test of its {f.dof} moments p = {f.p_value:.2g} "
                 f"({'at least' if self.explains else 'below'} {P_MIN:g})")
         worst = "; ".join(f"{what} ({z:+.1f} sigma)" for what, z in f.worst[:3])
+        if f.weak_test:  # Hansen's Q with its finite-sample factor, but S from few blocks
+            test += (f" (from only {f.blocks} blocks for its {f.moments} moments: a weak test; "
+                     "fit two bags or more)")
         if self.explains:
             text = (f"the model explains the data: structure '{f.structure.value}', {test}; "
                     f"largest moments left: {worst}")
