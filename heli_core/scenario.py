@@ -202,6 +202,8 @@ class LoadedScenario:
         s = self.scenario
         try:
             return design_lqr_with(Rig.from_params(self.parameters.params), s.friction, s.lqr)
+        except ConfigError:  # a bad setting, named already (ConfigError is a ValueError)
+            raise
         except (np.linalg.LinAlgError, ValueError) as err:  # a rule needs it: name it
             raise ConfigError(f"the LQR design fails for these weights: {err}") from err
 
