@@ -45,6 +45,7 @@ from heli_sil.evaluation.montecarlo import failed_row
 from heli_sil.evaluation.study import Fault, Study
 from heli_sil.tools.graph_runner import GraphRunner
 from heli_sil.tools.inprocess import InProcessPool
+from heli_sil.tools.supervise import Discard
 
 PLUGIN_NAME = "heli-sil-graph-keeper"
 ENGINE_LOGGERS = ("distributed", "tornado", "asyncio")  # whose records go to the log file
@@ -110,7 +111,7 @@ class GraphKeeper(WorkerPlugin):
         return value
 
     def _serve(self) -> None:
-        log = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115 (the graph's output)
+        log = Discard()  # the graph's output (not /dev/null's buffered writer: supervise)
         try:
             while (item := self._jobs.get()) is not None:
                 job, scenario_file, done = item

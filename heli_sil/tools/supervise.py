@@ -10,6 +10,7 @@ Nodes are stopped as launch does: SIGINT, then SIGTERM, then SIGKILL, each after
 
 from __future__ import annotations
 
+import io
 import signal
 import subprocess
 import sys
@@ -49,6 +50,22 @@ class NodeProcess:
             return f"killed by {signal.Signals(-code).name}"
         return f"exit {code}"
 
+
+
+class Discard(io.TextIOBase):
+    """A text sink that keeps nothing and takes no lock: a graph's output nobody reads.
+
+    Not ``open(os.devnull)``: its buffered writer has a lock, and a node's reader thread (a
+    daemon) that holds it while the interpreter shuts down (a Dask worker that ends) aborts
+    the process with "Fatal Python error: _enter_buffered_busy", printed over the study's
+    stderr (issue 33: a broken line in test_study_faults).
+    """
+
+    def writable(self) -> bool:  # noqa: D102
+        return True
+
+    def write(self, text: str) -> int:  # noqa: D102
+        return len(text)
 
 
 def _pump(stream: IO[str], node: NodeProcess, out: IO[str], lock: threading.Lock) -> None:
