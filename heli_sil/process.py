@@ -143,7 +143,7 @@ def may_raise_priority(nice: int = REALTIME_NICE) -> bool:
     limit = resource.getrlimit(resource.RLIMIT_NICE)[0]  # its ceiling: 20 - limit
     if limit == resource.RLIM_INFINITY or limit >= 20 - nice:
         return True
-    try:
+    try:  # psutil does not read capabilities
         with open("/proc/self/status", encoding="ascii") as status:
             caps = next(line for line in status if line.startswith("CapEff:"))
     except (OSError, StopIteration):
@@ -176,9 +176,11 @@ def take_realtime_priority() -> int | None:
     wanted = os.environ.get(REALTIME_NICE_ENV, "")
     if not wanted or not may_raise_priority(int(wanted)):
         return None
-    for tid in os.listdir("/proc/self/task"):  # each thread: a niceness is a thread's
+    import psutil  # defers psutil: every node imports this module at start, few run real time
+
+    for thread in psutil.Process().threads():  # each thread: a niceness is a thread's
         try:
-            os.setpriority(os.PRIO_PROCESS, int(tid), int(wanted))
+            os.setpriority(os.PRIO_PROCESS, thread.id, int(wanted))
         except OSError:  # a thread that ended meanwhile
             continue
     set_autogroup_nice(wanted.encode())

@@ -20,7 +20,7 @@ from typing import Any
 import psutil
 
 from heli_sil.contract.graph import CONTROLLERS, FOXGLOVE, PLANT, RECORDER, REFERENCE_NODE
-from heli_sil.tools.leases import start_ticks
+from heli_sil.tools.leases import started_at
 
 BIN = Path(sys.executable).parent  # the environment's executables: heli-sil, the nodes, fastdds
 # An environment variable a case sets on what it starts, to find every process of it: a forked
@@ -46,7 +46,7 @@ def node_env(domain: int | str) -> dict[str, str]:
 def gone(pid: int) -> bool:
     """The process has ended: there is none of that pid, or it is a zombie (ended, its
     parent has yet to reap it)."""
-    return start_ticks(pid) < 0
+    return started_at(pid) < 0
 
 
 def ppid(pid: int) -> int:

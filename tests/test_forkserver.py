@@ -13,6 +13,7 @@ import pytest
 from helpers import BIN, heli_sil, wait_gone
 
 from heli_sil.process import node_setup
+from heli_sil.tools.accounting import child_rss_mb
 from heli_sil.tools.forkserver import ForkServer, ForkServerError
 
 HAS_AUTOGROUP = Path("/proc/self/autogroup").exists()
@@ -62,6 +63,8 @@ def test_a_forked_node_has_its_own_session_title_niceness_and_fds(server, tmp_pa
         assert str(tmp_path / "lease") in fds  # the domain's lease, held as long as it runs
         assert os.readlink(proc / "fd" / "0") == os.devnull
         assert child.poll() is None
+        # bench's RSS table names a forked node by its script (psutil splits its title)
+        assert child_rss_mb().get("heli-sil", 0.0) > 5.0
         child.kill()
         assert child.wait(timeout=60) == -signal.SIGKILL
         child.kill()  # no longer there: nothing happens (its pid may be another's by now)

@@ -1,4 +1,4 @@
-"""CPU and memory accounting of processes, read from /proc and getrusage (Linux).
+"""CPU and memory accounting of processes: psutil, getrusage and /proc/stat (Linux).
 
 What a process, its reaped children and the whole machine used: the benchmarks' per-node
 figures and the soak's machine line (``heli_sil.tools.bench``), and the suite's CPU per test
@@ -12,13 +12,15 @@ import re
 import resource
 from pathlib import Path
 
+import psutil
+
 from heli_sil.tools.forkserver import SERVER_MODULE, console_scripts
 
 
 def proc_cpu_s(pid: int) -> float:
-    """User + system CPU seconds of a running process (/proc/PID/stat)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    """User + system CPU seconds of a running process."""
+    times = psutil.Process(pid).cpu_times()
+    return float(times.user + times.system)
 
 
 class CpuWindow:
@@ -59,7 +61,7 @@ def _cpu_of(pids: dict[str, int]) -> dict[str, float]:
     for name, pid in pids.items():
         try:
             out[name] = proc_cpu_s(pid)
-        except (OSError, IndexError, ValueError):  # it ended (or is a zombie being reaped)
+        except psutil.Error:  # it ended (or is a zombie being reaped)
             continue
     return out
 
@@ -97,31 +99,28 @@ def child_rss_mb() -> dict[str, float]:
     They are this process's children, and the fork server's (heli_sil.tools.forkserver_loop),
     which is not itself counted.
     """
-    # a forked node's title is its argv joined by spaces (forkserver): find our script in it
-    # by name, since the venv's path may hold a space too
+    # a forked node's title is its argv joined by spaces (forkserver), which psutil splits at
+    # every space: find our script in the joined line by name (a venv's path may hold a space)
     titled = re.compile(r"/bin/(" + "|".join(map(re.escape, console_scripts())) + r")(?: |$)")
-    procs: dict[str, tuple[str, list[str], float]] = {}  # pid: (parent, argv, MB)
-    for status in Path("/proc").glob("[0-9]*/status"):
-        try:
-            fields = dict(line.split(":", 1) for line in status.read_text().splitlines()
-                          if ":" in line)
-            argv = (status.parent / "cmdline").read_bytes().rstrip(b"\0").decode().split("\0")
-        except OSError:  # gone meanwhile
+    procs: dict[int, tuple[int, str, float]] = {}  # pid: (parent, name, MB)
+    for proc in psutil.process_iter(["ppid", "cmdline", "memory_info"]):
+        argv, memory = proc.info["cmdline"], proc.info["memory_info"]
+        if not argv or memory is None:  # gone meanwhile, or a kernel thread
             continue
-        if len(argv) == 1 and f" -m {SERVER_MODULE} " in argv[0]:  # its title
-            argv = [SERVER_MODULE]
-        elif len(argv) == 1 and (m := titled.search(argv[0])):  # a forked node's title
-            argv = [m.group(1)]
-        procs[status.parent.name] = (fields.get("PPid", "").strip(), argv,
-                                     float(fields.get("VmRSS", "0 kB").split()[0]) / 1024.0)
-    me = str(os.getpid())
-    servers = {pid for pid, (parent, argv, _) in procs.items()
-               if parent == me and SERVER_MODULE in argv}
+        line = " ".join(argv)
+        if f" -m {SERVER_MODULE}" in line:
+            name = SERVER_MODULE
+        elif m := titled.search(line):  # our console script, forked or exec'd
+            name = m.group(1)
+        else:  # another executable (a user's controller): "python x.py" is named x.py
+            interpreter = Path(argv[0]).name.startswith("python")
+            name = Path(argv[1] if len(argv) > 1 and interpreter else argv[0]).name
+        procs[proc.pid] = (proc.info["ppid"], name, memory.rss / 2**20)
+    me = os.getpid()
+    servers = {pid for pid, (parent, name, _) in procs.items()
+               if parent == me and name == SERVER_MODULE}
     out: dict[str, float] = {}
-    for pid, (parent, argv, mb) in procs.items():
-        if pid in servers or not (parent == me or parent in servers):
-            continue
-        # a console script runs as "<venv>/bin/python[3[.11]] <script>": name the script
-        interpreter = Path(argv[0]).name.startswith("python")
-        out[Path(argv[1] if len(argv) > 1 and interpreter else argv[0]).name] = mb
+    for pid, (parent, name, mb) in procs.items():
+        if pid not in servers and (parent == me or parent in servers):
+            out[name] = mb
     return out

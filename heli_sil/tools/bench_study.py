@@ -11,7 +11,6 @@ growth of the process's memory or descriptors beyond noise.
 
 from __future__ import annotations
 
-import os
 import shutil
 import sys
 import tempfile
@@ -19,35 +18,34 @@ import time
 from pathlib import Path
 from typing import Any
 
+import psutil
+
 from heli_core.seeding import run_seeds
 from heli_sil.evaluation.montecarlo import settings_for
 from heli_sil.evaluation.study import Fault
 from heli_sil.tools.graph_runner import GraphRunner
 
 
-def _status(pid: int | str, key: str) -> int:
-    """A number of /proc/PID/status (VmRSS in kB, Threads); -1 if gone."""
+def _rss_mb(pid: int) -> float:
+    """A process's resident set size in MB (-1: gone)."""
     try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith(f"{key}:"):
-                return int(line.split()[1])
-    except OSError:
-        pass
-    return -1
+        return float(psutil.Process(pid).memory_info().rss) / 2**20
+    except psutil.Error:
+        return -1.0
 
 
 def _own() -> dict[str, float]:
-    return {"rss_mb": _status("self", "VmRSS") / 1024, "threads": _status("self", "Threads"),
-            "fds": len(os.listdir("/proc/self/fd"))}
+    me = psutil.Process()
+    return {"rss_mb": _rss_mb(me.pid), "threads": me.num_threads(), "fds": me.num_fds()}
 
 
 def _graph_rss(graph: Any) -> dict[str, float]:
     """{process: RSS in MB} of a graph's nodes and its fork server."""
-    rss = {n.name: _status(n.process.pid, "VmRSS") / 1024 for n in graph.graph.nodes
+    rss = {n.name: _rss_mb(n.process.pid) for n in graph.graph.nodes
            if n.process is not None}
     forks = getattr(graph.graph, "_forks", None)
     if forks is not None:
-        rss["fork server"] = _status(forks.process.pid, "VmRSS") / 1024
+        rss["fork server"] = _rss_mb(forks.process.pid)
     return rss
 
 

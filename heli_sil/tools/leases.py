@@ -6,20 +6,23 @@ inherit the locked descriptor, so the domain stays leased until the last of them
 not only while its supervisor runs. Nodes die with their supervisor (heli_sil.process), so a
 lease normally ends with its graph; one that does not (a process that escaped) is *stale*: its
 leaser is gone, another process still holds the lock. ``domains_in_use`` finds the holders
-(``/proc/PID/fd``), ``end_stale`` ends those that are this user's (``heli-sil domains``).
+(psutil: each process's open files), ``end_stale`` ends those that are this user's
+(``heli-sil domains``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import json
 import os
-import signal
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
+
+import psutil
 
 from heli_core.errors import HeliSilError
 
@@ -43,14 +46,14 @@ class LeaseRecord:
     """Who leased a domain, as its lock file records it."""
 
     pid: int
-    start_ticks: int  # the pid's start time (/proc/PID/stat): a reused pid is not the leaser
+    started_at: float  # the pid's start time (psutil): a reused pid is not the leaser
     uid: int
     command: str
     leased_at: float  # wall time (s since the epoch)
 
     def alive(self) -> bool:
         """Whether the process that leased the domain still runs."""
-        return start_ticks(self.pid) == self.start_ticks
+        return started_at(self.pid) == self.started_at
 
 
 @dataclass(frozen=True)
@@ -179,8 +182,9 @@ def _write_record(fh: IO[str]) -> None:
     pid = os.getpid()
     fh.seek(0)
     fh.truncate()
-    fh.write(json.dumps({"pid": pid, "start_ticks": start_ticks(pid), "uid": os.getuid(),
-                         "command": _command(pid), "leased_at": time.time()}) + "\n")
+    record = {"pid": pid, "started_at": started_at(pid), "uid": os.getuid(),
+              "command": _command(psutil.Process(pid)), "leased_at": time.time()}
+    fh.write(json.dumps(record) + "\n")
     fh.flush()
 
 
@@ -188,28 +192,26 @@ def read_record(domain: int, kind: str = "") -> LeaseRecord | None:
     """What the lock file of ``domain`` says of its leaser (None: nothing readable)."""
     try:
         raw = json.loads(lock_path(domain, kind).read_text(encoding="utf-8"))
-        return LeaseRecord(int(raw["pid"]), int(raw["start_ticks"]), int(raw["uid"]),
+        return LeaseRecord(int(raw["pid"]), float(raw["started_at"]), int(raw["uid"]),
                            str(raw["command"]), float(raw["leased_at"]))
     except (OSError, ValueError, KeyError, TypeError):
         return None
 
 
-def start_ticks(pid: int) -> int:
-    """The start time of ``pid`` in clock ticks since boot (-1: no such process)."""
+def started_at(pid: int) -> float:
+    """When ``pid`` started (s since the epoch; -1: no such process, or it has ended)."""
     try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return -1
-    fields = stat[stat.rfind(")") + 2:].split()
-    return -1 if fields[0] == "Z" else int(fields[19])  # a zombie has ended
+        proc = psutil.Process(pid)
+        return -1.0 if proc.status() == psutil.STATUS_ZOMBIE else proc.create_time()
+    except psutil.Error:
+        return -1.0
 
 
-def _command(pid: int) -> str:
+def _command(proc: psutil.Process) -> str:
     try:
-        raw = Path(f"/proc/{pid}/cmdline").read_bytes()
-    except OSError:
+        return " ".join(proc.cmdline()).strip() or "?"
+    except psutil.Error:
         return "?"
-    return " ".join(a.decode(errors="replace") for a in raw.split(b"\0") if a).strip() or "?"
 
 
 def _age(since: float) -> str:
@@ -220,27 +222,19 @@ def _age(since: float) -> str:
 def holders(path: Path) -> tuple[Holder, ...]:
     """The processes with ``path`` open (those whose descriptors this user may read)."""
     try:
-        target = os.stat(path)
+        target = path.resolve(strict=True)
     except OSError:
         return ()
     found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+    for proc in psutil.process_iter(["uids"]):
+        if proc.pid == os.getpid():
             continue
         try:
-            fds = list((entry / "fd").iterdir())
-            uid = entry.stat().st_uid
-        except OSError:  # gone, or not ours to look into
+            held = any(Path(f.path) == target for f in proc.open_files())
+            if held and proc.status() != psutil.STATUS_ZOMBIE:  # a zombie holds nothing
+                found.append(Holder(proc.pid, proc.info["uids"].effective, _command(proc)))
+        except psutil.Error:  # gone, or not ours to look into
             continue
-        for fd in fds:
-            try:
-                st = os.stat(fd)
-            except OSError:
-                continue
-            if (st.st_dev, st.st_ino) == (target.st_dev, target.st_ino):
-                if start_ticks(int(entry.name)) >= 0:  # a zombie holds nothing
-                    found.append(Holder(int(entry.name), uid, _command(int(entry.name))))
-                break
     return tuple(found)
 
 
@@ -282,17 +276,17 @@ def end_stale(use: DomainUse, timeout_s: float = 5.0) -> bool:
     """
     if not (use.stale and use.ours):
         return False
-    for sig in (signal.SIGTERM, signal.SIGKILL):
-        for h in use.holders:
-            try:
-                os.kill(h.pid, sig)
-            except ProcessLookupError:
-                pass
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if not is_leased(use.domain):
-                return True
-            time.sleep(0.05)
+    procs = []
+    for h in use.holders:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            procs.append(psutil.Process(h.pid))
+    for end in (psutil.Process.terminate, psutil.Process.kill):  # psutil: never a reused pid
+        for proc in procs:
+            with contextlib.suppress(psutil.NoSuchProcess):
+                end(proc)
+        procs = psutil.wait_procs(procs, timeout=timeout_s)[1]
+        if not procs:
+            break
     return not is_leased(use.domain)
 
 

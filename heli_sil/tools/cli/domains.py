@@ -10,11 +10,11 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from heli_sil.tools.leases import domains_in_use, end_stale
-
 
 def cmd_domains(args: argparse.Namespace) -> int:
     """List the leased domains; with --end-stale, end this user's stale ones."""
+    from heli_sil.tools.leases import domains_in_use, end_stale  # defers psutil (CLI start)
+
     uses = domains_in_use()
     if not uses:
         print("no ROS domain is leased by heli-sil on this machine")
