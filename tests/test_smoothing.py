@@ -64,3 +64,20 @@ def test_the_old_reading_would_not_have_passed():
     q = savgol_filter(angle, 25, 3, mode="interp")
     ratio = np.max(np.abs(ddq[100:-100])) / (w**2 * np.max(np.abs(q[100:-100])))
     assert ratio == pytest.approx(0.853, abs=0.005)
+
+
+@pytest.mark.parametrize("shape", [(400, 3), (25,), (30, 3, 2)])
+def test_the_cached_cubic_is_scipys_savgol_filter_in_mode_interp(shape):
+    """The regression's filters with their weights computed once are scipy's, ends included
+    (the shortest segment: one window)."""
+    rng = np.random.default_rng(7)
+    x = rng.normal(size=shape)
+    w = smoothing.window_samples(DT)
+    for deriv in (0, 1, 2):
+        want = savgol_filter(x, w, 3, deriv=deriv, delta=DT, axis=0, mode="interp")
+        np.testing.assert_allclose(smoothing.derivatives(x, DT)[deriv], want,
+                                   rtol=0, atol=1e-9 * np.abs(want).max())
+    np.testing.assert_allclose(smoothing.lowpass(x, DT), savgol_filter(
+        x, w, 3, axis=0, mode="interp"), rtol=0, atol=1e-9)
+    with pytest.raises(ValueError):  # shorter than a window: scipy's own refusal
+        smoothing.lowpass(x[:w - 1], DT)

@@ -24,8 +24,11 @@ accelerations they cause.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import correlate1d
 from scipy.signal import savgol_coeffs, savgol_filter
 
 Array = NDArray[np.float64]
@@ -52,6 +55,20 @@ def _common_kernel(sample_time_s: float) -> Array:
     return np.asarray(g[:-2])  # its last two entries are the zero sums
 
 
+@lru_cache(maxsize=32)
+def _continuation(window: int, n: int) -> tuple[Array, Array]:
+    """(before (n, window), after (n, window)): the cubic fitted to an end's window, continued.
+
+    A linear map of the window's samples (the least-squares fit is one), so it is computed
+    once per size and applied to every column by one product.
+    """
+    k = np.arange(window, dtype=float)
+    fit = np.linalg.pinv(np.vander(k, POLYORDER + 1))  # (4, window), highest power first
+    before = np.vander(np.arange(-n, 0, dtype=float), POLYORDER + 1) @ fit
+    after = np.vander(np.arange(window, window + n, dtype=float), POLYORDER + 1) @ fit
+    return before, after
+
+
 def _extended(x: Array, n: int, window: int) -> Array:
     """``x`` with ``n`` samples added at each end along axis 0.
 
@@ -59,29 +76,60 @@ def _extended(x: Array, n: int, window: int) -> Array:
     ``savgol_filter``'s mode "interp" assumes).
     """
     window = min(window, len(x))
-    k = np.arange(window, dtype=float)
     flat = x.reshape(len(x), -1)
-    head = np.polyfit(k, flat[:window], POLYORDER)  # (4, columns), highest power first
-    tail = np.polyfit(k, flat[-window:], POLYORDER)
-    before = np.arange(-n, 0, dtype=float)
-    after = np.arange(window, window + n, dtype=float)
-    ext = [np.vander(before, POLYORDER + 1) @ head, flat, np.vander(after, POLYORDER + 1) @ tail]
+    before, after = _continuation(window, n)
+    ext = [before @ flat[:window], flat, after @ flat[-window:]]
     return np.concatenate(ext).reshape((len(x) + 2 * n,) + x.shape[1:])
+
+
+@lru_cache(maxsize=32)
+def _savgol_operator(window: int, deriv: int, delta: float) -> tuple[Array, Array, Array]:
+    """The cubic's weights: (centred (window,), first half rows, last half rows).
+
+    ``savgol_filter``'s mode "interp" as one correlation and two small matrices: its first
+    and last window // 2 outputs are the cubic fitted to the end's window, evaluated there.
+    """
+    def weights(pos: int | None) -> Array:
+        return np.asarray(savgol_coeffs(window, POLYORDER, deriv=deriv, delta=delta, pos=pos,
+                                        use="dot"))
+    half = window // 2
+    return (weights(None), np.stack([weights(i) for i in range(half)]),
+            np.stack([weights(half + 1 + i) for i in range(half)]))
+
+
+def _savgol(x: Array, deriv: int, sample_time_s: float) -> Array:
+    """``savgol_filter(x, window, 3, deriv, delta, axis=0, mode="interp")``, cached weights.
+
+    The regression's columns are filtered once per trial of the structures' search (hundreds
+    of times per fit): scipy's edge fit (a polyfit per call) was a third of identify's time.
+    """
+    window = window_samples(sample_time_s)
+    x = np.asarray(x, dtype=float)
+    if len(x) < window:  # savgol_filter's own error
+        return np.asarray(savgol_filter(x, window, POLYORDER, deriv=deriv, delta=sample_time_s,
+                                        axis=0, mode="interp"))
+    centre, head, tail = _savgol_operator(window, deriv, sample_time_s)
+    half = window // 2
+    flat = x.reshape(len(x), -1)
+    out = correlate1d(flat, centre, axis=0, mode="constant")
+    out[:half] = head @ flat[:window]
+    out[len(x) - half:] = tail @ flat[-window:]
+    return np.asarray(out.reshape(x.shape), dtype=float)
 
 
 def smooth(x: Array, sample_time_s: float) -> Array:
     """G along axis 0 (the filter every term of eq. (1) sees; module docstring)."""
     g = _common_kernel(sample_time_s)
     half = len(g) // 2
-    padded = _extended(np.asarray(x, dtype=float), half, window_samples(sample_time_s))
-    return np.asarray(np.apply_along_axis(np.convolve, 0, padded, g, "valid"))
+    x = np.asarray(x, dtype=float)
+    padded = _extended(x, half, window_samples(sample_time_s)).reshape(len(x) + 2 * half, -1)
+    out = correlate1d(padded, g[::-1], axis=0, mode="constant")[half:len(x) + half]
+    return np.asarray(out.reshape(x.shape), dtype=float)
 
 
 def derivatives(angles_rad: Array, sample_time_s: float) -> tuple[Array, Array, Array]:
     """(q, q', q'') (N, 3) each of the angles (N, 3) of one gap-free segment (the cubic's)."""
-    w = window_samples(sample_time_s)
-    out = tuple(savgol_filter(angles_rad, w, POLYORDER, deriv=d, delta=sample_time_s, axis=0,
-                              mode="interp") for d in (0, 1, 2))
+    out = tuple(_savgol(angles_rad, d, sample_time_s) for d in (0, 1, 2))
     return out[0], out[1], out[2]
 
 
@@ -98,8 +146,7 @@ def held_volts(volts: Array) -> Array:
 
 def lowpass(x: Array, sample_time_s: float) -> Array:
     """The smoother (deriv 0) along axis 0 of any array: the regression's columns."""
-    return np.asarray(savgol_filter(x, window_samples(sample_time_s), POLYORDER, axis=0,
-                                    mode="interp"))
+    return _savgol(x, 0, sample_time_s)
 
 
 def _impulse_norm(response_of: str, sample_time_s: float) -> float:
