@@ -27,7 +27,7 @@ from heli_sil.contract import graph as g
 from heli_sil.contract import plant_loop as report
 from heli_sil.contract.graph_writers import CHECK_PERIOD_S
 from heli_sil.contract.plant_schedule import PlantSchedule, Said
-from heli_sil.contract.run_protocol import RunOrder
+from heli_sil.contract.run_protocol import Outcome, RunOrder
 from heli_sil.contract.run_summary import RunSummary, run_started, summary_for_orchestrator
 from heli_sil.process import console_script
 from heli_sil.ros import common as ros
@@ -71,14 +71,14 @@ class PlantNode(Node):
                                             if k in report.SETTINGS}})
 
     def run_one(self, executor: Executor, stopped: Callable[[], bool]
-                ) -> tuple[str, RunSummary]:
+                ) -> tuple[Outcome, RunSummary]:
         """One persistent run (heli_plant_node.runs.RunHost): its outcome and summary."""
         if not self._matched:  # the first run: every endpoint of the graph matched
             ros.wait_for_matches(self, executor, self.io.matches, self.p["startup_timeout_s"])
             self._matched = True
         self.publishing = True
         outcome = self.run_samples(executor, stopped)
-        if outcome != "fault":
+        if outcome is not Outcome.FAULT:
             self.publish_diagnostics()  # the run's last status (a fault sent its own)
         self.publishing = False
         return outcome, self.summary
@@ -121,14 +121,14 @@ class PlantNode(Node):
         finally:
             executor.remove_node(self)
 
-    def run_samples(self, executor: Executor, stopped: Callable[[], bool]) -> str:
+    def run_samples(self, executor: Executor, stopped: Callable[[], bool]) -> Outcome:
         """Step the run's samples until its end, a fault or ``stopped()``; its outcome."""
         self.get_logger().info(f"graph ready; running {self.n_samples} samples in {self.mode}")
         self._run_start = time.monotonic()
         self.schedule.start(self._run_start)
         outcome = SampleDriver(executor, self.schedule, self._publish_state, self._say, stopped,
                                self.context.ok).run(self.n_samples)
-        if outcome == "stopped":
+        if outcome is Outcome.STOPPED:
             print(f"interrupted at t = {self.loop.plant.time_s:.2f} s", flush=True)
         self.summary = report.summary_of(self.loop, time.monotonic() - self._run_start,
                                          self.run_cpu.per_sample_us())
@@ -138,7 +138,7 @@ class PlantNode(Node):
         self.io.summary(self.summary)
         if not self.session:
             summary_for_orchestrator(self.summary)  # for the orchestrator that started us
-        return "fault" if self.loop.fault is not None else outcome
+        return Outcome.FAULT if self.loop.fault is not None else outcome
 
 
 def main() -> int:

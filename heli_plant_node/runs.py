@@ -10,12 +10,13 @@ module never reads the node's fields.
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from typing import Protocol
 
 from rclpy.executors import Executor
 from rclpy.node import Node
 
-from heli_sil.contract.run_protocol import RunOrder
+from heli_sil.contract.run_protocol import Outcome, RunOrder
 from heli_sil.contract.run_summary import RunSummary
 from heli_sil.ros.run_link import RunLink, Tally
 
@@ -27,7 +28,7 @@ class RunHost(Protocol):
         """Build the state of ``order``'s run (ConfigError: refused)."""
 
     def run_one(self, executor: Executor, stopped: Callable[[], bool]
-                ) -> tuple[str, RunSummary]:
+                ) -> tuple[Outcome, RunSummary]:
         """Run the samples until the end, a fault or ``stopped()``: (outcome, summary)."""
 
 
@@ -50,6 +51,9 @@ class PlantRuns:
     def _on_stop(self, order: RunOrder) -> None:
         self._stop = order.run_id
 
+    def _stopped(self, run_id: int) -> bool:
+        return not self._node.context.ok() or self._stop == run_id
+
     def serve(self, executor: Executor) -> int:
         """Until shut down (0): wait for a go order, run, report done."""
         while self._node.context.ok():
@@ -57,7 +61,6 @@ class PlantRuns:
             if self._go is None:
                 continue
             run_id, self._go = self._go, None
-            outcome, summary = self._host.run_one(
-                executor, lambda r=run_id: not self._node.context.ok() or self._stop == r)
+            outcome, summary = self._host.run_one(executor, partial(self._stopped, run_id))
             self.link.finish(summary, outcome)
         return 0

@@ -14,6 +14,7 @@ from collections.abc import Callable
 from rclpy.executors import Executor, ExternalShutdownException
 
 from heli_sil.contract.plant_schedule import PlantSchedule, Said
+from heli_sil.contract.run_protocol import Outcome
 
 
 class SampleDriver:
@@ -25,8 +26,8 @@ class SampleDriver:
         self._executor, self._schedule = executor, schedule
         self._publish, self._say, self._stopped, self._ok = publish, say, stopped, ok
 
-    def run(self, n_samples: int) -> str:
-        """Samples 0 .. n_samples - 1 until a fault or a stop: "complete" or "stopped"."""
+    def run(self, n_samples: int) -> Outcome:
+        """Samples 0 .. n_samples - 1 until a fault or a stop: COMPLETE or STOPPED."""
         sample = self._lockstep if self._schedule.lockstep else self._realtime
         try:
             for k in range(n_samples):
@@ -35,8 +36,8 @@ class SampleDriver:
                 if not sample(k):
                     break
         except (KeyboardInterrupt, ExternalShutdownException):  # or SIGINT/SIGTERM mid-sample
-            return "stopped"
-        return "complete"
+            return Outcome.STOPPED
+        return Outcome.COMPLETE
 
     def _spin_until(self, done: Callable[[], bool], until_s: float) -> None:
         while not done() and (remaining := until_s - time.monotonic()) > 0:

@@ -26,8 +26,9 @@ from __future__ import annotations
 import json
 from collections import Counter
 from dataclasses import asdict, dataclass, field, replace
+from enum import StrEnum
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from heli_core.errors import HeliSilError
 from heli_sil.contract.run_summary import RunSummary, RunSummaryError
@@ -35,8 +36,43 @@ from heli_sil.contract.run_summary import RunSummary, RunSummaryError
 RUN_TOPIC = "/heli_sil/run"  # the conductor's orders (transient local: a late node sees them)
 STATUS_TOPIC = "/heli_sil/run_status"  # the nodes' reports
 
-ACTIONS = ("reset", "go", "stop", "end", "close")
-STATES = ("ready", "done", "closed", "error")
+
+
+class Action(StrEnum):
+    """What an order asks (its JSON spells the value)."""
+
+    RESET = "reset"
+    GO = "go"
+    STOP = "stop"
+    END = "end"
+    CLOSE = "close"
+
+
+class State(StrEnum):
+    """What a report says of its node."""
+
+    READY = "ready"
+    DONE = "done"
+    CLOSED = "closed"
+    ERROR = "error"
+
+
+class Outcome(StrEnum):
+    """How the plant's run ended (its done reports; none before)."""
+
+    NONE = ""
+    COMPLETE = "complete"  # every sample of the run
+    FAULT = "fault"  # the plant's fault (heli_sil.contract.plant_loop) ended it
+    STOPPED = "stopped"  # a stop order, or a signal
+
+
+def _member(kind: type[StrEnum], value: Any, what: str) -> Any:
+    """``kind(value)``, or a RunProtocolError naming the allowed values."""
+    try:
+        return kind(value)
+    except ValueError:
+        allowed = tuple(m.value for m in kind)
+        raise RunProtocolError(f"{what} must be one of {allowed}, got {value!r}") from None
 
 
 class RunProtocolError(HeliSilError, ValueError):
@@ -53,7 +89,7 @@ class RunOrder:
     """
 
     run_id: int
-    action: str
+    action: Action
     scenario_file: str = ""
     values: dict[str, Any] = field(default_factory=dict)
     per_node: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -71,12 +107,11 @@ class RunOrder:
     @classmethod
     def from_json(cls, text: str) -> RunOrder:
         """Parse an order, naming what is wrong with it (RunProtocolError)."""
-        order = _build(cls, text, "order")
+        order: RunOrder = _build(cls, text, "order")
         if not isinstance(order.run_id, int) or order.run_id < 0:
             raise RunProtocolError(f"order run_id must be an int >= 0, got {order.run_id!r}")
-        if order.action not in ACTIONS:
-            raise RunProtocolError(f"order action must be one of {ACTIONS}, got {order.action!r}")
-        if order.action == "reset" and not isinstance(order.values, dict):
+        order = replace(order, action=_member(Action, order.action, "order action"))
+        if order.action is Action.RESET and not isinstance(order.values, dict):
             raise RunProtocolError("a reset order's values must be an object")
         return order
 
@@ -100,11 +135,11 @@ class RunStatus:
 
     node: str
     run_id: int
-    state: str
+    state: State
     published: dict[str, int] = field(default_factory=dict)
     received: dict[str, int] = field(default_factory=dict)
     detail: str = ""
-    outcome: str = ""
+    outcome: Outcome = Outcome.NONE
     matched: dict[str, int] = field(default_factory=dict)
     serving: dict[str, int] = field(default_factory=dict)
     summary: RunSummary | None = None
@@ -123,9 +158,9 @@ class RunStatus:
     @classmethod
     def from_json(cls, text: str) -> RunStatus:
         """Parse a report (RunProtocolError when it is not one)."""
-        status = _build(cls, text, "report")
-        if status.state not in STATES:
-            raise RunProtocolError(f"report state must be one of {STATES}, got {status.state!r}")
+        status: RunStatus = _build(cls, text, "report")
+        status = replace(status, state=_member(State, status.state, "report state"),
+                         outcome=_member(Outcome, status.outcome, "report outcome"))
         if status.summary is not None:
             try:
                 summary = RunSummary.from_dict(status.summary)
@@ -166,8 +201,8 @@ class Tally:
         self.published.clear()
         self.received.clear()
 
-    def report(self, node: str, run_id: int, state: str, detail: str = "",
-               outcome: str = "", summary: RunSummary | None = None) -> RunStatus:
+    def report(self, node: str, run_id: int, state: State, detail: str = "",
+               outcome: Outcome = Outcome.NONE, summary: RunSummary | None = None) -> RunStatus:
         """The tally as a report (``received`` lists every subscribed topic)."""
         received = {t: self.received.get(t, 0) for t in self.subscribed}
         received.update(self.received)
@@ -242,6 +277,13 @@ def surplus(reports: dict[str, RunStatus]) -> dict[str, dict[str, int]]:
     return out
 
 
+class StopFlag(Protocol):
+    """An Event (threading's or multiprocessing's): once set, the run stops where it is."""
+
+    def is_set(self) -> bool:  # noqa: D102
+        ...
+
+
 @dataclass(frozen=True)
 class PersistentRun:
     """One run of a session: what ``heli-sil run`` would be asked (lockstep)."""
@@ -254,11 +296,30 @@ class PersistentRun:
     overrides: dict[str, object] = field(default_factory=dict)  # node parameters
     swap_to: str | None = None  # the other controller takes over at swap_at_s
     swap_at_s: float | None = None
-    stop: Any = None  # an Event (threading or multiprocessing): set, the run stops where it is
+    stop: StopFlag | None = None
     # a user's controller node (argv) acts in this run instead of ours; ``controller`` is then
     # its label. It is started for the run and stopped after it (it knows no reset order)
     controller_cmd: list[str] | None = None
     number: int | None = None  # what errors call the run (a study's run number); else its id
+
+
+@dataclass(frozen=True)
+class RunTimes:
+    """The wall time (s) of each step of a run.
+
+    Reset (until every node is ready), the run itself (go to the plant's done), end (the
+    draining) and close (the bag).
+    """
+
+    reset_s: float
+    run_s: float
+    end_s: float
+    close_s: float
+
+    @property
+    def overhead_s(self) -> float:
+        """What the run cost besides stepping."""
+        return self.reset_s + self.end_s + self.close_s
 
 
 @dataclass
@@ -266,10 +327,10 @@ class PersistentRunResult:
     """How a run went: the plant's outcome and summary, every node's last report, timings."""
 
     run_id: int
-    outcome: str  # complete, fault or stopped
+    outcome: Outcome
     summary: RunSummary  # the plant's, from its done report
     reports: dict[str, RunStatus]
-    wall_s: dict[str, float]  # reset, run, end, close (seconds of wall time)
+    wall_s: RunTimes
     bag_dir: Path
     lost: dict[str, dict[str, int]] = field(default_factory=dict)  # reader: topic: count
     # an external controller that exited before it was stopped (how, its last output), or
@@ -279,4 +340,11 @@ class PersistentRunResult:
     @property
     def overhead_s(self) -> float:
         """What the run cost besides stepping: reset, end (draining) and closing the bag."""
-        return self.wall_s["reset"] + self.wall_s["end"] + self.wall_s["close"]
+        return self.wall_s.overhead_s
+
+
+class GraphOfRuns(Protocol):
+    """A graph that stays up and does runs one at a time (heli_sil.tools.persistent_graph)."""
+
+    def run(self, run: PersistentRun) -> PersistentRunResult:
+        """One run, from reset to a closed bag (RunProtocolError if the graph cannot)."""

@@ -34,7 +34,12 @@ from heli_core.law import law_names
 from heli_core.scenario import LoadedScenario, load_scenario, with_overrides
 from heli_core.seeding import run_seeds
 from heli_sil.contract.run_params import run_info
-from heli_sil.contract.run_protocol import PersistentRun
+from heli_sil.contract.run_protocol import (
+    GraphOfRuns,
+    Outcome,
+    PersistentRun,
+    PersistentRunResult,
+)
 from heli_sil.evaluation.study import Engine, Study, default_max_failures
 
 CSV_FIELDS = ["controller", "run", "seed", "mae_theta_deg", "mae_psi_deg", "failure"]
@@ -184,22 +189,22 @@ def failed_row(controller: str, run: int, seed: int, reason: str) -> dict[str, A
             "mae_psi_deg": "nan", "failure": " ".join(reason.split())[:300]}
 
 
-def run_failure(result: Any) -> str | None:
-    """Why a persistent run (a PersistentRunResult) is not a valid result, or None."""
+def run_failure(result: PersistentRunResult) -> str | None:
+    """Why a persistent run is not a valid result, or None."""
     if result.controller_exit is not None:
         return f"the controller {result.controller_exit}"
-    problems = result.summary.problems()  # a RunSummary (heli_sil.contract.run_summary)
-    if result.outcome != "complete":
+    problems = result.summary.problems()
+    if result.outcome is not Outcome.COMPLETE:
         return f"the run ended with a {result.outcome}" + (f": {problems}" if problems else "")
     if result.lost:
         return f"messages lost (reader: topic: count): {result.lost}"
     return problems
 
 
-def run_in_graph(graph: Any, settings: MonteCarloSettings, controller: str, run: int,
+def run_in_graph(graph: GraphOfRuns, settings: MonteCarloSettings, controller: str, run: int,
                  seed: int, bag: Path, stop: Any = None, loaded: LoadedScenario | None = None
                  ) -> dict[str, Any] | None:
-    """One run in a graph that stays up (a PersistentGraph, passed in): its row.
+    """One run in a graph that stays up (tools.persistent_graph's, passed in): its row.
 
     None when ``stop`` stopped it (not a result); a failed row when it did not end well.
     """
@@ -211,7 +216,7 @@ def run_in_graph(graph: Any, settings: MonteCarloSettings, controller: str, run:
                                         montecarlo_run=run, **extra),
         settings.duration_s, dict(settings.overrides), stop=stop, controller_cmd=command,
         number=run))
-    if result.outcome == "stopped" and result.controller_exit is None:
+    if result.outcome is Outcome.STOPPED and result.controller_exit is None:
         return None
     failure = run_failure(result)
     return (failed_row(controller, run, seed, failure) if failure is not None
@@ -221,7 +226,7 @@ def run_in_graph(graph: Any, settings: MonteCarloSettings, controller: str, run:
 def run_montecarlo(settings: MonteCarloSettings, out_dir: Path, engine: Engine,
                    progress: bool = True,
                    max_failures: int | None = None, study_out: list[Study] | None = None
-                   ) -> tuple[dict[str, dict[str, Stat]], list[dict]]:
+                   ) -> tuple[dict[str, dict[str, Stat]], list[dict[str, Any]]]:
     """Run (or resume) a Monte Carlo; returns the table and every run's row.
 
     ``engine`` runs the pending runs (evaluation.study.Engine): the tools layer makes them

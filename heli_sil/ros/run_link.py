@@ -18,9 +18,12 @@ from heli_core.config import ConfigError
 from heli_sil.contract.run_protocol import (
     RUN_TOPIC,
     STATUS_TOPIC,
+    Action,
+    Outcome,
     RunOrder,
     RunProtocolError,
     RunStatus,
+    State,
     Tally,
 )
 from heli_sil.contract.run_summary import RunSummary
@@ -48,18 +51,17 @@ class RunLink:
     plant's: its run ended, with the RunSummary and outcome every later ``done`` repeats.
     """
 
-    def __init__(self, node: Node, tally: Tally, reset: Callable[[RunOrder], None],
+    def __init__(self, node: Node, tally: Tally, reset: Callable[[RunOrder], object],
                  go: Callable[[RunOrder], None] | None = None,
                  stop: Callable[[RunOrder], None] | None = None,
                  end: Callable[[RunOrder], None] | None = None,
                  close: Callable[[RunOrder], str] | None = None) -> None:
         self._node, self.tally = node, tally
-        self._hooks = {"reset": reset, "go": go, "stop": stop, "end": end}
-        self._close = close
+        self._reset, self._go, self._stop, self._end, self._close = reset, go, stop, end, close
         self.run_id: int | None = None
         self._went = False  # the current run's go came (a repeated go does nothing)
         self._summary: RunSummary | None = None
-        self._outcome = ""
+        self._outcome = Outcome.NONE
         qos = graph_qos(RUN_QOS_DEPTH)
         self._pub = node.create_publisher(String, STATUS_TOPIC, qos)
         node.create_subscription(String, RUN_TOPIC, self._receive, qos)
@@ -70,37 +72,43 @@ class RunLink:
         except RunProtocolError as err:
             self._node.get_logger().error(f"ignoring a malformed run order: {err}")
             return
-        name = self._node.get_name()
-        if order.action == "reset":
-            if order.run_id != self.run_id:  # a repeat of the current reset is only answered
-                try:
-                    self._hooks["reset"](order)  # type: ignore[misc]
-                except ConfigError as err:
-                    self.error(order.run_id, f"rejected run settings: {err}")
-                    return
-                self.run_id, self._summary, self._outcome = order.run_id, None, ""
-                self._went = False
-                self.tally.reset()
-            ready = self.tally.report(name, order.run_id, "ready")
-            self.report(dataclasses.replace(ready, matched=self._matched(),
-                                            serving=self._serving()))
-            return
-        if order.run_id != self.run_id:
+        if order.action is Action.RESET:
+            self._on_reset(order)
+        elif order.run_id != self.run_id:
             return  # not the run this node was reset for
-        if order.action == "close":
+        elif order.action is Action.CLOSE:
             if self._close is not None:
-                self.report(RunStatus(name, order.run_id, "closed", detail=self._close(order)))
-            return
-        if order.action == "go":
-            if self._went:
-                return
-            self._went = True
-        hook = self._hooks[order.action]
+                self.report(RunStatus(self._node.get_name(), order.run_id, State.CLOSED,
+                                      detail=self._close(order)))
+        elif order.action is Action.GO:
+            if not self._went:
+                self._went = True
+                self._call(self._go, order)
+        elif order.action is Action.STOP:
+            self._call(self._stop, order)
+        else:  # END
+            self._call(self._end, order)
+            self.report(self.tally.report(self._node.get_name(), order.run_id, State.DONE,
+                                          outcome=self._outcome, summary=self._summary))
+
+    @staticmethod
+    def _call(hook: Callable[[RunOrder], None] | None, order: RunOrder) -> None:
         if hook is not None:
             hook(order)
-        if order.action == "end":
-            self.report(self.tally.report(name, order.run_id, "done", outcome=self._outcome,
-                                          summary=self._summary))
+
+    def _on_reset(self, order: RunOrder) -> None:
+        if order.run_id != self.run_id:  # a repeat of the current reset is only answered
+            try:
+                self._reset(order)
+            except ConfigError as err:
+                self.error(order.run_id, f"rejected run settings: {err}")
+                return
+            self.run_id, self._summary, self._outcome = order.run_id, None, Outcome.NONE
+            self._went = False
+            self.tally.reset()
+        ready = self.tally.report(self._node.get_name(), order.run_id, State.READY)
+        self.report(dataclasses.replace(ready, matched=self._matched(),
+                                        serving=self._serving()))
 
     def _matched(self) -> dict[str, int]:
         """Matched publishers per subscribed topic (the reader's own view)."""
@@ -112,11 +120,11 @@ class RunLink:
         return _per_topic((p.topic_name, p.get_subscription_count())
                           for p in self._node.publishers)
 
-    def finish(self, summary: RunSummary, outcome: str) -> None:
+    def finish(self, summary: RunSummary, outcome: Outcome) -> None:
         """The plant's run ended: report done (and repeat this on every end order)."""
         assert self.run_id is not None
         self._summary, self._outcome = summary, outcome
-        self.report(self.tally.report(self._node.get_name(), self.run_id, "done",
+        self.report(self.tally.report(self._node.get_name(), self.run_id, State.DONE,
                                       outcome=outcome, summary=summary))
 
     def report(self, status: RunStatus) -> None:
@@ -126,7 +134,7 @@ class RunLink:
     def error(self, run_id: int, text: str) -> None:
         """Report that the node cannot do what run ``run_id`` asks (and log it)."""
         self._node.get_logger().error(f"run {run_id}: {text}")
-        self.report(RunStatus(self._node.get_name(), run_id, "error", detail=text))
+        self.report(RunStatus(self._node.get_name(), run_id, State.ERROR, detail=text))
 
 
 def _per_topic(counts: Iterable[tuple[str, int]]) -> dict[str, int]:
