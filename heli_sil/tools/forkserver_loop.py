@@ -129,7 +129,8 @@ def serve(fd: int, scripts: list[str]) -> Callable[[], Any] | None:
     accepting = True
     live: set[int] = set()
     while accepting or live:
-        ready, _, _ = select.select([sock, wake_r] if accepting else [wake_r], [], [], 1.0)
+        watched: list[socket.socket | int] = [sock, wake_r] if accepting else [wake_r]
+        ready, _, _ = select.select(watched, [], [], 1.0)
         if wake_r in ready:
             os.read(wake_r, 4096)
         _reap(sock, live)
@@ -138,51 +139,74 @@ def serve(fd: int, scripts: list[str]) -> Callable[[], Any] | None:
         msg, fds, _, _ = socket.recv_fds(sock, MAX_MESSAGE, 16)
         if not msg:  # the graph has no more nodes to start
             accepting = False
-            for stray in fds:
-                os.close(stray)
+            _close_all(fds)
             continue
         request = json.loads(msg)
         if "signal" in request:  # for a child not reaped yet: still ours, not a reused pid
-            if int(request["signal"]) in live:
-                try:
-                    os.kill(int(request["signal"]), int(request["number"]))
-                except ProcessLookupError:
-                    pass
-            for stray in fds:
-                os.close(stray)
+            _signal_child(request, live)
+            _close_all(fds)
             continue
-        name = Path(request["argv"][0]).name
-        threads = _threads()
-        if name not in entries or threads > 1 or not fds:
-            why = (f"not one of {sorted(entries)}" if name not in entries
-                   else f"{threads} threads: forking is not safe" if threads > 1
-                   else "no output pipe")
+        why = _refusal(request, entries, fds)
+        if why is not None:
             sock.send(json.dumps({"error": why}).encode())
-            for stray in fds:
-                os.close(stray)
+            _close_all(fds)
             continue
-        sys.stdout.flush()
-        sys.stderr.flush()
-        if _LIBC is not None:
-            _LIBC.fflush(None)  # C stdio too: what it holds would be written by every child
-        set_up_r, set_up_w = os.pipe()
-        server_pid = os.getpid()
-        pid = os.fork()
-        if pid == 0:
-            bind_to_parent(server_pid)  # first: no moment of the child outlives the server
-            os.close(set_up_r)
-            entry = _child(request, fds, entries, sock, [wake_r, wake_w], nice)
-            os.close(set_up_w)
+        entry = _fork(request, fds, entries, sock, (wake_r, wake_w), nice, live)
+        if entry is not None:  # in the child
             return entry
-        live.add(pid)
-        # the pid goes out once the child is what it will be (session, title, niceness): a
-        # `pgrep -f` on its argv right after "started" finds it (EOF: set up, or dead)
-        os.close(set_up_w)
-        os.read(set_up_r, 1)
+    return None
+
+
+def _close_all(fds: list[int]) -> None:
+    for fd in fds:
+        os.close(fd)
+
+
+def _signal_child(request: dict[str, Any], live: set[int]) -> None:
+    """Pass a signal on to a child of ours that has not been reaped (never a reused pid)."""
+    if int(request["signal"]) in live:
+        try:
+            os.kill(int(request["signal"]), int(request["number"]))
+        except ProcessLookupError:
+            pass
+
+
+def _refusal(request: dict[str, Any], entries: dict[str, Any], fds: list[int]) -> str | None:
+    """Why this node cannot be forked (None: it can)."""
+    name = Path(request["argv"][0]).name
+    threads = _threads()
+    if name not in entries:
+        return f"not one of {sorted(entries)}"
+    if threads > 1:
+        return f"{threads} threads: forking is not safe"
+    return None if fds else "no output pipe"
+
+
+def _fork(request: dict[str, Any], fds: list[int], entries: dict[str, Any],
+          sock: socket.socket, wake: tuple[int, int], nice: bytes,
+          live: set[int]) -> Callable[[], Any] | None:
+    """Fork the node: in the child, its entry; in the server, None once its pid is sent."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if _LIBC is not None:
+        _LIBC.fflush(None)  # C stdio too: what it holds would be written by every child
+    set_up_r, set_up_w = os.pipe()
+    server_pid = os.getpid()
+    pid = os.fork()
+    if pid == 0:
+        bind_to_parent(server_pid)  # first: no moment of the child outlives the server
         os.close(set_up_r)
-        for passed in fds:
-            os.close(passed)
-        sock.send(json.dumps({"pid": pid}).encode())
+        entry = _child(request, fds, entries, sock, list(wake), nice)
+        os.close(set_up_w)
+        return entry
+    live.add(pid)
+    # the pid goes out once the child is what it will be (session, title, niceness): a
+    # `pgrep -f` on its argv right after "started" finds it (EOF: set up, or dead)
+    os.close(set_up_w)
+    os.read(set_up_r, 1)
+    os.close(set_up_r)
+    _close_all(fds)
+    sock.send(json.dumps({"pid": pid}).encode())
     return None
 
 

@@ -22,7 +22,6 @@ import dataclasses
 import os
 import shlex
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -173,7 +172,7 @@ def _supervise(graph: Graph, order: list[NodeProcess],
     with supervising(order) as interrupted:
         graph.start()
         ended_at: float | None = None
-        while not interrupted["flag"]:
+        while not interrupted:
             running = [n for n in order if n.process is not None and n.process.poll() is None]
             if not running:
                 break
@@ -190,17 +189,17 @@ def _supervise(graph: Graph, order: list[NodeProcess],
                               f"{grace_s:.0f} s after {first_ended.name} ended: stopping it")
                     break
             time.sleep(0.05)
-        if interrupted["flag"]:
-            graph.say(f"interrupted ({signal.Signals(interrupted['signal']).name}): stopping")
+        if interrupted.received is not None:
+            graph.say(f"interrupted ({interrupted.received.name}): stopping")
         for n in order:
             graph.stop(n, sigint_timeout_s=stop_timeout_s)
         graph.close()
-    if interrupted["flag"]:
-        return 128 + int(interrupted["signal"])
+    if interrupted:
+        return interrupted.exit_code
     if failed:
         return 1  # another host failed first
     first = order[0].process
-    assert first is not None
+    assert first is not None and first.returncode is not None
     if first.returncode == 0 and any(n.process is not None and n.process.returncode != 0
                                      and not n.stopped_by_us for n in order[1:]):
         return 1  # the plant host finished, but another host failed

@@ -20,7 +20,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO
 
 from heli_sil.process import node_setup, own_autogroup_nice
 from heli_sil.ros.dds import remove_broken_shm_ports
@@ -207,19 +207,39 @@ class Graph:
 
 
 
+@dataclass
+class Interrupt:
+    """The signal that asked the run to stop (SIGINT or SIGTERM), once one came."""
+
+    received: signal.Signals | None = None
+
+    def __bool__(self) -> bool:
+        return self.received is not None
+
+    def request(self, sig: signal.Signals = signal.SIGINT) -> None:
+        """Stop as after ``sig`` (a ``stop`` event: as after Ctrl-C)."""
+        self.received = sig
+
+    @property
+    def exit_code(self) -> int:
+        """128 + the signal: 130 after SIGINT, 143 after SIGTERM."""
+        assert self.received is not None
+        return 128 + int(self.received)
+
+
 @contextmanager
-def supervising(processes: list[NodeProcess]) -> Iterator[dict[str, Any]]:
-    """While ``processes`` run: SIGINT and SIGTERM only set ``flag`` and ``signal``.
+def supervising(processes: list[NodeProcess]) -> Iterator[Interrupt]:
+    """While ``processes`` run: SIGINT and SIGTERM only set the ``Interrupt`` yielded.
 
     Ctrl-C, or a SIGTERM from a supervisor (systemd, docker stop, CI): the caller sees the flag
     and stops its processes in order, finishing the bag, and exits 128 + the signal. Signals
     are caught in the main thread only (a worker thread's run has ``stop`` instead). On the way
     out, any process still running is killed.
     """
-    interrupted: dict[str, Any] = {"flag": False, "signal": signal.SIGINT}
+    interrupted = Interrupt()
 
     def on_signal(signum: int, _frame: object) -> None:
-        interrupted.update(flag=True, signal=signum)
+        interrupted.request(signal.Signals(signum))
 
     in_main = threading.current_thread() is threading.main_thread()
     previous = ({sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}

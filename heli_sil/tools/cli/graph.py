@@ -67,20 +67,17 @@ def checked_overrides(args: argparse.Namespace, loaded: Any) -> dict[str, object
     return {**parameter_set_override(args), **node, **scenario}
 
 
-def cmd_run(args: argparse.Namespace) -> int:
-    """Run the scenario through the ROS 2 graph and print the MAE computed from the bag."""
-    # defers Numba and SciPy
-    from heli_sil.tools.orchestrator import RunRequest, run_graph_result, run_info
+def _run_options(args: argparse.Namespace) -> tuple[list[str] | None, str | None,
+                                                    list[str] | None]:
+    """(the external controller's argv, the other controller, the plant's argv), checked.
 
-    # reject a bad scenario before starting any process
-    loaded = load(args, node_parameter, graph=True)
-    seed = loaded.scenario.seed if args.seed is None else args.seed
+    Options that cannot go together are refused here, before any process starts.
+    """
     if (args.controller is None) == (args.controller_cmd is None):
         raise ConfigError("give exactly one of --controller and --controller-cmd")
     external = shlex.split(args.controller_cmd) if args.controller_cmd is not None else None
     if external is not None and not external:
         raise ConfigError("--controller-cmd is empty")
-    controller = args.controller or "external"
     if (args.swap_at is None) != (args.swap_to is None):
         raise ConfigError("--swap-at and --swap-to go together (--standby starts the other "
                           "controller for a swap by hand)")
@@ -108,6 +105,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     plant_cmd = shlex.split(args.plant_cmd) if getattr(args, "plant_cmd", None) else None
     if plant_cmd is not None and (args.netns or args.remote_controller):
         raise ConfigError("--plant-cmd runs the driver here, with the rest of the graph")
+    return external, other, plant_cmd
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Run the scenario through the ROS 2 graph and print the MAE computed from the bag."""
+    # defers Numba and SciPy
+    from heli_sil.tools.orchestrator import RunRequest, run_graph_result, run_info
+
+    # reject a bad scenario before starting any process
+    loaded = load(args, node_parameter, graph=True)
+    seed = loaded.scenario.seed if args.seed is None else args.seed
+    external, other, plant_cmd = _run_options(args)
+    controller = args.controller or "external"
     bag = args.bag if args.bag is not None else default_bag_dir(controller, seed)
     if bag.exists():
         raise ConfigError(f"bag directory {bag} exists already, not overwriting")
