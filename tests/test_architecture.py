@@ -113,12 +113,15 @@ def test_the_docs_topic_table_is_the_contracts():
     assert f"keep-last {graph.QOS_DEPTH}" in contract
 
 
-@pytest.mark.parametrize("layer", ["heli_core", "heli_sil.contract", "heli_sil.evaluation"])
+@pytest.mark.parametrize("layer", ["heli_core", "heli_sil.contract", "heli_sil.evaluation",
+                                   "heli_sil.tools", "heli_sil.tools.cli"])
 def test_the_pure_layers_load_no_rclpy(layer):
+    """The tools reach rclpy only through the ROS glue, when a command needs it."""
     import importlib
     import pkgutil
     package = importlib.import_module(layer)
-    modules = [m.name for m in pkgutil.iter_modules(package.__path__, f"{layer}.")]
+    modules = [m.name for m in pkgutil.iter_modules(package.__path__, f"{layer}.")
+               if not m.name.endswith(".__main__")]  # that one runs the CLI
     code = ("import importlib, sys\n"
             f"for m in {modules!r}: importlib.import_module(m)\n"
             "bad = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_runtime_py')]\n"

@@ -2,7 +2,8 @@
 
 Holds what every node shares (``common``: QoS, stamps, ``run_node``; ``dds``: the graph's DDS
 environment; ``scenario_parameters``: scenario <-> ROS parameters), the nodes' link to a graph
-that stays up (``run_link``), the ros2cli-like command-line node (``introspect``, with
+that stays up (``run_link``) and its conductor (``conductor``), the transport's floor for the
+benchmarks (``ping_pong``), the ros2cli-like command-line node (``introspect``, with
 ``discovery``) and the swap.
 
 It also holds the node shells that are no one node package's: the controller shell

@@ -36,7 +36,6 @@ from heli_sil.contract.graph import (
     CLOCK,
     CONTROLLERS,
     JOINT_STATES,
-    MOTOR_NAMES,
     NN_VOLTAGES,
     PLANT,
     RECORDER,
@@ -44,6 +43,7 @@ from heli_sil.contract.graph import (
     VOLTAGES,
     GraphSpec,
 )
+from heli_sil.contract.run_protocol import Outcome
 from heli_sil.contract.run_summary import RunSummary
 from heli_sil.evaluation.analysis import read_trajectory
 from heli_sil.evaluation.montecarlo import run_montecarlo, settings_for
@@ -66,25 +66,6 @@ from heli_sil.tools.orchestrator import (
 )
 from heli_sil.tools.persistent_graph import PersistentGraph, PersistentRun
 
-PING, PONG = "/bench/ping", "/bench/pong"
-
-
-def echo_main() -> int:
-    """The echo side of the ping-pong: every /bench/ping is sent back on /bench/pong."""
-    import rclpy
-    from rclpy.node import Node
-    from sensor_msgs.msg import JointState
-
-    from heli_sil.ros.common import graph_qos, run_node  # defers rclpy (the echo process only)
-
-    def factory() -> Node:
-        node = rclpy.create_node("bench_echo")
-        pub = node.create_publisher(JointState, PONG, graph_qos())
-        node.create_subscription(JointState, PING, pub.publish, graph_qos())
-        return node
-
-    return run_node(factory)
-
 
 def pingpong(round_trips: int, domain_id: int, paced_hz: float = 0.0
              ) -> tuple[float, float, float]:
@@ -94,52 +75,26 @@ def pingpong(round_trips: int, domain_id: int, paced_hz: float = 0.0
     ``paced_hz``: what one message each way per sample costs the two processes, in cores
     (their CPU over the round trips' wall time), the floor under a real-time graph's CPU.
     """
-    import rclpy
-    from rclpy.experimental import EventsExecutor
-    from sensor_msgs.msg import JointState
-
-    from heli_sil.ros.common import graph_qos, joint_state  # defers rclpy (the ping-pong only)
+    from heli_sil.ros.ping_pong import Pinger  # defers rclpy (the ping-pong only)
 
     env = graph_env(dict(os.environ), domain_id)  # the graph's DDS settings
-    echo = subprocess.Popen([sys.executable, "-m", "heli_sil.tools.bench", "echo"], env=env)
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
+    echo = subprocess.Popen([sys.executable, "-m", "heli_sil.ros.ping_pong"], env=env)
     try:
-        node = rclpy.create_node("bench_ping", context=context)
-        answered: list[bool] = []
-        pub = node.create_publisher(JointState, PING, graph_qos())
-        node.create_subscription(JointState, PONG, lambda _: answered.append(True), graph_qos())
-        executor = EventsExecutor(context=context)  # the graph's executor (make_executor)
-        executor.add_node(node)
-        deadline = time.monotonic() + 30
-        while pub.get_subscription_count() < 1 or node.count_publishers(PONG) < 1:
-            executor.spin_once(timeout_sec=0.05)
-            if time.monotonic() > deadline:
-                raise RuntimeError("ping-pong echo not matched within 30 s")
-        msg = joint_state(0, MOTOR_NAMES, effort=np.zeros(2))
-        for _ in range(50):  # warm-up, also lets the echo's publisher match us
-            answered.clear()
-            pub.publish(msg)
-            executor.spin_once(timeout_sec=1.0)
-        rtts = []
-        cpu0_s, wall0_s = proc_cpu_s(os.getpid()) + proc_cpu_s(echo.pid), time.monotonic()
-        for i in range(round_trips):
-            if paced_hz > 0:  # wait for the period, spinning as a node does
-                while (left := wall0_s + i / paced_hz - time.monotonic()) > 0:
-                    executor.spin_once(timeout_sec=left)
-            answered.clear()
-            t0 = time.perf_counter()
-            pub.publish(msg)
-            while not answered:
-                executor.spin_once(timeout_sec=1.0)
-            rtts.append(time.perf_counter() - t0)
-        cores = ((proc_cpu_s(os.getpid()) + proc_cpu_s(echo.pid) - cpu0_s)
-                 / (time.monotonic() - wall0_s))
+        with Pinger(domain_id) as ping:
+            ping.wait_matched(30.0)
+            ping.warm_up()
+            rtts = []
+            cpu0_s, wall0_s = proc_cpu_s(os.getpid()) + proc_cpu_s(echo.pid), time.monotonic()
+            for i in range(round_trips):
+                if paced_hz > 0:  # wait for the period, spinning as a node does
+                    ping.idle_until(wall0_s + i / paced_hz)
+                rtts.append(ping.round_trip())
+            cores = ((proc_cpu_s(os.getpid()) + proc_cpu_s(echo.pid) - cpu0_s)
+                     / (time.monotonic() - wall0_s))
         return round_trips / sum(rtts), float(np.median(rtts)) * 1e3, cores
     finally:
         echo.send_signal(signal.SIGINT)
         echo.wait(timeout=10)
-        rclpy.try_shutdown(context=context)
 
 
 def free_domain() -> int:
@@ -270,12 +225,14 @@ def session_overhead(loaded: LoadedScenario, tmp: Path) -> dict[str, float]:
     with (tmp / "session.log").open("w") as log, PersistentGraph(loaded.path, out=log) as g:
         g.run(PersistentRun("nnpd", 1, tmp / "warm_up", duration_s=1.0))
         result = g.run(PersistentRun("nnpd", 2, tmp / "full"))
-    if result.outcome != "complete":
+    if result.outcome is not Outcome.COMPLETE:
         raise RuntimeError(f"the session run ended with a {result.outcome}: "
                            f"{result.summary.line()}")
     start = time.perf_counter()
     read_trajectory(result.bag_dir, commands=False).mae_deg()  # as bag_row does
-    return {**result.wall_s, "analysis": time.perf_counter() - start}
+    t = result.wall_s
+    return {"reset": t.reset_s, "run": t.run_s, "end": t.end_s, "close": t.close_s,
+            "analysis": time.perf_counter() - start}
 
 
 def bench_montecarlo(runs: int, baseline_runs: int, graph_runs: int, jobs: int) -> str:
@@ -383,7 +340,3 @@ def bench_soak(minutes: float, controller: str = "nnpd", warm_up_s: float = 10.0
         end = last.get(name, float("nan"))
         lines.append(f"  {name:<24} {first[name]:8.1f} {end:8.1f}  {end - first[name]:+7.1f}")
     return "\n".join(lines)
-
-
-if __name__ == "__main__":
-    sys.exit(echo_main() if sys.argv[1:] == ["echo"] else 2)
