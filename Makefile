@@ -37,7 +37,7 @@ run: env
 	$(PY) -m heli_core.compile
 	$(VENV)/bin/heli-sil paper $(PAPER_ARGS)
 
-test: env foxglove-client lint typecheck unit
+test: env foxglove-client lint unit
 
 # The live view's test speaks the Foxglove WebSocket protocol through Foxglove's own npm
 # packages (exact versions in tests/foxglove_client/package-lock.json); node 20 and npm.
@@ -48,12 +48,14 @@ $(FOXGLOVE_CLIENT)/node_modules/.installed: $(FOXGLOVE_CLIENT)/package-lock.json
 	npm ci --prefix $(FOXGLOVE_CLIENT) --no-audit --no-fund --loglevel=error
 	@touch $@
 
-lint: env
+lint: env typecheck
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/lint-imports  # the layers contract and no import cycle (pyproject.toml)
+	$(VENV)/bin/lint-imports  # the layers, rclpy's place and no import cycle (pyproject.toml)
 
+# The whole product, strict (pyproject.toml: rclpy's and Dask's unannotated calls allowed where
+# they are made)
 typecheck: env
-	$(VENV)/bin/mypy heli_core
+	$(VENV)/bin/mypy $(SOURCES)
 
 unit: env
 	$(PY) -m heli_core.compile  # quick when the kernels' cache is current

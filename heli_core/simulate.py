@@ -10,6 +10,7 @@ laws by name (heli_core.law): no branch on the kind here.
 from __future__ import annotations
 
 import csv
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from heli_core.design import Design, design
+from heli_core.excitation import ExcitationReference
 from heli_core.law import Controller, Reference, make_law
 from heli_core.metrics import mean_absolute_error_deg
 from heli_core.plant import Plant, draw_disturbance
@@ -84,7 +86,8 @@ def simulate(loaded: LoadedScenario, kind: str, seed: int | None = None,
 
 def simulate_batch(loaded: LoadedScenario, kind: str, seeds: list[int],
                    duration_s: float | None = None, gains: Design | None = None,
-                   references: list[CircleReference] | None = None) -> Array:
+                   references: Sequence[CircleReference | ExcitationReference] | None = None
+                   ) -> Array:
     """(theta, psi) MAE in degrees of one run per seed, all runs stepped together (B, 2).
 
     Run b equals ``simulate(loaded, kind, seeds[b])`` up to floating-point rounding: the same

@@ -81,7 +81,7 @@ class ReferenceNode(Node):
         the newest per sample).
         """
         s = loaded.scenario
-        self._clock, self._circle = SampleClock(s.sample_time_s), loaded.reference()
+        self._samples, self._circle = SampleClock(s.sample_time_s), loaded.reference()
         self._n = s.n_samples + 1  # the state after the last step has one too
         if restart:
             self._now = 0
@@ -95,10 +95,10 @@ class ReferenceNode(Node):
             start, stop = self._next, min(self._n, self._next + CHUNK_SAMPLES)
             # arange(start, stop) * T: bit-identical to arange(n) * T of the in-process run
             pos, vel, acc = self._circle.sample(np.arange(start, stop, dtype=np.float64)
-                                                * self._clock.sample_time_s)
+                                                * self._samples.sample_time_s)
             self._pub.publish(cdr.encode_joint_trajectory(
-                self._clock.stamp_ns(start), REFERENCE_JOINTS,
-                [(pos[j].tolist(), vel[j].tolist(), acc[j].tolist(), self._clock.stamp_ns(j))
+                self._samples.stamp_ns(start), REFERENCE_JOINTS,
+                [(pos[j].tolist(), vel[j].tolist(), acc[j].tolist(), self._samples.stamp_ns(j))
                  for j in range(stop - start)]))
             self.cpu.tick(stop - start)
             self.tally.published[REFERENCE] += 1
@@ -112,7 +112,7 @@ class ReferenceNode(Node):
             self._clock_sub = None
 
     def _on_clock(self, data: bytes) -> None:
-        now = self._clock.index(cdr.leading_stamp_ns(data))
+        now = self._samples.index(cdr.leading_stamp_ns(data))
         if now >= self._now + CHUNK_SAMPLES:  # a chunk's worth later: top the horizon up
             self._now = now
             self._publish_ahead()

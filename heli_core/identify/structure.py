@@ -134,7 +134,8 @@ def kf_columns(problem: Problem, act: RigActuator) -> tuple[Array, Array]:
     return np.concatenate(xs), np.concatenate(zs)
 
 
-def regression(problem: Problem, act: RigActuator) -> tuple[Array, Array, Array, Array]:
+def regression(problem: Problem, act: RigActuator
+               ) -> tuple[Array, Array, Array, NDArray[np.int64]]:
     """(X, Z, y, block) of every segment with the thrust of ``act``."""
     x = np.concatenate([s.x for s in problem.segments])
     z = np.concatenate([s.z for s in problem.segments])

@@ -312,7 +312,9 @@ def _point(r: _Reader) -> tuple[TrajectoryPointData, list[tuple[int, int]],
             seqs.append(())
     r.align(4)
     time_at = r.pos - start
-    return TrajectoryPointData(*seqs, r.time()), counts, values, time_at
+    positions, velocities, accelerations, effort = seqs
+    return (TrajectoryPointData(positions, velocities, accelerations, effort, r.time()), counts,
+            values, time_at)
 
 
 def _uniform_points(r: _Reader, n: int, stride: int, counts: list[tuple[int, int]],

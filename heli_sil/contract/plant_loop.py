@@ -306,7 +306,8 @@ class SampleLoop:
     def __init__(self, plant: Plant, arbiter: CommandArbiter, schedule: ScheduleCounters,
                  fault_at_s: float) -> None:
         self.plant, self.arbiter, self.schedule = plant, arbiter, schedule
-        self.fault_at_s, self.fault = fault_at_s, None
+        self.fault_at_s = fault_at_s
+        self.fault: PlantFault | None = None
         self.once = Once()
         self.timed_out = False
         self.foreign: list[str] = []  # writers on the graph's topics that are not its own, now

@@ -176,7 +176,7 @@ class BagWriter:
 
     def flush(self) -> None:
         """Write the open chunk to the file now (a killed writer keeps what it flushed)."""
-        self._writer.flush()
+        self._writer.flush()  # type: ignore[no-untyped-call]  # mcap's own, unannotated
 
     def message_counts(self) -> dict[str, int]:
         """Messages written per topic so far."""
@@ -217,7 +217,7 @@ class BagWriter:
         meta = self._metadata()
         self._writer.add_metadata("rosbag2", {"serialized_metadata": yaml.safe_dump(
             meta, sort_keys=False)})
-        self._writer.finish()
+        self._writer.finish()  # type: ignore[no-untyped-call]  # mcap's own, unannotated
         self._fh.close()
         with (self.directory / "metadata.yaml").open("w", encoding="utf-8") as fh:
             yaml.safe_dump({"rosbag2_bagfile_information": meta}, fh, sort_keys=False)

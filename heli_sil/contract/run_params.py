@@ -143,7 +143,7 @@ def derived_settings(spec: GraphSpec) -> dict[str, dict[str, object]]:
     of them would let state 0 or reference 0 miss a controller, and the plant would wait.
     """
     counts: dict[str, dict[str, object]] = {d.name: {} for d in spec.nodes}
-    counts[PLANT.name] = spec.plant_counts()
+    counts[PLANT.name] = dict(spec.plant_counts())
     counts[REFERENCE_NODE.name] = {"min_subscribers": spec.readers(REFERENCE, REFERENCE_NODE)}
     for d in spec.controllers():
         if d.holds_first_messages:  # ours; a user's controller has its own rule

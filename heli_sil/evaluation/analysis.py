@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -369,8 +370,8 @@ def read_analysed(bag: str | os.PathLike[str]) -> tuple[BagReport, BagTrajectory
     return report, traj if files.note is None else replace(traj, notes=(files.note,))
 
 
-def segments(traj: BagTrajectory, changes: list[tuple[int, str, tuple[str, ...]]] = ()
-             ) -> list[dict[str, Any]]:
+def segments(traj: BagTrajectory,
+             changes: Sequence[tuple[int, str, tuple[str, ...]]] = ()) -> list[dict[str, Any]]:
     """Runs of samples answered by the same controller under the same parameters, each MAE.
 
     A swap splits them, and so does a change of a controller's parameters (``changes``:

@@ -32,7 +32,6 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from scipy.stats import qmc
 from tqdm import tqdm
 
 from heli_core.config import ConfigError, flatten
@@ -44,14 +43,17 @@ from heli_sil.evaluation.calibrate_space import (
     CONTINUOUS,
     PAPER_TABLE1_MEANS,
     PLANT,
-    RATE_CUTOFF_RAD_S,
+    Half,
+    Halves,
+    Variants,
     controller_variant,
+    draw_shapes,
     one_at_a_time_alternatives,
+    perturbed_shape,
+    perturbed_variant,
     plant_overrides,
     residuals,
 )
-
-Half = tuple[list[float], list[float]] | str  # (means, stds) of one controller, or refusal
 
 
 @dataclass(frozen=True)
@@ -183,7 +185,9 @@ def _halves(settings: CalibrationSettings, plants: list[dict[str, Any]],
     return out
 
 
-def _readings(plants, shapes, variants, halves, runs) -> tuple[list[Reading], dict[str, int]]:
+def _readings(plants: list[dict[str, Any]], shapes: list[list[dict[str, float]]],
+              variants: Variants, halves: Halves, runs: int
+              ) -> tuple[list[Reading], dict[str, int]]:
     """Every pairing of PID and NNPD variants under each plant part and shape."""
     readings: list[Reading] = []
     refused: dict[str, int] = {}  # plant parts x shapes by rule; controller designs by variant
@@ -221,31 +225,6 @@ def _distinct(readings: list[Reading]) -> list[Reading]:
     return chosen
 
 
-def _shapes(n: int, rng: np.random.Generator) -> list[dict[str, float]]:
-    names = list(CONTINUOUS)
-    unit = qmc.LatinHypercube(d=len(names), seed=rng).random(n)
-    lo, hi = (np.array([CONTINUOUS[k][i] for k in names]) for i in (0, 1))
-    return [dict(zip(names, (lo + u * (hi - lo)).tolist(), strict=True)) for u in unit]
-
-
-def _perturbed(shape: dict[str, float], n: int, rng: np.random.Generator
-               ) -> list[dict[str, float]]:
-    return [{k: float(np.clip(v + rng.normal(scale=0.08 * (CONTINUOUS[k][1] - CONTINUOUS[k][0])),
-                              CONTINUOUS[k][0], CONTINUOUS[k][1])) for k, v in shape.items()}
-            for _ in range(n)]
-
-
-def _perturbed_variant(variant: dict[str, Any], rng: np.random.Generator) -> dict[str, Any]:
-    """The variant with a first-order cutoff moved by a factor of about e^(+-0.3)."""
-    out = dict(variant)
-    for key, value in variant.items():
-        if key.endswith("derivative_cutoff_rad_s") and out.get(
-                key.replace("derivative_cutoff_rad_s", "rate_estimate")) == "first_order":
-            lo, hi = RATE_CUTOFF_RAD_S
-            out[key] = float(np.clip(value * math.exp(rng.normal(scale=0.3)), lo, hi))
-    return out
-
-
 SHAPE_FREE_RULES = ("rests on its table at 0 V", "hover inside the saturation margin",
                     "the disturbance cannot lift the resting body off its table")
 
@@ -253,7 +232,8 @@ SHAPE_FREE_RULES = ("rests on its table at 0 V", "hover inside the saturation ma
 def _shape_free_refusals(base: LoadedScenario, combos: list[dict[str, Any]]
                          ) -> tuple[list[dict[str, Any]], dict[str, int]]:
     """The combinations no shape can rescue (rest, lift and hover rules) out, counted by rule."""
-    feasible, refused = [], {}
+    feasible: list[dict[str, Any]] = []
+    refused: dict[str, int] = {}
     for plant in combos:
         try:
             with_overrides(base, plant_overrides(base, plant, {}))
@@ -279,7 +259,8 @@ def _warm_start(base: LoadedScenario) -> tuple[dict[str, Any], dict[str, float]]
     return plant, {k: float(shipped[k]) for k in CONTINUOUS}
 
 
-def _confirm(settings, base, readings, runs, pool, progress, what) -> list[Reading]:
+def _confirm(settings: CalibrationSettings, base: LoadedScenario, readings: list[Reading],
+             runs: int, pool: Executor, progress: bool, what: str) -> list[Reading]:
     """The readings again with ``runs`` seeds (each its own plant part, shape, variants)."""
     plants = [r.plant for r in readings]
     shapes = [[r.shape] for r in readings]
@@ -296,7 +277,8 @@ def _confirm(settings, base, readings, runs, pool, progress, what) -> list[Readi
 def one_at_a_time(settings: CalibrationSettings, base: LoadedScenario, pool: Executor,
                   progress: bool) -> list[dict[str, Any]]:
     """Each single choice alone from ``base``: its four means (rows; the first is the base)."""
-    alternatives = [("base", {})] + one_at_a_time_alternatives(base)
+    alternatives: list[tuple[str, dict[str, Any]]] = [("base", {})]
+    alternatives += one_at_a_time_alternatives(base)
     tasks, keys = [], []
     for i, (_, ov) in enumerate(alternatives):
         for c in ("pid", "nnpd"):
@@ -328,7 +310,7 @@ def run_calibration(settings: CalibrationSettings, pool: Executor, progress: boo
     combos = [dict(zip(PLANT, v, strict=True)) for v in itertools.product(*PLANT.values())]
     feasible, shape_free = _shape_free_refusals(base, combos)
     plants = [feasible[i] for i in rng.permutation(len(feasible))[:settings.plants]]
-    shapes = [_shapes(settings.shapes, rng) for _ in plants]
+    shapes = [draw_shapes(settings.shapes, rng) for _ in plants]
     warm = _warm_start(base)
     if warm is not None:
         plants[0], shapes[0][0] = warm
@@ -339,8 +321,8 @@ def run_calibration(settings: CalibrationSettings, pool: Executor, progress: boo
     screened, refused = _readings(plants, shapes, variants, halves, settings.screen_runs)
     refused.update(shape_free)
     top = _distinct(sorted(screened, key=lambda r: r.score))[:settings.refine_best]
-    r_shapes = [_perturbed(r.shape, settings.refine_shapes, rng) for r in top]
-    r_variants = {c: [[getattr(r, c)] + [_perturbed_variant(getattr(r, c), rng)
+    r_shapes = [perturbed_shape(r.shape, settings.refine_shapes, rng) for r in top]
+    r_variants = {c: [[getattr(r, c)] + [perturbed_variant(getattr(r, c), rng)
                                          for _ in range(3)] for r in top]
                   for c in ("pid", "nnpd")}
     r_halves = _halves(settings, [r.plant for r in top], r_shapes, r_variants, base,
@@ -373,7 +355,7 @@ def run_calibration(settings: CalibrationSettings, pool: Executor, progress: boo
 def _spread(settings: CalibrationSettings, base: LoadedScenario, best: Reading | None,
             pool: Executor, progress: bool) -> dict[str, Any]:
     """Table 1's standard deviations of ``base`` and the best reading, tau_d as variance/std."""
-    cases = {base.scenario.name: {}}
+    cases: dict[str, dict[str, Any]] = {base.scenario.name: {}}
     if best is not None:
         cases["best reading"] = best.overrides(base)
     tasks, keys = [], []

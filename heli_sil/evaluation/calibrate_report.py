@@ -27,7 +27,7 @@ from heli_sil.evaluation.calibrate_space import (
 
 def rate_label(variant: dict[str, Any], controller: str) -> str:
     """The rate estimate of a controller variant, first-order cutoffs in three bands."""
-    kind = variant.get(f"{controller}.rate_estimate", "")
+    kind = str(variant.get(f"{controller}.rate_estimate", ""))
     if kind != "first_order":
         return kind
     w = variant[f"{controller}.derivative_cutoff_rad_s"]

@@ -16,6 +16,7 @@ import math
 from typing import Any
 
 import numpy as np
+from scipy.stats import qmc
 
 from heli_core.config import flatten
 from heli_core.scenario import LoadedScenario
@@ -25,6 +26,12 @@ PAPER_TABLE1_MEANS: dict[str, tuple[float, float]] = {"pid": (2.6283, 0.5832),
                                                       "nnpd": (0.7428, 0.6149)}
 MEANS_ORDER = (("pid", 0), ("pid", 1), ("nnpd", 0), ("nnpd", 1))  # theta, psi per controller
 MEAN_NAMES = ("PID θ", "PID ψ", "NNPD θ", "NNPD ψ")
+
+# the study's tables: per controller and plant part its variants; per (controller, plant part,
+# shape, variant) the Monte Carlo's (means, stds) of one controller, or why it was refused
+Variants = dict[str, list[list[dict[str, Any]]]]
+Half = tuple[list[float], list[float]] | str
+Halves = dict[tuple[str, int, int, int], Half]
 
 # Continuous choices of the reference: (low, high, why this range is physically plausible).
 CONTINUOUS: dict[str, tuple[float, float, str]] = {
@@ -169,3 +176,30 @@ def _current(base: LoadedScenario, overrides: dict[str, Any]) -> dict[str, Any]:
     """The scenario's values of the same settings."""
     flat = flatten(base.scenario)
     return {k: flat[k] for k in overrides}
+
+
+def draw_shapes(n: int, rng: np.random.Generator) -> list[dict[str, float]]:
+    """``n`` shapes spread over CONTINUOUS's box (a Latin hypercube)."""
+    names = list(CONTINUOUS)
+    unit = qmc.LatinHypercube(d=len(names), seed=rng).random(n)
+    lo, hi = (np.array([CONTINUOUS[k][i] for k in names]) for i in (0, 1))
+    return [dict(zip(names, (lo + u * (hi - lo)).tolist(), strict=True)) for u in unit]
+
+
+def perturbed_shape(shape: dict[str, float], n: int, rng: np.random.Generator
+                    ) -> list[dict[str, float]]:
+    """``n`` shapes near ``shape`` (8 % of each range), inside the box."""
+    return [{k: float(np.clip(v + rng.normal(scale=0.08 * (CONTINUOUS[k][1] - CONTINUOUS[k][0])),
+                              CONTINUOUS[k][0], CONTINUOUS[k][1])) for k, v in shape.items()}
+            for _ in range(n)]
+
+
+def perturbed_variant(variant: dict[str, Any], rng: np.random.Generator) -> dict[str, Any]:
+    """The variant with a first-order cutoff moved by a factor of about e^(+-0.3)."""
+    out = dict(variant)
+    for key, value in variant.items():
+        if key.endswith("derivative_cutoff_rad_s") and out.get(
+                key.replace("derivative_cutoff_rad_s", "rate_estimate")) == "first_order":
+            lo, hi = RATE_CUTOFF_RAD_S
+            out[key] = float(np.clip(value * math.exp(rng.normal(scale=0.3)), lo, hi))
+    return out

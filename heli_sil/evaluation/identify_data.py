@@ -119,7 +119,7 @@ def read_bag(bag: str | Path, nominal: LoadedScenario) -> BagData:
     sources[k] = traj.source
     change = np.flatnonzero((sources[1:] != sources[:-1]) & (sources[1:] != "")
                             & (sources[:-1] != ""))
-    for c in change:
+    for c in change.tolist():
         lo, hi = max(0, c - int(HANDOVER_S / dt)), c + int(HANDOVER_S / dt)
         valid[lo:hi] = False
         dropped.append(f"swap hand-over {sources[c]} -> {sources[c + 1]} at "
@@ -146,8 +146,8 @@ def read_bag(bag: str | Path, nominal: LoadedScenario) -> BagData:
     for a, b in _runs(valid):
         if (b - a) * dt < MIN_SEGMENT_S:
             valid[a:b] = False
-    return BagData(str(bag), np.arange(n) * dt, angles, volts, ref, valid, dropped,
-                   report.run_info)
+    return BagData(str(bag), np.arange(n, dtype=np.float64) * dt, angles, volts, ref, valid,
+                   dropped, report.run_info)
 
 
 def read_holdout(bag: str | Path, nominal: LoadedScenario) -> BagData:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from functools import partial
 
 from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import TransitionEvent
@@ -133,7 +134,10 @@ class Handover:
         for peer in sorted(self._claims.peers):
             self._subs[peer] = self._node.create_subscription(
                 TransitionEvent, f"/{peer}/transition_event",
-                lambda event, peer=peer: self._on_event(peer, event.goal_state.label), 10)
+                partial(self._on_transition, peer), 10)
+
+    def _on_transition(self, peer: str, event: TransitionEvent) -> None:
+        self._on_event(peer, event.goal_state.label)
 
     def admit(self, publishers: Sequence[MatchedPublisher], check: bool) -> bool:
         """Whether the activation may go on: nobody holds /voltages, the commands are heard.

@@ -15,6 +15,7 @@ path: nothing waits for it.
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import foxglove
@@ -70,7 +71,7 @@ class FoxgloveBridge(Node):
             qos = (graph_qos(REFERENCE_HISTORY_DEPTH, DurabilityPolicy.TRANSIENT_LOCAL)
                    if topic == REFERENCE else graph_qos(100))  # the horizons already sent
             self.create_subscription(message_class(TOPIC_TYPES[topic]), topic,
-                                     lambda data, topic=topic: self._forward(topic, data),
+                                     partial(self._forward, topic),
                                      qos, raw=True)
         self._pairing: ReferenceAtStates | None = None
         if JOINT_STATES in topics and REFERENCE in topics:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import signal
 import sys
 import time
+from functools import partial
 from types import FrameType
 from typing import Any
 
@@ -65,7 +66,7 @@ class RecorderNode(Node):
 
     def _subscribe(self, topic: str) -> None:
         self._readers[topic] = self.create_subscription(
-            self._classes[topic], topic, lambda data, topic=topic: self._on_message(topic, data),
+            self._classes[topic], topic, partial(self._on_message, topic),
             graph_qos(RECORDER_QOS_DEPTH), raw=True)
 
     def subscribe_the_rest(self, executor: Any) -> None:

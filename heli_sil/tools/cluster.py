@@ -35,7 +35,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, cast
 
 import dask
 from distributed import Client, LocalCluster, WorkerPlugin, as_completed, get_worker
@@ -111,7 +111,8 @@ class GraphKeeper(WorkerPlugin):
         return value
 
     def _serve(self) -> None:
-        log = Discard()  # the graph's output (not /dev/null's buffered writer: supervise)
+        # the graph's output, printed to and dropped (not /dev/null's buffered writer: supervise)
+        log = cast(IO[str], Discard())
         try:
             while (item := self._jobs.get()) is not None:
                 job, scenario_file, done = item
