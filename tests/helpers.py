@@ -88,6 +88,8 @@ def node_pids(run_pid: int) -> dict[str, int]:
     found = {}
     for proc in psutil.Process(run_pid).children(recursive=True):
         words = cmdline(proc.pid).split()
+        if len(words) > 1 and Path(words[0]).name.startswith("python"):  # an exec'd script
+            words = words[1:]
         name = _NODE_SCRIPTS.get(Path(words[0]).name) if words else None
         if name is not None and not gone(proc.pid):
             found[name] = proc.pid

@@ -24,21 +24,27 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import psutil
 import pytest
 from graph_run import clean_stale_shm, free_domain
-from helpers import BIN, TAG, cmdline, gone, heli_sil, ppid, tagged
+from helpers import BIN, TAG, cmdline, gone, heli_sil, node_pids, ppid, tagged
 
 from heli_sil.tools.leases import DomainInUse, DomainLease, describe_domain
 
 pytestmark = pytest.mark.faults
 MOMENTS = int(os.environ.get("HELI_SIL_KILL_MOMENTS", "3"))
 GONE_WITHIN_S = 20.0  # after the kill: the kernel's SIGKILLs, and the processes' exits
-STARTED = re.compile(r"started (\S+) \(pid (\d+)\)")
 RUN_NODES, SESSION_NODES = 4, 5  # a `heli-sil run` graph's nodes, a session graph's
 
 
-def _fork_server(tag: str) -> int | None:
-    return next((p for p in tagged(tag) if "heli_sil.tools.forkserver" in cmdline(p)), None)
+def _fork_server(root: int) -> int | None:
+    """The fork server under ``root``'s process tree (psutil: the tree only, not all of /proc,
+    which a poll every millisecond would read while the graph starts on the same 2 cores)."""
+    try:
+        tree = psutil.Process(root).children(recursive=True)
+    except psutil.Error:  # the root has gone
+        return None
+    return next((p.pid for p in tree if "heli_sil.tools.forkserver" in cmdline(p.pid)), None)
 
 
 def _domains_of(pid: int) -> list[int]:
@@ -104,14 +110,28 @@ class Lines:
                 self.lines = self._path.read_text(errors="replace").splitlines(keepends=True)
             time.sleep(0.005)
 
-    def starts(self) -> int:
-        return sum(1 for line in self.lines if STARTED.search(line))
 
-    def wait_starts(self, n: int, proc: subprocess.Popen, timeout_s: float = 120.0) -> None:
-        """Until ``n`` nodes have been started (or the process ended)."""
+
+class Starts:
+    """The nodes a run has started, from its process tree (psutil), never from its output:
+    its descendants that run a node's script (forked or exec'd), each counted once."""
+
+    def __init__(self, proc: subprocess.Popen, out: Lines) -> None:
+        self.proc, self.out = proc, out
+        self._seen: set[int] = set()
+
+    def count(self) -> int:
+        try:
+            self._seen |= set(node_pids(self.proc.pid).values())
+        except psutil.Error:  # the run has ended
+            pass
+        return len(self._seen)
+
+    def wait(self, n: int, timeout_s: float = 120.0) -> None:
+        """Until ``n`` nodes have been started (or the run has ended)."""
         deadline = time.monotonic() + timeout_s
-        while self.starts() < n and proc.poll() is None:
-            assert time.monotonic() < deadline, "".join(self.lines[-30:])
+        while self.count() < n and self.proc.poll() is None:
+            assert time.monotonic() < deadline, "".join(self.out.lines[-30:])
             time.sleep(0.002)
 
     def stop(self) -> None:
@@ -161,10 +181,11 @@ def test_a_killed_orchestrator_leaves_no_node_and_a_free_domain(tmp_path):
         domain, tag = free_domain(), f"orch-{os.getpid()}-{i}"
         proc, out = _spawn_run(domain, tmp_path / f"b{i}", tag)
         try:
-            out.wait_starts(after, proc)
+            starts = Starts(proc, out)
+            starts.wait(after)
             time.sleep(delay)
             proc.kill()
-            phases.append(_phase(out.starts(), RUN_NODES))
+            phases.append(_phase(starts.count(), RUN_NODES))
         finally:
             _finish(proc)
         what = f"moment {i} ({after} starts + {delay:.3f} s: {phases[-1]})"
@@ -187,11 +208,13 @@ def test_a_killed_fork_server_takes_its_nodes_and_the_run_ends_in_order(tmp_path
             server = None
             deadline = time.monotonic() + 120
             while server is None and proc.poll() is None:
-                server = _fork_server(tag)
+                server = _fork_server(proc.pid)
                 assert time.monotonic() < deadline, "no fork server"
-            out.wait_starts(after, proc)
+                time.sleep(0.001)
+            starts = Starts(proc, out)
+            starts.wait(after)
             time.sleep(delay)
-            phases.append(_phase(out.starts(), RUN_NODES))
+            phases.append(_phase(starts.count(), RUN_NODES))
             if server is not None:
                 try:
                     os.kill(server, signal.SIGKILL)
@@ -208,8 +231,12 @@ def test_a_killed_fork_server_takes_its_nodes_and_the_run_ends_in_order(tmp_path
     print(f"fork server: {len(phases)} kills by phase: {Counter(phases)}")
 
 
-def _children(pid: int, tag: str) -> int:
-    return sum(1 for p in tagged(tag) if ppid(p) == pid)
+def _children(pid: int) -> int:
+    """The processes ``pid`` has started (a fork server's: the nodes it forked)."""
+    try:
+        return len(psutil.Process(pid).children())
+    except psutil.Error:  # it has gone
+        return 0
 
 
 @pytest.mark.parametrize("engine", ["pool", "dask"])
@@ -230,15 +257,15 @@ def test_a_killed_monte_carlo_worker_leaves_no_node_of_its_graph(tmp_path, engin
         try:
             server, deadline = None, time.monotonic() + 180
             while server is None and proc.poll() is None:
-                server = _fork_server(tag)
+                server = _fork_server(proc.pid)
                 assert time.monotonic() < deadline, "no fork server"
-            while server is not None and _children(server, tag) < after \
-                    and not gone(server):
+                time.sleep(0.001)
+            while server is not None and _children(server) < after and not gone(server):
                 time.sleep(0.001)
             time.sleep(delay)
             worker = ppid(server) if server is not None else 0
             if worker > 1 and worker != proc.pid:
-                phases.append(_phase(_children(server, tag), SESSION_NODES))
+                phases.append(_phase(_children(server), SESSION_NODES))
                 domains = _domains_of(server)
                 os.kill(worker, signal.SIGKILL)
                 _assert_gone(tag, proc.pid, what)
