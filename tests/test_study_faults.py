@@ -19,6 +19,7 @@ import threading
 import time
 from pathlib import Path
 
+import psutil
 import pytest
 from graph_run import clean_stale_shm
 from helpers import BIN, TAG, cmdline, gone, ppid, run_table, tagged
@@ -36,18 +37,18 @@ WHOLE = len(EXECUTABLES) + 1  # a graph's nodes and its fork server
 
 
 class _Graphs:
-    """The graphs of a study (``jobs`` of them), found in /proc and then watched cheaply.
+    """The graphs of a study (``jobs`` of them), found in its process tree, watched cheaply.
 
-    A lockstep run keeps its bag open for a fraction of a second, and a search of all of
-    /proc (every process's environment, then every tagged one's descriptors) takes tens of
-    milliseconds on an idle machine and more on a loaded one: a run could pass between two
-    searches unseen (one did, in a merged suite, and every later kill of its plan waited for
-    it in vain). So the search runs only while some graph is not known whole (at the start,
-    and after a kill replaced one); in between only the known recorders' descriptors are read.
+    A lockstep run keeps its bag open for a fraction of a second, and a search of the study's
+    processes (psutil: its descendants, then their command lines) takes milliseconds on an
+    idle machine and more on a loaded one: a run could pass between two searches unseen (one
+    did, in a merged suite, and every later kill of its plan waited for it in vain). So the
+    search runs only while some graph is not known whole (at the start, and after a kill
+    replaced one); in between only the known recorders' descriptors are read.
     """
 
-    def __init__(self, tag: str, jobs: int) -> None:
-        self.tag, self.jobs = tag, jobs
+    def __init__(self, root: int, jobs: int) -> None:
+        self.root, self.jobs = root, jobs
         self.by_recorder: dict[int, dict[str, int]] = {}
 
     def in_flight(self) -> dict[int, dict[str, int]]:
@@ -60,7 +61,7 @@ class _Graphs:
                 if (run := _open_run(recorder)) is not None}
 
     def _search(self) -> dict[int, dict[str, int]]:
-        procs = {pid: cmdline(pid) for pid in tagged(self.tag)}
+        procs = {pid: cmdline(pid) for pid in _descendants(self.root)}
         graphs: dict[str, dict[str, int]] = {}  # by --params-file: a graph's nodes share it
         for pid, argv in procs.items():
             if "--params-file " not in argv:
@@ -74,6 +75,14 @@ class _Graphs:
             if "heli_sil.tools.forkserver" in procs.get(server, ""):
                 graph["fork server"] = server
         return {g["recorder"]: g for g in graphs.values() if "recorder" in g}
+
+
+def _descendants(root: int) -> list[int]:
+    """The processes under ``root`` (none once it has ended)."""
+    try:
+        return [p.pid for p in psutil.Process(root).children(recursive=True)]
+    except psutil.Error:
+        return []
 
 
 def _open_run(recorder: int) -> int | None:
@@ -134,12 +143,12 @@ def _finish(proc: subprocess.Popen, killer: threading.Thread, done: threading.Ev
         killer.join(timeout=30)
 
 
-def _kill_plan(tag: str, plan: dict[int, str], rng: random.Random, done: threading.Event,
+def _kill_plan(root: int, plan: dict[int, str], rng: random.Random, done: threading.Event,
                killed: list[tuple[int, str]]) -> None:
     """For each (run, node) of ``plan``: in that run, or the first later one seen while its
     bag is open, hold its plant and after a seeded random while SIGKILL that graph's node.
     ``killed``: (run, node) of each kill that struck."""
-    graphs = _Graphs(tag, JOBS)
+    graphs = _Graphs(root, JOBS)
     struck: set[int] = set()
     for first_run, node in sorted(plan.items()):
         target: tuple[int, dict[str, int]] | None = None
@@ -184,8 +193,8 @@ def _case_retries(tmp_path: Path, engine: str, plan: dict[int, str]) -> None:
     killed: list[tuple[int, str]] = []
     done = threading.Event()
     proc = _study(tmp_path, tag, engine)
-    killer = threading.Thread(target=_kill_plan, args=(tag, plan, random.Random(engine), done,
-                                                       killed), daemon=True)
+    killer = threading.Thread(target=_kill_plan, args=(proc.pid, plan, random.Random(engine),
+                                                       done, killed), daemon=True)
     out, err = _finish(proc, killer, done)
     assert proc.returncode == 0, out + err
     _no_engine_noise(out + err)
@@ -216,7 +225,7 @@ def _case_every_run_fails(tmp_path: Path, engine: str) -> None:
         while not done.is_set():
             rows = study / "runs.csv"
             if rows.exists() and len(rows.read_text().splitlines()) >= 3:
-                for pid in tagged(tag):
+                for pid in _descendants(proc.pid):
                     if cmdline(pid).split(" ")[0].endswith("/heli_plant_node"):
                         _signal(pid, signal.SIGKILL)
             time.sleep(0.02)
