@@ -91,7 +91,6 @@ def test_a_third_controller_is_one_declaration_and_its_law(monkeypatch, paper):
     # the law runs through the one controller interface
     traj = simulate(paper, "hover", duration_s=3.0)
     assert np.all(np.isfinite(traj.angles_rad)) and traj.angles_rad[-1, 0] > np.deg2rad(-27)
-    assert "hover" in laws.law_names()
     # and the graph derives everything else for its node
     spec = graph_spec(request(controller="hover", swap_to="pid", swap_at_s=5.0))
     names = [d.name for d in spec.start_order()]

@@ -49,12 +49,8 @@ def test_every_subcommand_has_help(capsys):
         assert "usage:" in capsys.readouterr().out
 
 
-def test_bad_input_gives_a_clear_error(tmp_path, capsys):
-    with pytest.raises(SystemExit):
-        build_parser().parse_args(["simulate", "--controller", "lqg"])
-    assert "invalid choice: 'lqg'" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        build_parser().parse_args(["simulate", "--controller", "pid", "--duration", "-1"])
+def test_a_file_that_cannot_be_read_is_a_clear_error(tmp_path, capsys):
+    """(An unknown controller and a negative duration: tests/test_user_errors.py.)"""
     assert main(["simulate", "--controller", "pid", "--scenario", str(tmp_path / "x.yaml")]) == 2
     assert "cannot read" in capsys.readouterr().err
 

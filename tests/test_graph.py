@@ -97,7 +97,6 @@ def test_a_graph_runs_outcome_gives_each_nodes_cpu_per_sample_as_data(tmp_path):
     """What bench reads: run_graph_result's CPU per sample of every node of the graph, from
     /proc between the plant's first status with samples and its run summary, no log text."""
     import io
-    import math
 
     from heli_sil.contract.graph import CONTROLLERS, PLANT, RECORDER, REFERENCE_NODE
     from heli_sil.tools.orchestrator import RunRequest, run_graph_result, run_info
@@ -112,10 +111,10 @@ def test_a_graph_runs_outcome_gives_each_nodes_cpu_per_sample_as_data(tmp_path):
     assert result.summary.states == 2000
     nodes = {d.name for d in (PLANT, REFERENCE_NODE, CONTROLLERS["pid"], RECORDER)}
     assert set(result.node_cpu_us) == nodes, (result.node_cpu_us, out.getvalue())
-    # every node does some work per sample (the reference's horizon is published ahead: its
-    # share may round to 0 at /proc's 10 ms resolution, never below)
-    assert all(math.isfinite(v) and v >= 0.0 for v in result.node_cpu_us.values())
-    assert result.node_cpu_us[PLANT.name] > 0 and result.node_cpu_us["pid_controller"] > 0
+    # every node on the sample path works on every sample (the reference publishes its
+    # horizon ahead: its share may round to 0 at the kernel's 10 ms tick)
+    for name in (PLANT.name, "pid_controller", RECORDER.name):
+        assert result.node_cpu_us[name] > 0, (name, result.node_cpu_us)
 
 
 def test_lockstep_graph_equals_in_process_run(lockstep_nnpd_run):

@@ -127,10 +127,10 @@ def test_a_set_that_breaks_a_rule_is_refused_with_the_rules_name(tmp_path):
 
 
 @pytest.mark.parametrize("body_mass_kg, refusal", [
-    (1.30, r"\(rule: rests on its table at 0 V\)"), (1.55, r"\(it cannot hover\)")])
+    (1.30, r"\(rule: rests on its table at 0 V\)")])
 def test_identify_names_the_estimate_behind_an_unphysical_set(body_mass_kg, refusal):
-    """Counterweight-heavy, or hovering beyond the saturation (7.5 V): refused (a set that
-    breaks only a scenario's rule is written: tests/test_identify_warnings.py)."""
+    """Counterweight-heavy: refused (hovering beyond the saturation, and a set that breaks
+    only a scenario's rule, which is written: tests/test_identify_warnings.py)."""
     from heli_core.identify.regressor import PHYSICAL_NAMES
     from heli_sil.evaluation.identification import Identification, check_rules
     nominal = load_scenario("excite", check=False)  # the set's rules, not the scenario's

@@ -6,8 +6,7 @@ import inside a function carries a comment ``# defers <what>`` (on its line, or 
 line just above its block of imports) naming the heavy dependency it keeps out of the
 callers that do not need it (Numba, SciPy, rclpy, matplotlib, mcap).
 
-``UNDECLARED`` lists the known exceptions; it is empty, and may only shrink: a new undeclared
-import fails, and so does an entry that is gone.
+There are no exceptions: every undeclared one fails.
 """
 
 import ast
@@ -18,8 +17,6 @@ from helpers import PACKAGES
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# (module file, imported module): how many such imports, undeclared
-UNDECLARED: Counter[tuple[str, str]] = Counter()  # none left after the merge of the branches
 
 
 def function_level_imports() -> list[tuple[str, str, bool]]:
@@ -61,10 +58,8 @@ def declared(lines: list[str], first: int, last: int) -> bool:
 def test_each_import_inside_a_function_says_what_it_defers():
     found = function_level_imports()
     undeclared = Counter((path, name) for path, name, ok in found if not ok)
-    new = undeclared - UNDECLARED
-    assert not new, ("an import inside a function that does not say what heavy dependency it "
-                     f"defers (# defers ...), or hides a cycle: {dict(new)}")
-    gone = UNDECLARED - undeclared
-    assert not gone, f"no longer there: take them out of UNDECLARED: {dict(gone)}"
-    print(f"{len(found)} project imports inside functions, {sum(undeclared.values())} of them "
-          "not yet declared")
+    assert not undeclared, ("an import inside a function that does not say what heavy "
+                            f"dependency it defers (# defers ...), or hides a cycle: "
+                            f"{dict(undeclared)}")
+    assert found, "no import inside a function found: the scan is broken"
+    print(f"{len(found)} project imports inside functions, each declared")

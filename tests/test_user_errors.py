@@ -53,7 +53,8 @@ CASES = {
     "scenario show, broken YAML": ("scenario", "show", "--scenario", "{d}/bad.yaml"),
     "params, broken YAML": ("params", "--scenario", "{d}/bad.yaml"),
     "run, broken YAML": ("run", "--controller", "nnpd", "--scenario", "{d}/bad.yaml"),
-    "run, bad parameter value": ("run", "--controller", "nnpd", "--param", "nnpd.f_gain=abc"),
+    "simulate, bad parameter value": ("simulate", "--controller", "nnpd", "--param",
+                                      "nnpd.f_gain=abc"),  # run's: tests/test_typed_params.py
     "run, unknown parameter": ("run", "--controller", "nnpd", "--param", "no.such=1"),
     "simulate, unknown parameter": ("simulate", "--controller", "nnpd", "--param",
                                     "disturbance.valeu=0.01"),

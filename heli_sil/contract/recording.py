@@ -12,7 +12,9 @@ stops the recording: the records before stay readable.
 from __future__ import annotations
 
 import json
+import signal
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -52,6 +54,20 @@ class Note(NamedTuple):
 
     text: str
     error: bool = False
+
+
+@dataclass
+class StopRequest:
+    """What a signal asks of the recorder: stop (SIGINT, SIGTERM), and drain (SIGINT only)."""
+
+    requested: bool = False
+    drain: bool = True
+
+    def on_signal(self, signum: int, _frame: object) -> None:
+        """A signal handler: SIGTERM ends at once, and a SIGINT after it does not drain."""
+        self.requested = True
+        if signum == signal.SIGTERM:
+            self.drain = False
 
 
 class SubscriptionPlan:

@@ -1,10 +1,10 @@
 """The recorder node: the graph's topics into a rosbag2-layout MCAP bag.
 
-Raw subscriptions hand over the exact CDR bytes, which are written unchanged at their own
-stamps; which topics it subscribes to when, and the bag, are heli_sil.contract.recording.
-On SIGINT it keeps spinning until no message has arrived for ``drain_s`` (at most
-``max_drain_s``, so a publisher that never stops cannot keep it open), then finishes the file,
-so every state and command published before the stop is in the bag (SIGTERM: at once).
+Raw subscriptions hand over the exact CDR bytes, written unchanged at their stamps (topics and
+bag: heli_sil.contract.recording). On SIGINT it spins until no message has come for
+``drain_s`` (at most ``max_drain_s``: a publisher that never stops cannot keep it open), then
+finishes the file: every state and command published before the stop is in the bag (SIGTERM:
+at once).
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import signal
 import sys
 import time
 from functools import partial
-from types import FrameType
 from typing import Any
 
 import rclpy
@@ -21,7 +20,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from heli_sil.contract.graph import JOINT_STATES, RECORDER_QOS_DEPTH, REFERENCE, TOPIC_TYPES
-from heli_sil.contract.recording import SETTINGS, Recording, SubscriptionPlan
+from heli_sil.contract.recording import SETTINGS, Recording, StopRequest, SubscriptionPlan
 from heli_sil.process import console_script, take_realtime_priority
 from heli_sil.ros.common import (
     SampleCpu,
@@ -103,15 +102,9 @@ def main() -> int:
     """Console script ``heli_recorder``: records until SIGINT/SIGTERM, then drains and closes."""
     take_realtime_priority()  # a real-time run's recorder keeps up too (heli_sil.process)
     rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = {"requested": False, "drain": True}
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        stop["requested"] = True
-        if signum == signal.SIGTERM:
-            stop["drain"] = False
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    stop = StopRequest()
+    signal.signal(signal.SIGINT, stop.on_signal)
+    signal.signal(signal.SIGTERM, stop.on_signal)
     try:
         node = RecorderNode()
     except Exception as err:  # a bad parameter: report it and fail
@@ -122,7 +115,7 @@ def main() -> int:
     executor.add_node(node)
     recording = node.recording
     try:
-        while not stop["requested"] and recording.write_error is None:
+        while not stop.requested and recording.write_error is None:
             executor.spin_once(timeout_sec=0.1)
             node.subscribe_the_rest(executor)
             if (note := recording.flush_if_due(time.monotonic())) is not None:  # idle too
@@ -131,7 +124,7 @@ def main() -> int:
         # the quiet period counts from the stop at the earliest: a recorder that was behind
         # (nothing taken for drain_s) still takes what waits in its readers' queues
         node.last_message_wall = max(node.last_message_wall, time.monotonic())
-        while (stop["drain"] and time.monotonic() < drain_end
+        while (stop.drain and time.monotonic() < drain_end
                and time.monotonic() - node.last_message_wall < node.drain_s):
             executor.spin_once(timeout_sec=0.05)
     finally:

@@ -14,6 +14,13 @@ DDS finds the other host the standard way: ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNE
 commands on one machine, each in a network namespace of its own joined by a veth pair, with
 ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` so that no shared memory joins the two sides: every
 sample crosses the veth as UDP, as it would cross a wire.
+
+The namespaces are made with iproute2's ``ip``, not pyroute2 (issue 33 asked for one or the
+reason): a node must be started inside its namespace, and ``ip netns exec`` does that as
+iproute2 defines it (setns, then /sys remounted for the namespace and /etc/netns bound, then
+exec: the same pid, supervised as any node); pyroute2 could make the links, but starting the
+process would still need ``ip`` or a hand-written setns in a preexec hook of a threaded parent.
+With ``ip`` needed either way, the nine set-up calls stay ``ip`` calls: one tool, one place.
 """
 
 from __future__ import annotations
