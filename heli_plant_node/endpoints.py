@@ -10,7 +10,6 @@ never reads the node's fields.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
@@ -21,15 +20,16 @@ from std_msgs.msg import String
 
 from heli_sil.contract import cdr
 from heli_sil.contract import graph as g
+from heli_sil.contract.plant_settings import PlantSettings
 from heli_sil.contract.run_protocol import Tally
 from heli_sil.contract.run_summary import RunSummary
 from heli_sil.ros import common as ros
 
 
 class PlantEndpoints:
-    """The plant's publishers and its /voltages subscription (``p``: the plant's settings)."""
+    """The plant's publishers and its /voltages subscription."""
 
-    def __init__(self, node: Node, tally: Tally, p: dict[str, Any],
+    def __init__(self, node: Node, tally: Tally, settings: PlantSettings,
                  on_command: Callable[[bytes], None]) -> None:
         self._node, self._tally, qos = node, tally, ros.graph_qos()
         self._diagnostics = node.create_publisher(DiagnosticArray, g.DIAGNOSTICS, qos)
@@ -42,8 +42,8 @@ class PlantEndpoints:
                                             raw=True)  # CDR in and out: contract.cdr
         # what the first run waits for (ros.wait_for_matches)
         self.matches = {g.JOINT_STATES: (self._states, ros.declare_min_subscribers(node)),
-                        g.CLOCK: (self._clock, int(p["min_clock_subscribers"])),
-                        g.VOLTAGES: (commands, int(p["min_command_publishers"]))}
+                        g.CLOCK: (self._clock, settings.min_clock_subscribers),
+                        g.VOLTAGES: (commands, settings.min_command_publishers)}
 
     def state(self, stamp_ns: int, angles_rad: list[float]) -> None:
         """The state first (it is what the loop waits on), then the clock."""

@@ -27,6 +27,7 @@ from heli_sil.contract import graph as g
 from heli_sil.contract import plant_loop as report
 from heli_sil.contract.graph_writers import CHECK_PERIOD_S
 from heli_sil.contract.plant_schedule import PlantSchedule, Said
+from heli_sil.contract.plant_settings import SETTINGS, PlantSettings
 from heli_sil.contract.run_protocol import Outcome, RunOrder
 from heli_sil.contract.run_summary import RunSummary, run_started, summary_for_orchestrator
 from heli_sil.process import console_script
@@ -43,24 +44,28 @@ class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__(g.PLANT.name)
         self.params = ScenarioParameters(self, g.PLANT.parameters, read_only=g.PLANT.read_only)
-        p = ros.declare_settings(self, report.SETTINGS)
+        p = ros.declare_settings(self, SETTINGS)
         self.session, self.tally = declare_run_link(self), Tally(subscribed=(g.VOLTAGES,))
         self._startup = dict(p)  # each persistent run's settings go over these, not the last's
         self._matched = False  # every endpoint matched once (the first run waits for it)
         self.start_run(self.params.loaded, p)
         self.cpu = ros.SampleCpu()
-        self.io = PlantEndpoints(self, self.tally, p, self._on_command)
+        self.io = PlantEndpoints(self, self.tally, self.settings, self._on_command)
         self.create_timer(ros.DIAGNOSTICS_PERIOD_S, self.publish_diagnostics)
         say = self.publish_diagnostics
         self.create_timer(CHECK_PERIOD_S, lambda: check_writers(self, self.loop, say))
         self.publishing = not self.session  # diagnostics: only while a run is on (session)
         self._writers = WriterWatch(self, lambda writer: self.arbiter.release(writer))
 
-    def start_run(self, loaded: LoadedScenario, p: dict[str, Any]) -> None:
-        """The state of one run (contract.plant_loop.new_run): plant, command rules, schedule."""
-        self.mode, self.p, self._run_start = str(p["mode"]), p, time.monotonic()
-        self.samples, self.n_samples, self.arbiter, self.loop = report.new_run(loaded, p)
-        self.schedule = PlantSchedule(self.loop, self.samples, p)
+    def start_run(self, loaded: LoadedScenario, values: dict[str, Any]) -> None:
+        """The state of one run (contract.plant_loop.new_run): plant, command rules, schedule.
+
+        ``values``: the settings as read (ConfigError: refused).
+        """
+        self.settings = settings = PlantSettings.of(values)
+        self.mode, self._run_start = settings.mode, time.monotonic()
+        self.samples, self.n_samples, self.arbiter, self.loop = report.new_run(loaded, settings)
+        self.schedule = PlantSchedule(self.loop, self.samples, settings)
         self.run_cpu = ros.SampleCpu()  # this run's; into ``cpu`` (the process's) at its end
 
     def reset_run(self, order: RunOrder) -> None:
@@ -68,13 +73,14 @@ class PlantNode(Node):
         settings = order.settings(self.get_name())
         self.start_run(self.params.for_run(order.scenario_file, settings),
                        {**self._startup, **{k: v for k, v in settings.items()
-                                            if k in report.SETTINGS}})
+                                            if k in SETTINGS}})
 
     def run_one(self, executor: Executor, stopped: Callable[[], bool]
                 ) -> tuple[Outcome, RunSummary]:
         """One persistent run (heli_plant_node.runs.RunHost): its outcome and summary."""
         if not self._matched:  # the first run: every endpoint of the graph matched
-            ros.wait_for_matches(self, executor, self.io.matches, self.p["startup_timeout_s"])
+            ros.wait_for_matches(self, executor, self.io.matches,
+                                 self.settings.startup_timeout_s)
             self._matched = True
         self.publishing = True
         outcome = self.run_samples(executor, stopped)
@@ -113,10 +119,11 @@ class PlantNode(Node):
         try:
             if self.session:  # runs on the conductor's orders (heli_sil.contract.run_protocol)
                 return PlantRuns(self, self.tally, self).serve(executor)
-            ros.wait_for_matches(self, executor, self.io.matches, self.p["startup_timeout_s"])
+            ros.wait_for_matches(self, executor, self.io.matches,
+                                 self.settings.startup_timeout_s)
             run_started()  # before the first state (contract.run_summary.not_started_file)
             self.run_samples(executor, lambda: not self.context.ok())
-            ros.linger(self, executor, float(self.p["linger_s"]))  # readers take the rest
+            ros.linger(self, executor, self.settings.linger_s)  # readers take the rest
             return EXIT_FAULT if self.loop.fault is not None else 0
         finally:
             executor.remove_node(self)

@@ -5,9 +5,8 @@ import re
 import signal
 import subprocess
 import threading
-import time
 
-from helpers import BIN, heli_sil
+from helpers import BIN, heli_sil, wait_for
 
 from heli_sil.ros.dds import remove_broken_shm_ports
 
@@ -28,26 +27,25 @@ class GraphRun:
                                      pass_fds=fds, stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
-        assert self.proc.stdout is not None
-        deadline = time.monotonic() + timeout_s
-        for line in self.proc.stdout:
-            self.lines.append(line)
-            if "graph ready" in line:
-                break
-            if time.monotonic() > deadline:
-                self.proc.kill()
-                raise AssertionError("no 'graph ready' in time:\n" + "".join(self.lines))
-        else:  # the run ended before its graph was ready (a refused parameter, say)
+        self._ready, self._ended = threading.Event(), threading.Event()
+        self._drain = threading.Thread(target=self._read, daemon=True)
+        self._drain.start()
+        # the deadline holds even while the run prints nothing (a read of the pipe would not)
+        if not wait_for(lambda: self._ready.is_set() or self._ended.is_set(), timeout_s):
+            self.proc.kill()
+            raise AssertionError("no 'graph ready' in time:\n" + "".join(self.lines))
+        if not self._ready.is_set():  # the run ended before its graph was ready
             self.proc.wait(timeout=30)
             raise AssertionError(f"the run ended (exit {self.proc.returncode}) before 'graph "
                                  "ready':\n" + "".join(self.lines))
-        self._drain = threading.Thread(target=self._read, daemon=True)
-        self._drain.start()
 
     def _read(self) -> None:
         assert self.proc.stdout is not None
         for line in self.proc.stdout:
             self.lines.append(line)
+            if "graph ready" in line:
+                self._ready.set()
+        self._ended.set()
 
     def interrupt(self) -> None:
         """What a terminal's Ctrl-C sends."""

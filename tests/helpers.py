@@ -14,6 +14,7 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -96,14 +97,20 @@ def node_pids(run_pid: int) -> dict[str, int]:
     return found
 
 
-def gone_within(pid: int, within_s: float) -> bool:
-    """Whether ``pid`` ends (``gone``) within ``within_s``."""
+def wait_for(done: Callable[[], bool], within_s: float, every_s: float = 0.01) -> bool:
+    """Whether ``done()`` holds within ``within_s``, looked at every ``every_s``: the one
+    deadline every wait of the suite has (a loaded machine makes a wait long, never endless)."""
     deadline = time.monotonic() + within_s
-    while not gone(pid):
+    while not done():
         if time.monotonic() >= deadline:
             return False
-        time.sleep(0.01)
+        time.sleep(every_s)
     return True
+
+
+def gone_within(pid: int, within_s: float) -> bool:
+    """Whether ``pid`` ends (``gone``) within ``within_s``."""
+    return wait_for(lambda: gone(pid), within_s)
 
 
 def wait_gone(pid: int, within_s: float = 60.0) -> None:

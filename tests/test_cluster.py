@@ -5,11 +5,10 @@ with no row lost and none twice (issue 13, part 2)."""
 import os
 import signal
 import threading
-import time
 
 import pytest
 from graph_run import clean_stale_shm
-from helpers import assert_no_graph_left, heli_sil, rows
+from helpers import assert_no_graph_left, heli_sil, rows, wait_for
 
 from heli_sil.evaluation.montecarlo import run_montecarlo, settings_for
 from heli_sil.tools.cluster import DaskEngine
@@ -66,10 +65,10 @@ def test_a_killed_worker_s_runs_are_redone_elsewhere_no_row_lost_none_twice(tmp_
 
         thread = threading.Thread(target=study, daemon=True)
         thread.start()
-        csv_path, deadline = out / "runs.csv", time.monotonic() + 300
-        while not (csv_path.exists() and len(csv_path.read_text().splitlines()) >= 2):
-            assert thread.is_alive() and time.monotonic() < deadline, errors
-            time.sleep(0.1)
+        csv_path = out / "runs.csv"
+        assert wait_for(lambda: not thread.is_alive() or (
+            csv_path.exists() and len(csv_path.read_text().splitlines()) >= 2), 300, 0.1)
+        assert thread.is_alive(), errors  # a row is in and the study still runs
         pids = client.run(os.getpid)  # {worker address: pid}
         victim = sorted(pids.values())[0]
         os.kill(victim, signal.SIGKILL)  # mid-run: its graph goes with it (parent-death signal)

@@ -4,12 +4,11 @@ import os
 import re
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import BIN, assert_no_graph_left, heli_sil, rows
+from helpers import BIN, assert_no_graph_left, heli_sil, rows, wait_for
 
 from heli_sil.evaluation.analysis import analyze_bag, read_trajectory
 
@@ -186,11 +185,10 @@ def test_in_process_and_through_graph_agree_and_an_interrupted_run_resumes(tmp_p
     graphs_tmp.mkdir()
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=dict(os.environ, TMPDIR=str(graphs_tmp)))
-    deadline = time.monotonic() + 120
     csv_path = out / "runs.csv"
-    while not (csv_path.exists() and len(csv_path.read_text().splitlines()) >= 2):
-        assert proc.poll() is None and time.monotonic() < deadline
-        time.sleep(0.1)
+    assert wait_for(lambda: proc.poll() is not None or (
+        csv_path.exists() and len(csv_path.read_text().splitlines()) >= 2), 120, 0.1)
+    assert proc.poll() is None, proc.communicate()  # a row is in and the study still runs
     # a supervisor's stop after the first finished run: as Ctrl-C (the same path), the graph
     # goes down with it and the rows stay
     proc.send_signal(signal.SIGTERM)

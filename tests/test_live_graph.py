@@ -5,11 +5,11 @@ up, at a third of a core, while that module's other tests ran (about 100 s of CP
 """
 
 import re
-import time
 
 import numpy as np
 import pytest
 from graph_run import GraphRun, cli, free_domain
+from helpers import wait_for
 
 
 @pytest.fixture(scope="module")
@@ -29,13 +29,15 @@ def test_node_list(live_graph):
     each of them answers its discovery, which on a loaded machine took longer than one
     listing's wait (a CI run listed all but /reference): ask again until all are there."""
     expected = {"/heli_plant", "/nnpd_controller", "/reference", "/recorder"}
-    deadline = time.monotonic() + 90
-    while True:
+    listed: list[str] = []
+
+    def all_listed() -> bool:
         res = cli(live_graph, "node", "list")
         assert res.returncode == 0, res.stderr
-        if set(res.stdout.split()) >= expected or time.monotonic() > deadline:
-            break
-    assert set(res.stdout.split()) >= expected, res.stdout
+        listed[:] = res.stdout.split()
+        return set(listed) >= expected
+
+    assert wait_for(all_listed, 90, 0.0), listed
 
 
 def test_topic_list_and_info(live_graph):

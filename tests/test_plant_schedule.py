@@ -3,14 +3,15 @@
 import pytest
 
 from heli_sil.contract.graph import RESTING_MARK
-from heli_sil.contract.plant_loop import SETTINGS, new_run
+from heli_sil.contract.plant_loop import new_run
 from heli_sil.contract.plant_schedule import PlantSchedule
+from heli_sil.contract.plant_settings import PlantSettings
 
 NAMES = ["front_motor", "rear_motor"]
 
 
 def schedule(paper, **settings):
-    p = {**{name: default for name, (default, _) in SETTINGS.items()}, **settings}
+    p = PlantSettings.of(settings)  # the defaults, and these
     samples, n, arbiter, loop = new_run(paper, p)
     return PlantSchedule(loop, samples, p)
 
@@ -85,3 +86,25 @@ def test_realtime_steps_each_state_a_period_after_it_and_slips_when_far_behind(p
     assert step_at == pytest.approx(100.0 + 6 * t)
     assert s.due(3, 100.0 + 20 * t)[1] == []  # said once a run; still counted
     assert s.loop.schedule.overruns == 2
+
+
+@pytest.mark.parametrize("values, refusal", [
+    ({"mode": "fast"}, "mode must be 'lockstep' or 'realtime', got 'fast'"),
+    ({"command_timeout_s": 0.0}, "command_timeout_s must be a finite number > 0, got 0.0"),
+    ({"lockstep_wait_s": float("nan")}, "lockstep_wait_s must be a finite number > 0"),
+    ({"lockstep_speed_limit": -1.0}, "lockstep_speed_limit must be a finite number >= 0 "
+     "(0: none), got -1.0"),
+    ({"startup_timeout_s": "30"}, "startup_timeout_s must be a number, got '30'"),
+    ({"min_command_publishers": -1}, "min_command_publishers must be a finite number >= 0"),
+])
+def test_the_plants_settings_are_refused_naming_the_value(values, refusal):
+    from heli_core.config import ConfigError
+    with pytest.raises(ConfigError, match=refusal.replace("(", r"\(").replace(")", r"\)")):
+        PlantSettings.of(values)
+
+
+def test_the_plants_settings_default_to_a_lockstep_run_with_the_declared_values():
+    s = PlantSettings.of({})
+    assert s.lockstep and s.command_timeout_s == 0.05 and s.lockstep_wait_s == 1.0
+    assert PlantSettings.of({"mode": "realtime", "command_timeout_s": 1}).command_timeout_s == 1.0
+    assert not PlantSettings.of({"mode": "realtime"}).lockstep

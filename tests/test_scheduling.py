@@ -18,6 +18,7 @@ from pathlib import Path
 
 import psutil
 import pytest
+from helpers import wait_for
 
 from heli_sil import process
 from heli_sil.process import (
@@ -117,19 +118,14 @@ def test_an_inspection_tool_works_in_a_niced_session_of_its_own_and_ends_on_ctrl
                                 env={k: v for k, v in os.environ.items()
                                      if k != INSPECTION_NICE_ENV})
         try:
-            deadline = time.monotonic() + 30
-            children: list[psutil.Process] = []
-            while not children and time.monotonic() < deadline:
-                children = psutil.Process(proc.pid).children()
-                time.sleep(0.05)
+            assert wait_for(lambda: bool(psutil.Process(proc.pid).children()), 30, 0.05)
+            children = psutil.Process(proc.pid).children()
             assert len(children) == 1, "the tool did not fork its worker"
             worker = children[0]
-            deadline = time.monotonic() + 10  # it takes its niceness just after the fork
             own = os.getpriority(os.PRIO_PROCESS, 0)  # `nice make test`: more, not less
             want = max(INSPECTION_NICE, own)
-            while worker.nice() != want and time.monotonic() < deadline:
-                time.sleep(0.05)
-            assert worker.nice() == want
+            # it takes its niceness just after the fork
+            assert wait_for(lambda: worker.nice() == want, 10, 0.05), worker.nice()
             assert os.getsid(worker.pid) == worker.pid  # its own session (autogroup)
             assert psutil.Process(proc.pid).nice() == own
             time.sleep(1.0)  # into its wait for the topic

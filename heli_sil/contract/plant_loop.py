@@ -11,11 +11,9 @@ from __future__ import annotations
 from array import array
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
-from heli_core.config import ConfigError
 from heli_core.plant import Plant, PlantFault
 from heli_core.scenario import LoadedScenario
 from heli_core.seeding import rng_streams
@@ -27,47 +25,9 @@ from heli_sil.contract.commands import (
     Decision,
     Event,
 )
-from heli_sil.contract.graph import HAND_STARTED, RESTING_MARK, SampleClock
+from heli_sil.contract.graph import RESTING_MARK, SampleClock
+from heli_sil.contract.plant_settings import Mode, PlantSettings
 from heli_sil.contract.run_summary import STEADY_FROM, Jitter, RunSummary
-
-_HAND_STARTED = HAND_STARTED.plant_counts()  # the defaults: a reference and a controller
-
-# The plant node's own settings (besides the scenario's): name -> (default, description).
-SETTINGS: dict[str, tuple[object, str]] = {
-    "mode": ("lockstep", "lockstep or realtime"),
-    "command_timeout_s": (0.05, "the newest valid command answers a state this much older than "
-                          "the current one: apply 0 V (in the plant's samples) [unit: s]"),
-    "lockstep_wait_s": (1.0, "lockstep: wall time to wait for the answer to a state before "
-                        "the sample counts as missing [unit: s]"),
-    "lockstep_speed_limit": (0.0, "lockstep: publish states at most this many times faster "
-                             "than real time; 0: as fast as they are answered (a run to "
-                             "watch, or one that waits on a person, need not burn a core)"),
-    "startup_timeout_s": (30.0, "bound on waiting for the graph [unit: s]"),
-    "linger_s": (0.0, "after the run, keep the publishers up this long or until stopped: Fast "
-                 "DDS drops a gone writer's samples that a slow reader (the recorder) has not "
-                 "taken yet; the orchestrator stops the recorder first [unit: s]"),
-    "min_clock_subscribers": (_HAND_STARTED["min_clock_subscribers"],
-                              "matched /clock subscriptions to wait for at start (the "
-                              "reference follows /clock only on long runs: none by default)"),
-    "min_command_publishers": (_HAND_STARTED["min_command_publishers"],
-                               "matched /voltages publishers to wait for at start"),
-    "fault_injection.nonfinite_state_at_s": (-1.0, "fault tests: corrupt the state with NaN "
-                                             "at this simulated time; negative: never [unit: s]"),
-}
-
-
-def check_settings(values: dict[str, object]) -> None:
-    """Refuse settings the plant cannot run with, naming the value (ConfigError)."""
-    if values["mode"] not in ("lockstep", "realtime"):
-        raise ConfigError(f"mode must be 'lockstep' or 'realtime', got {values['mode']!r}")
-    for name in ("command_timeout_s", "lockstep_wait_s", "startup_timeout_s"):
-        value = float(values[name])  # type: ignore[arg-type]
-        if not np.isfinite(value) or value <= 0:
-            raise ConfigError(f"{name} must be a finite number > 0, got {value}")
-    limit = float(values["lockstep_speed_limit"])  # type: ignore[arg-type]
-    if not np.isfinite(limit) or limit < 0:
-        raise ConfigError(f"lockstep_speed_limit must be a finite number >= 0 (0: none), got "
-                          f"{limit}")
 
 
 def event_texts(decision: Decision, time_s: float, sample_time_s: float) -> list[tuple[str, str]]:
@@ -217,34 +177,32 @@ def summary_of(loop: SampleLoop, wall_s: float, cpu_us_per_sample: float | None 
         cpu_us_per_sample=cpu_us_per_sample, foreign_writers=list(loop.foreign_seen))
 
 
-def new_run(loaded: LoadedScenario, p: dict[str, Any]
+def new_run(loaded: LoadedScenario, settings: PlantSettings
             ) -> tuple[SampleClock, int, CommandArbiter, SampleLoop]:
-    """One run's state from its scenario and the plant's settings (checked: ConfigError).
+    """One run's state from its scenario and the plant's settings.
 
     Its clock, its number of samples, the command rules and the sample loop with a new
     Plant whose disturbance stream comes from the scenario's seed: the same state a freshly
     started plant node has (a session's reset builds it again).
     """
-    check_settings(p)
     s = loaded.scenario
     plant = Plant(loaded.plant_config(), np.deg2rad(s.initial_posture_deg),
                   rng_streams(s.seed)[0])
-    arbiter = CommandArbiter(float(p["command_timeout_s"]) / s.sample_time_s,
-                             realtime=p["mode"] == "realtime")
-    loop = SampleLoop(plant, arbiter, ScheduleCounters(),
-                      float(p["fault_injection.nonfinite_state_at_s"]))
+    arbiter = CommandArbiter(settings.command_timeout_s / s.sample_time_s,
+                             realtime=settings.mode is Mode.REALTIME)
+    loop = SampleLoop(plant, arbiter, ScheduleCounters(), settings.nonfinite_state_at_s)
     return SampleClock(s.sample_time_s), s.n_samples, arbiter, loop
 
 
-def lockstep_patience_s(k: int, arbiter: CommandArbiter, p: dict[str, Any]) -> float:
+def lockstep_patience_s(k: int, arbiter: CommandArbiter, settings: PlantSettings) -> float:
     """Lockstep: how long state k waits for its answer (wall s).
 
     The first state waits as long as the start-up may take; then ``lockstep_wait_s``, and
     1/20 of it after a sample went unanswered (a silent controller does not stall the run).
     """
-    wait = float(p["lockstep_wait_s"])
+    wait = settings.lockstep_wait_s
     if k == 0:
-        return float(p["startup_timeout_s"])
+        return settings.startup_timeout_s
     return wait if arbiter.last_answered == k - 1 else wait / 20.0
 
 

@@ -11,10 +11,10 @@ the I/O; heli_plant_node.schedule waits, with the executor, for what this decide
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 from heli_sil.contract.graph import RESTING_MARK, SampleClock
 from heli_sil.contract.plant_loop import Pacer, SampleLoop, lockstep_patience_s, overrun_once
+from heli_sil.contract.plant_settings import PlantSettings
 
 
 @dataclass(frozen=True)
@@ -33,14 +33,14 @@ class Said:
 class PlantSchedule:
     """One run's schedule: the node asks it before and after each state it publishes.
 
-    ``p`` holds the plant's settings (plant_loop.SETTINGS; checked by plant_loop.new_run).
+    ``settings``: the plant's (contract.plant_settings).
     Times are wall times (monotonic, s); ``start`` sets where the run's samples begin.
     """
 
-    def __init__(self, loop: SampleLoop, samples: SampleClock, p: dict[str, Any]) -> None:
-        self.loop, self.samples, self.p = loop, samples, p
-        self.lockstep = p["mode"] == "lockstep"
-        limit = float(p["lockstep_speed_limit"])  # once per run, not per sample
+    def __init__(self, loop: SampleLoop, samples: SampleClock, settings: PlantSettings) -> None:
+        self.loop, self.samples, self.settings = loop, samples, settings
+        self.lockstep = settings.lockstep
+        limit = settings.lockstep_speed_limit  # once per run, not per sample
         self.pace_s = samples.sample_time_s / limit if limit > 0 and self.lockstep else 0.0
         # "the body rests" names the state the step made, which goes out with the next
         # sample; the orchestrator stops the graph when /diagnostics says so (``resting``),
@@ -79,7 +79,7 @@ class PlantSchedule:
 
     def answer_by(self, k: int, now_s: float) -> float:
         """Lockstep: until when state k, published at ``now_s``, waits for its answer."""
-        return now_s + lockstep_patience_s(k, self.loop.arbiter, self.p)
+        return now_s + lockstep_patience_s(k, self.loop.arbiter, self.settings)
 
     def answered(self, k: int) -> bool:
         """State k has its answer."""

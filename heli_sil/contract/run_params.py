@@ -31,7 +31,7 @@ from heli_sil.contract.graph import (
     NodeDecl,
     external_controller_decl,
 )
-from heli_sil.contract.plant_loop import SETTINGS as PLANT_SETTINGS
+from heli_sil.contract.plant_settings import SETTINGS as PLANT_SETTINGS
 
 # an external controller's environment: how many subscriptions its /voltages publisher must
 # have matched before it publishes (docs/controller_contract.md)

@@ -16,6 +16,7 @@ from typing import Any
 from heli_core.config import ConfigError
 from heli_sil.contract.graph import CONTROLLERS
 from heli_sil.contract.parameter_types import typed
+from heli_sil.contract.plant_settings import SETTINGS
 from heli_sil.tools.cli.common import (
     add_scenario_arg,
     domain_id,
@@ -41,7 +42,6 @@ def node_parameter(name: str) -> bool:
     Dotted names are scenario settings (or a controller's swap.*); a typo in one would
     otherwise be declared by no node and silently change nothing.
     """
-    from heli_sil.contract.plant_loop import SETTINGS  # defers Numba and SciPy
     return "." not in name or name in SETTINGS or name.startswith("swap.")
 
 
@@ -53,9 +53,7 @@ def checked_overrides(args: argparse.Namespace, loaded: Any) -> dict[str, object
     would refuse is refused here, before any process starts (issue 38). The scenario
     settings were applied and checked by ``load(args, node_parameter, ...)``.
     """
-    # defers Numba and SciPy
-    from heli_core.design import checked_design
-    from heli_sil.contract.plant_loop import SETTINGS
+    from heli_core.design import checked_design  # defers Numba and SciPy
 
     scenario = scenario_params(args, loaded, node_parameter)  # refuses an unknown name
     node = {k: typed(k, v, SETTINGS[k][0]) if k in SETTINGS else v
