@@ -40,30 +40,15 @@ from heli_sil.contract.run_protocol import (
     PersistentRun,
     PersistentRunResult,
 )
-from heli_sil.evaluation.study import Engine, Study, default_max_failures
+from heli_sil.evaluation.study import (
+    Engine,
+    MonteCarloSettings,
+    Study,
+    default_max_failures,
+)
 
 CSV_FIELDS = ["controller", "run", "seed", "mae_theta_deg", "mae_psi_deg", "failure"]
 LABEL = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,39}")  # an external controller's name: file-safe
-
-
-@dataclass(frozen=True)
-class MonteCarloSettings:
-    """What defines a Monte Carlo (a resumed one must have the same)."""
-
-    runs: int
-    controllers: tuple[str, ...]
-    seed: int
-    through_graph: bool
-    scenario_file: str
-    scenario_sha256: str
-    duration_s: float | None = None
-    overrides: tuple[tuple[str, Any], ...] = ()
-    # (label, argv) of each user's controller; its label is among ``controllers``
-    external: tuple[tuple[str, tuple[str, ...]], ...] = ()
-
-    def command_of(self, controller: str) -> list[str] | None:
-        """The argv of an external controller, None for ours."""
-        return next((list(argv) for label, argv in self.external if label == controller), None)
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol
 
 from heli_core.errors import HeliSilError
@@ -108,9 +109,29 @@ class Study:
         return "\n".join(lines)
 
 
+@dataclass(frozen=True)
+class MonteCarloSettings:
+    """What defines a Monte Carlo (a resumed one must have the same)."""
+
+    runs: int
+    controllers: tuple[str, ...]
+    seed: int
+    through_graph: bool
+    scenario_file: str
+    scenario_sha256: str
+    duration_s: float | None = None
+    overrides: tuple[tuple[str, Any], ...] = ()
+    # (label, argv) of each user's controller; its label is among ``controllers``
+    external: tuple[tuple[str, tuple[str, ...]], ...] = ()
+
+    def command_of(self, controller: str) -> list[str] | None:
+        """The argv of an external controller, None for ours."""
+        return next((list(argv) for label, argv in self.external if label == controller), None)
+
+
 class Engine(Protocol):
     """Runs a study's runs: each (controller, run, seed) of ``todo``, its row to ``study``."""
 
-    def run(self, settings: Any, todo: list[tuple[str, int, int]], out_dir: Any,
-            study: Study) -> None:
+    def run(self, settings: MonteCarloSettings, todo: list[tuple[str, int, int]],
+            out_dir: Path, study: Study) -> None:
         """Run ``todo``; return when every run has a row (or raise, rows kept)."""

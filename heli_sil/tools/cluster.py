@@ -42,7 +42,7 @@ from distributed import Client, LocalCluster, WorkerPlugin, as_completed, get_wo
 
 from heli_core.config import ConfigError
 from heli_sil.evaluation.montecarlo import failed_row
-from heli_sil.evaluation.study import Fault, Study
+from heli_sil.evaluation.study import Fault, MonteCarloSettings, Study
 from heli_sil.tools.graph_runner import GraphRunner
 from heli_sil.tools.inprocess import InProcessPool
 from heli_sil.tools.supervise import Discard
@@ -134,7 +134,8 @@ class GraphKeeper(WorkerPlugin):
             log.close()
 
 
-def _run_task(settings: Any, controller: str, run: int, seed: int) -> dict[str, Any]:
+def _run_task(settings: MonteCarloSettings, controller: str, run: int, seed: int
+              ) -> dict[str, Any]:
     """On a worker: one run in its graph (retried once on a fresh one); row, bag, faults."""
     keeper: GraphKeeper | None = getattr(get_worker(), "heli_sil_graph_keeper", None)
     if keeper is None:
@@ -188,7 +189,7 @@ class DaskEngine:
     def __init__(self, jobs: int = 1, chunk: int = 250, address: str | None = None) -> None:
         self.jobs, self.chunk, self.address = jobs, chunk, address
 
-    def run(self, settings: Any, todo: list[tuple[str, int, int]], out_dir: Path,
+    def run(self, settings: MonteCarloSettings, todo: list[tuple[str, int, int]], out_dir: Path,
             study: Study) -> None:
         """Connect (or start a local cluster), run ``todo``, close; engine logs to the file."""
         with logs_to(study.log_path):
@@ -205,7 +206,7 @@ class DaskEngine:
                     local.close()
 
 
-def run_on_cluster(client: Client, settings: Any, todo: list[tuple[str, int, int]],
+def run_on_cluster(client: Client, settings: MonteCarloSettings, todo: list[tuple[str, int, int]],
                    out_dir: Path, study: Study) -> None:
     """Every run of ``todo`` as a task; rows recorded and bags written as they come back."""
     bags = out_dir / "bags"

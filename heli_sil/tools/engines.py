@@ -17,14 +17,14 @@ import queue
 import signal
 import time
 from collections.abc import Callable
-from dataclasses import asdict
+from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
 from typing import Any
 
 from heli_core.config import ConfigError
 from heli_sil.evaluation.montecarlo import failed_row
-from heli_sil.evaluation.study import Engine, Fault, Study, retried
+from heli_sil.evaluation.study import Engine, Fault, MonteCarloSettings, Study, retried
 from heli_sil.tools.graph_runner import GraphRunner
 from heli_sil.tools.inprocess import InProcessPool
 
@@ -60,9 +60,40 @@ def make_engine(kind: EngineKind, jobs: int, chunk: int = 250, cluster: str | No
     return DaskEngine(jobs, chunk, cluster)
 
 
-def _graph_worker(index: int, settings: Any, tasks: list[tuple[str, int, int]],
+@dataclass(frozen=True)
+class _Row:
+    """A worker's result: one run's row."""
+
+    row: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class _Faulted:
+    """A worker's fault report (a node died; the run was retried or failed)."""
+
+    fault: Fault
+
+
+@dataclass(frozen=True)
+class _Up:
+    """Worker ``index``'s first graph is up."""
+
+    index: int
+
+
+@dataclass(frozen=True)
+class _Exited:
+    """Worker ``index`` is done (its share, or stopped)."""
+
+    index: int
+
+
+_Message = _Row | _Faulted | _Up | _Exited  # what a worker puts on the results queue
+
+
+def _graph_worker(index: int, settings: MonteCarloSettings, tasks: list[tuple[str, int, int]],
                   out_dir: Path, results: Any, stop: Any, retry_first: bool) -> None:
-    """In a worker process: a GraphRunner for ``tasks``; ("row"|"fault", ...) per result.
+    """In a worker process: a GraphRunner for ``tasks``; a _Message per result.
 
     ``retry_first``: False when the first task is already the retry of a run whose worker
     died (it gets no second one). The parent stops it through ``stop`` (Ctrl-C reaches only
@@ -72,9 +103,8 @@ def _graph_worker(index: int, settings: Any, tasks: list[tuple[str, int, int]],
     bags = out_dir / "bags"
     bags.mkdir(parents=True, exist_ok=True)
     with (bags / f"graph_{index}.log").open("a", encoding="utf-8") as log:
-        runner = GraphRunner(settings.scenario_file,
-                             log, lambda f: results.put(("fault", asdict(f))))
-        runner.on_graph = lambda event, _graph: results.put(("up", index)) if (
+        runner = GraphRunner(settings.scenario_file, log, lambda f: results.put(_Faulted(f)))
+        runner.on_graph = lambda event, _graph: results.put(_Up(index)) if (
             event == "start") else None
         try:
             for k, (controller, run, seed) in enumerate(tasks):
@@ -85,10 +115,10 @@ def _graph_worker(index: int, settings: Any, tasks: list[tuple[str, int, int]],
                                  retry=retry_first or k > 0)
                 if row is None:
                     break  # stopped by us (Ctrl-C): not a result, redone on resume
-                results.put(("row", row))
+                results.put(_Row(row))
         finally:
             runner.close()
-            results.put(("exit", index))
+            results.put(_Exited(index))
 
 
 class GraphPool:
@@ -98,8 +128,8 @@ class GraphPool:
         self.jobs = max(1, jobs)
         self.stats: dict[str, float] = {}  # graphs_up_s, runs_s (wall s)
 
-    def run(self, settings: Any, todo: list[tuple[str, int, int]], out_dir: Path,
-            study: Study) -> None:
+    def run(self, settings: MonteCarloSettings, todo: list[tuple[str, int, int]],
+            out_dir: Path, study: Study) -> None:
         """Each worker an interleaved share of ``todo``; a dead worker's share goes on."""
         ctx = multiprocessing.get_context("spawn")  # rclpy in a fresh interpreter per graph
         results, stop = ctx.Queue(), ctx.Event()
@@ -120,22 +150,23 @@ class GraphPool:
         try:
             while len(exited) < len(workers):
                 try:
-                    kind, value = results.get(timeout=0.2)
+                    message: _Message = results.get(timeout=0.2)
                 except queue.Empty:
                     self._replace_dead(workers, exited, shares, redone, study, start)
                     continue
-                if kind == "row":
-                    for share in shares.values():
-                        if share and share[0][:2] == (value["controller"], value["run"]):
-                            share.pop(0)  # each worker does its share in order
-                            break
-                    study.record([value])
-                elif kind == "fault":
-                    study.fault(Fault(**value))
-                elif kind == "up":
-                    up.setdefault(value, time.monotonic())
-                elif kind == "exit":
-                    exited.add(value)
+                match message:
+                    case _Row(row):
+                        for share in shares.values():
+                            if share and share[0][:2] == (row["controller"], row["run"]):
+                                share.pop(0)  # each worker does its share in order
+                                break
+                        study.record([row])
+                    case _Faulted(fault):
+                        study.fault(fault)
+                    case _Up(index):
+                        up.setdefault(index, time.monotonic())
+                    case _Exited(index):
+                        exited.add(index)
         finally:
             stop.set()
             for w in workers.values():

@@ -18,7 +18,7 @@ from typing import IO, Any
 from heli_core.errors import HeliSilError
 from heli_core.scenario import LoadedScenario
 from heli_sil.evaluation.montecarlo import failed_row, run_in_graph, scenario_of
-from heli_sil.evaluation.study import Fault, retried
+from heli_sil.evaluation.study import Fault, MonteCarloSettings, retried
 from heli_sil.tools.forkserver import ForkServerError
 from heli_sil.tools.persistent_graph import NodeDied, PersistentGraph
 
@@ -46,7 +46,7 @@ class GraphRunner:
         self.on_graph: Callable[[str, PersistentGraph], None] | None = None  # bench: RSS
         self._loaded: tuple[Any, LoadedScenario] | None = None  # (file, overrides), scenario
 
-    def run(self, settings: Any, controller: str, run: int, seed: int, bag: Path,
+    def run(self, settings: MonteCarloSettings, controller: str, run: int, seed: int, bag: Path,
             stop: Any = None, loaded: Any = None, retry: bool = True) -> dict[str, Any] | None:
         """Its row (None: ``stop`` stopped it); a failed row if it failed twice."""
         loaded = loaded or self._scenario(settings)
@@ -78,7 +78,7 @@ class GraphRunner:
         assert first is not None  # no retry asked: the one try failed
         return failed_row(controller, run, seed, f"{first[0]} {first[1]}")
 
-    def _scenario(self, settings: Any) -> LoadedScenario:
+    def _scenario(self, settings: MonteCarloSettings) -> LoadedScenario:
         """The runs' scenario (its file, its overrides), loaded once for all of them."""
         key = (str(settings.scenario_file), tuple(settings.overrides))
         if self._loaded is None or self._loaded[0] != key:

@@ -13,7 +13,7 @@ from typing import Any
 
 from heli_core.scenario import load_scenario, with_overrides
 from heli_core.simulate import simulate_batch
-from heli_sil.evaluation.study import Study
+from heli_sil.evaluation.study import MonteCarloSettings, Study
 
 
 def chunk_worker(scenario_file: str, overrides: tuple[tuple[str, Any], ...], controller: str,
@@ -40,7 +40,7 @@ class InProcessPool:
                  ) -> None:
         self.jobs, self.chunk, self.executor = jobs, chunk, executor
 
-    def run(self, settings: Any, todo: list[tuple[str, int, int]],
+    def run(self, settings: MonteCarloSettings, todo: list[tuple[str, int, int]],
             out_dir: Path, study: Study) -> None:
         """Every run of ``todo`` in chunks of ``chunk`` (per controller)."""
         if self.executor is not None:
@@ -49,7 +49,7 @@ class InProcessPool:
         with ProcessPoolExecutor(max_workers=max(1, self.jobs)) as pool:
             self._chunks(settings, todo, study, pool)
 
-    def _chunks(self, settings: Any, todo: list[tuple[str, int, int]],
+    def _chunks(self, settings: MonteCarloSettings, todo: list[tuple[str, int, int]],
                 study: Study, executor: Executor) -> None:
         mine = {c: [(run, seed) for cc, run, seed in todo if cc == c]
                 for c in settings.controllers}
