@@ -66,14 +66,15 @@ def checked_design(loaded: LoadedScenario) -> Design:
     """``design``, its failure a ConfigError that names it.
 
     What the CLI checks before a run and a controller node before it takes new parameters
-    (one rule for both).
+    (one rule for both). The LQR's own failure is named by ``LoadedScenario.lqr_design``;
+    what is left here is the mapping of its gains onto the two controllers.
     """
     try:
         return design(loaded)
     except ConfigError:
         raise
     except (np.linalg.LinAlgError, ValueError) as err:
-        raise ConfigError(f"the LQR design fails for these weights: {err}") from err
+        raise ConfigError(f"the controllers' design from the LQR fails: {err}") from err
 
 
 @dataclass(frozen=True)
