@@ -18,8 +18,12 @@ class GraphRun:
     """Starts ``heli-sil run ARGS``, returns once the plant says "graph ready", and keeps
     reading the output (a full pipe would block the orchestrator and stall the graph)."""
 
-    def __init__(self, *args: str, timeout_s: float = 60.0, lease: object = None) -> None:
-        """``lease``: a DomainLease the run takes over (its ``--domain-id`` is the lease's)."""
+    def __init__(self, *args: str, timeout_s: float = 180.0, lease: object = None) -> None:
+        """``lease``: a DomainLease the run takes over (its ``--domain-id`` is the lease's).
+
+        ``timeout_s`` catches a hang, not a slow start: a graph that starts in 7 s on an idle
+        machine took over 60 s beside three busy loops with the suite niced.
+        """
         env, fds = None, ()
         if lease is not None:
             env, fds = {**os.environ, **lease.passed_down()}, (lease.fileno(),)

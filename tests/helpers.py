@@ -21,7 +21,7 @@ from typing import Any
 import psutil
 
 from heli_sil.contract.graph import CONTROLLERS, FOXGLOVE, PLANT, RECORDER, REFERENCE_NODE
-from heli_sil.tools.leases import started_at
+from heli_sil.tools.leases import started_s
 
 BIN = Path(sys.executable).parent  # the environment's executables: heli-sil, the nodes, fastdds
 # An environment variable a case sets on what it starts, to find every process of it: a forked
@@ -47,7 +47,7 @@ def node_env(domain: int | str) -> dict[str, str]:
 def gone(pid: int) -> bool:
     """The process has ended: there is none of that pid, or it is a zombie (ended, its
     parent has yet to reap it)."""
-    return started_at(pid) < 0
+    return started_s(pid) < 0
 
 
 def ppid(pid: int) -> int:

@@ -133,8 +133,10 @@ def test_the_identified_set_closes_the_loop(lab):
 
 
 def test_bags_of_two_rigs_are_refused(lab):
+    """With the paper's motors asked for, before anything is fitted (the rule is the same
+    with the motors the data choose, after their search: a minute more of the suite)."""
     r = cli("identify", lab["dir"] / "b1", lab["dir"] / "n4", "--scenario", "excite",
-            "--no-output-error")
+            "--no-output-error", "--structure", "paper")
     assert r.returncode == 2 and "the bags are not of one rig: body_mass_kg" in r.stderr, \
         r.stderr
 

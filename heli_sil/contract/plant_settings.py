@@ -61,6 +61,13 @@ def _number(values: Mapping[str, object], name: str, low: float, strict: bool) -
     return number
 
 
+def _count(values: Mapping[str, object], name: str) -> int:
+    number = _number(values, name, 0.0, False)
+    if number != int(number):
+        raise ConfigError(f"{name} must be a whole number >= 0, got {number}")
+    return int(number)
+
+
 @dataclass(frozen=True)
 class PlantSettings:
     """The plant's settings of one run, checked."""
@@ -87,8 +94,7 @@ class PlantSettings:
                    _number(v, "lockstep_speed_limit", 0.0, False),
                    _number(v, "startup_timeout_s", 0.0, True),
                    _number(v, "linger_s", 0.0, False),
-                   int(_number(v, "min_clock_subscribers", 0.0, False)),
-                   int(_number(v, "min_command_publishers", 0.0, False)),
+                   _count(v, "min_clock_subscribers"), _count(v, "min_command_publishers"),
                    _number(v, "fault_injection.nonfinite_state_at_s", -math.inf, False))
 
     @property

@@ -87,9 +87,10 @@ SCALE_NOTE = ("the overall scale of the masses, Kf and the friction (angles and 
 def _check_one_rig(paths: list[str], regs: list[Regression], seed: int) -> None:
     """Refuse bags of different rigs: per-bag estimates whose intervals do not meet.
 
-    Compared: m_h and Kf, the two every excitation bag determines to a few per cent, under
-    the paper's motors (before the structures are compared: that costs a minute, and bags of
-    one rig share any bias a missing motor term gives both).
+    Compared: m_h and Kf, the two every excitation bag determines to a few per cent, each
+    bag's with the motors fitted (a missing dead band or curve biases Kf by the bag's own
+    hover voltage: two bags of one rig at other voltages would differ under the paper's
+    motors). With the paper's motors asked for, before anything is fitted.
     """
     rows = []
     for path, reg in zip(paths, regs, strict=True):
@@ -132,10 +133,14 @@ def identify(bag_paths: list[str], nominal: LoadedScenario, seed: int = 0,
     bags = [read_bag(b, nominal) for b in bag_paths] if bags is None else bags
     pmap = PhysicalMap(nominal.parameters.params)
     runs = [instrument_run(b, nominal) for b in bags]  # once: every candidate's instrument
-    if len(bags) > 1:  # first: two rigs' bags are refused before any structure is fitted
-        _check_one_rig(bag_paths, [regression([b], nominal, pmap, est.BLOCK_S, IDEAL_ACTUATOR,
-                                              [r]) for b, r in zip(bags, runs, strict=True)],
-                       seed)
+    def per_bag(act: RigActuator) -> list[Regression]:
+        return [regression([b], nominal, pmap, est.BLOCK_S, act, [r])
+                for b, r in zip(bags, runs, strict=True)]
+
+    # the paper's motors asked for: two rigs' bags are refused before anything is fitted
+    early = len(bags) > 1 and structure is Structure.PAPER
+    if early:
+        _check_one_rig(bag_paths, per_bag(IDEAL_ACTUATOR), seed)
     problem = problem_of(bags, nominal, pmap, runs)
     comparison = None
     if problem.segments:
@@ -146,8 +151,10 @@ def identify(bag_paths: list[str], nominal: LoadedScenario, seed: int = 0,
             chosen = next(f for f in comparison.fits if f.structure is structure)
             comparison = replace(comparison, chosen=chosen)
     act = comparison.chosen.actuator if comparison is not None else IDEAL_ACTUATOR
-    reg = concatenate([regression([b], nominal, pmap, est.BLOCK_S, act, [r])
-                       for b, r in zip(bags, runs, strict=True)])
+    regs = per_bag(act)
+    if len(regs) > 1 and not early:  # with the motors the data chose
+        _check_one_rig(bag_paths, regs, seed)
+    reg = concatenate(regs)
     step1 = _step1(reg, seed, n_boot)
     vs = nominal.scenario.friction.coulomb_velocity_scale_rad_s
     nominal_theta = pmap.theta_of(nominal.parameters.params, nominal.scenario.friction)

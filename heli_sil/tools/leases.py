@@ -46,14 +46,14 @@ class LeaseRecord:
     """Who leased a domain, as its lock file records it."""
 
     pid: int
-    started_at: float  # the pid's start time (psutil): a reused pid is not the leaser
+    started_s: float  # the pid's start, s after boot (started_s): a reused pid is not the leaser
     uid: int
     command: str
     leased_at: float  # wall time (s since the epoch)
 
     def alive(self) -> bool:
         """Whether the process that leased the domain still runs."""
-        return started_at(self.pid) == self.started_at
+        return started_s(self.pid) == self.started_s
 
 
 @dataclass(frozen=True)
@@ -63,6 +63,7 @@ class Holder:
     pid: int
     uid: int
     command: str
+    started_s: float = -1.0  # its start, s after boot (started_s): who is ended, if it is ended
 
     def describe(self) -> str:
         """'pid 123 (heli_recorder --ros-args ...)' (with its user if it is not ours)."""
@@ -182,7 +183,7 @@ def _write_record(fh: IO[str]) -> None:
     pid = os.getpid()
     fh.seek(0)
     fh.truncate()
-    record = {"pid": pid, "started_at": started_at(pid), "uid": os.getuid(),
+    record = {"pid": pid, "started_s": started_s(pid), "uid": os.getuid(),
               "command": _command(psutil.Process(pid)), "leased_at": time.time()}
     fh.write(json.dumps(record) + "\n")
     fh.flush()
@@ -192,17 +193,27 @@ def read_record(domain: int, kind: str = "") -> LeaseRecord | None:
     """What the lock file of ``domain`` says of its leaser (None: nothing readable)."""
     try:
         raw = json.loads(lock_path(domain, kind).read_text(encoding="utf-8"))
-        return LeaseRecord(int(raw["pid"]), float(raw["started_at"]), int(raw["uid"]),
-                           str(raw["command"]), float(raw["leased_at"]))
+        # an older heli-sil's record: its leaser's start in clock ticks since boot
+        started = (float(raw["started_s"]) if "started_s" in raw
+                   else round(int(raw["start_ticks"]) / os.sysconf("SC_CLK_TCK"), 2))
+        return LeaseRecord(int(raw["pid"]), started, int(raw["uid"]), str(raw["command"]),
+                           float(raw["leased_at"]))
     except (OSError, ValueError, KeyError, TypeError):
         return None
 
 
-def started_at(pid: int) -> float:
-    """When ``pid`` started (s since the epoch; -1: no such process, or it has ended)."""
+def started_s(pid: int) -> float:
+    """When ``pid`` started, s after boot, to the clock tick (-1: no such process, or ended).
+
+    After boot, not since the epoch: psutil's create_time adds the boot time, which it reads
+    again each time and which moves when the wall clock is stepped (NTP, a resumed VM); a
+    live leaser would then read as gone, and its lease as stale.
+    """
     try:
         proc = psutil.Process(pid)
-        return -1.0 if proc.status() == psutil.STATUS_ZOMBIE else proc.create_time()
+        if proc.status() == psutil.STATUS_ZOMBIE:
+            return -1.0
+        return round(proc.create_time() - psutil.boot_time(), 2)  # both read now: one btime
     except psutil.Error:
         return -1.0
 
@@ -226,13 +237,14 @@ def holders(path: Path) -> tuple[Holder, ...]:
     except OSError:
         return ()
     found = []
-    for proc in psutil.process_iter(["uids"]):
+    for proc in psutil.process_iter():
         if proc.pid == os.getpid():
             continue
         try:
             held = any(Path(f.path) == target for f in proc.open_files())
             if held and proc.status() != psutil.STATUS_ZOMBIE:  # a zombie holds nothing
-                found.append(Holder(proc.pid, proc.info["uids"].effective, _command(proc)))
+                found.append(Holder(proc.pid, proc.uids().effective, _command(proc),
+                                    started_s(proc.pid)))
         except psutil.Error:  # gone, or not ours to look into
             continue
     return tuple(found)
@@ -277,16 +289,19 @@ def end_stale(use: DomainUse, timeout_s: float = 5.0) -> bool:
     if not (use.stale and use.ours):
         return False
     procs = []
-    for h in use.holders:
-        with contextlib.suppress(psutil.NoSuchProcess):
-            procs.append(psutil.Process(h.pid))
-    for end in (psutil.Process.terminate, psutil.Process.kill):  # psutil: never a reused pid
+    for h in use.holders:  # the very processes that were seen: a pid reused since is not
+        with contextlib.suppress(psutil.Error):
+            if started_s(h.pid) == h.started_s:
+                procs.append(psutil.Process(h.pid))
+    for end in (psutil.Process.terminate, psutil.Process.kill):
         for proc in procs:
-            with contextlib.suppress(psutil.NoSuchProcess):
+            with contextlib.suppress(psutil.Error):
                 end(proc)
-        procs = psutil.wait_procs(procs, timeout=timeout_s)[1]
-        if not procs:
-            break
+        deadline = time.monotonic() + timeout_s
+        while is_leased(use.domain) and time.monotonic() < deadline:  # a zombie holds none
+            procs = psutil.wait_procs(procs, timeout=0.05)[1]
+        if not is_leased(use.domain):
+            return True
     return not is_leased(use.domain)
 
 

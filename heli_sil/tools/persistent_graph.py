@@ -167,8 +167,8 @@ class PersistentGraph:
         session graph while ours stay inactive, and is stopped once the bag is closed; if it
         exits before, the run is stopped there and ``controller_exit`` says how.
         """
-        run_id, self._next_id = self._next_id, self._next_id + 1
-        state = plan_run(run, run_id, str(self.scenario_file))
+        state = plan_run(run, self._next_id, str(self.scenario_file))  # refused: no id used
+        self._next_id += 1
         steps = {Step.READY: self._await_ready, Step.STEPPING: self._await_plant,
                  Step.DRAINING: self._await_drained, Step.CLOSING: self._await_closed}
         try:
