@@ -1,12 +1,10 @@
 """PlantNode: owns simulated time, publishes /clock and /joint_states, applies /voltages.
 
-At each run's end it logs its summary's line, publishes the RunSummary on /heli_plant/
-run_summary and writes it to the orchestrator's file, which learns that the run is over.
-
-Scheduling and I/O only (docs/graph.md): physics in heli_core.plant; rules, steps, status and
-reports in heli_sil.contract (plant_loop, plant_schedule: when states go out, what is said);
-the executor's waits in .schedule, the writers' watch in .writers, a persistent graph's orders
-in .runs. A PlantFault stops it: exit code 3.
+At a run's end it logs its summary's line, publishes the RunSummary on /heli_plant/run_summary
+and writes it to the orchestrator's file. Scheduling and I/O only (docs/graph.md): physics in
+heli_core.plant; settings, rules, steps, status and reports in heli_sil.contract
+(plant_settings, plant_loop, plant_schedule); the executor's waits in .schedule, the writers'
+watch in .writers, a persistent graph's orders in .runs. A PlantFault stops it: exit code 3.
 """
 
 from __future__ import annotations
@@ -58,11 +56,8 @@ class PlantNode(Node):
         self._writers = WriterWatch(self, lambda writer: self.arbiter.release(writer))
 
     def start_run(self, loaded: LoadedScenario, values: dict[str, Any]) -> None:
-        """The state of one run (contract.plant_loop.new_run): plant, command rules, schedule.
-
-        ``values``: the settings as read (ConfigError: refused).
-        """
-        self.settings = settings = PlantSettings.of(values)
+        """One run's plant, command rules and schedule (contract.plant_loop.new_run)."""
+        self.settings = settings = PlantSettings.of(values)  # ConfigError: refused
         self.mode, self._run_start = settings.mode, time.monotonic()
         self.samples, self.n_samples, self.arbiter, self.loop = report.new_run(loaded, settings)
         self.schedule = PlantSchedule(self.loop, self.samples, settings)
@@ -79,8 +74,7 @@ class PlantNode(Node):
                 ) -> tuple[Outcome, RunSummary]:
         """One persistent run (heli_plant_node.runs.RunHost): its outcome and summary."""
         if not self._matched:  # the first run: every endpoint of the graph matched
-            ros.wait_for_matches(self, executor, self.io.matches,
-                                 self.settings.startup_timeout_s)
+            ros.wait_for_matches(self, executor, self.io.matches, self.settings.startup_timeout_s)
             self._matched = True
         self.publishing = True
         outcome = self.run_samples(executor, stopped)
@@ -119,8 +113,7 @@ class PlantNode(Node):
         try:
             if self.session:  # runs on the conductor's orders (heli_sil.contract.run_protocol)
                 return PlantRuns(self, self.tally, self).serve(executor)
-            ros.wait_for_matches(self, executor, self.io.matches,
-                                 self.settings.startup_timeout_s)
+            ros.wait_for_matches(self, executor, self.io.matches, self.settings.startup_timeout_s)
             run_started()  # before the first state (contract.run_summary.not_started_file)
             self.run_samples(executor, lambda: not self.context.ok())
             ros.linger(self, executor, self.settings.linger_s)  # readers take the rest

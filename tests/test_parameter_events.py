@@ -19,7 +19,9 @@ def test_a_live_parameter_change_is_in_the_bag_and_splits_the_mae(tmp_path):
     lease = DomainLease()
     domain = str(lease.domain_id)
     bag = tmp_path / "bag"
-    with GraphRun("--controller", "nnpd", "--duration", "12", "--domain-id", domain, "--bag",
+    # 20 s at real time: the change must land inside the run even when `param set` takes
+    # 9 s to start beside busy loops (it came at 11.3 s of a 12 s run so)
+    with GraphRun("--controller", "nnpd", "--duration", "20", "--domain-id", domain, "--bag",
                   str(bag), "--param", "lockstep_speed_limit=1", lease=lease) as run:
         lease.release()  # the run holds it now
         wait_until_answering(domain, "nnpd_controller", 200)
@@ -30,7 +32,7 @@ def test_a_live_parameter_change_is_in_the_bag_and_splits_the_mae(tmp_path):
     changes = [c for c in report.parameter_changes if c["node"] == "/nnpd_controller"]
     assert [c["names"] for c in changes] == [["nnpd.f_gain"]], report.parameter_changes
     at = changes[0]["time_s"]
-    assert 2.0 <= at <= 11.0, at  # the sample it came at, simulated time
+    assert 2.0 <= at <= 19.0, at  # the sample it came at, simulated time
     segments = [s for s in report.segments if s["controller"] == "nnpd_controller"]
     assert len(segments) == 2, report.segments
     before, after = segments

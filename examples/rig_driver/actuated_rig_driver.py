@@ -59,7 +59,7 @@ from heli_core.seeding import rng_streams
 from heli_core.stops import Stops
 from heli_sil.contract import cdr
 from heli_sil.contract import graph as g
-from heli_sil.contract.plant_loop import SETTINGS
+from heli_sil.contract.plant_settings import SETTINGS
 from heli_sil.contract.run_summary import SUMMARY_FILE_ENV, RunSummary, write_summary_file
 from heli_sil.ros import common as ros
 from heli_sil.ros.scenario_parameters import ScenarioParameters
